@@ -1,0 +1,181 @@
+"""Configuration of the SAFARI policy: every hyperparameter of the method lives here."""
+
+from dataclasses import dataclass, field
+
+from lerobot.configs import FeatureType, NormalizationMode, PreTrainedConfig
+from lerobot.optim import AdamConfig
+from lerobot.utils.constants import ACTION, OBS_STATE
+
+PLANNERS = ("cem", "random_shooting")
+PLANNER_OBJECTIVES = ("final", "trajectory")
+THRESHOLD_REFERENCES = ("err_train", "heldout_quantile")
+
+
+@PreTrainedConfig.register_subclass("safari")
+@dataclass
+class SafariConfig(PreTrainedConfig):
+    """SAFARI: a BC policy, a learned dynamics model and a denoising autoencoder trained jointly.
+
+    Defaults follow the paper (Di Palo & Johns, "SAFARI: Safe and Active Robot Imitation Learning with
+    Imagination") where it gives a value and the measured reference implementation where it does not.
+
+    Thresholds. The paper queries the expert when u > u_thr * err_train and stops when
+    u > failure_factor * err_train. With 10-20 demos the autoencoder memorizes its training states and
+    held-out expert states score 20-160x err_train, so both thresholds can instead be expressed against
+    `heldout_quantile` of u on held-out episodes (`threshold_reference="heldout_quantile"`, the default).
+    Both statistics are computed after training (`lerobot_safari.calibration`) and stored in the checkpoint.
+    """
+
+    n_obs_steps: int = 1
+
+    normalization_mapping: dict[str, NormalizationMode] = field(
+        default_factory=lambda: {
+            "STATE": NormalizationMode.MEAN_STD,
+            "ENV": NormalizationMode.MEAN_STD,
+            "ACTION": NormalizationMode.MEAN_STD,
+        }
+    )
+
+    # Policy. f_theta(s) -> a, trained with behaviour cloning (MSE).
+    policy_hidden_dims: list[int] = field(default_factory=lambda: [128, 128, 128])
+    policy_loss_weight: float = 1.0
+
+    # Dynamics. d_gamma(s, a) -> delta s, s' = s + delta s (normalized units).
+    dynamics_hidden_dims: list[int] = field(default_factory=lambda: [128, 128])
+    dynamics_loss_weight: float = 1.0
+
+    # DAE. g_phi: s + N(0, sigma^2) -> s; e(s) = sum_i (s_i - g(s)_i)^2.
+    dae_hidden_dims: list[int] = field(default_factory=lambda: [64])
+    dae_latent_dim: int = 16
+    dae_noise_std: float = 0.1
+    dae_loss_weight: float = 1.0
+
+    # Imagination. u(s_t) = mean of e over s_t and T imagined states under the policy and the dynamics.
+    imagination_horizon: int = 5
+
+    # Planner. Eq. (1): a_t = f(s_t) + beta * a_p0, a_p minimizing the uncertainty of the planned states.
+    beta: float = 0.2
+    planner: str = "cem"
+    plan_horizon: int = 5
+    planner_samples: int = 128
+    planner_iterations: int = 3
+    planner_elites: int = 16
+    planner_init_std: float = 1.0
+    planner_min_std: float = 0.05
+    # Planned actions are clamped to +-planner_action_clip (normalized action units, i.e. standard deviations).
+    planner_action_clip: float = 2.0
+    # "final": u of the final planned state (the paper); "trajectory": mean DAE error over the planned states.
+    planner_objective: str = "final"
+
+    # Gating and stop.
+    threshold_reference: str = "heldout_quantile"
+    heldout_quantile: float = 0.9
+    u_thr: float = 1.5
+    failure_factor: float = 3.0
+
+    # Training presets.
+    optimizer_lr: float = 1e-3
+    optimizer_weight_decay: float = 0.0
+    optimizer_grad_clip_norm: float = 10.0
+
+    def __post_init__(self):
+        super().__post_init__()
+        if self.n_obs_steps != 1:
+            raise ValueError(f"n_obs_steps must be 1 (SAFARI acts on the current state), got {self.n_obs_steps}")
+        for name in ("policy_hidden_dims", "dynamics_hidden_dims", "dae_hidden_dims"):
+            dims = getattr(self, name)
+            if any(d < 1 for d in dims):
+                raise ValueError(f"{name} must contain positive widths, got {dims}")
+        if self.dae_latent_dim < 1:
+            raise ValueError(f"dae_latent_dim must be >= 1, got {self.dae_latent_dim}")
+        if self.dae_noise_std < 0:
+            raise ValueError(f"dae_noise_std must be >= 0, got {self.dae_noise_std}")
+        if self.imagination_horizon < 0:
+            raise ValueError(f"imagination_horizon must be >= 0, got {self.imagination_horizon}")
+        if self.beta < 0:
+            raise ValueError(f"beta must be >= 0 (0 = plain BC), got {self.beta}")
+        if self.planner not in PLANNERS:
+            raise ValueError(f"planner must be one of {PLANNERS}, got {self.planner!r}")
+        if self.planner_objective not in PLANNER_OBJECTIVES:
+            raise ValueError(
+                f"planner_objective must be one of {PLANNER_OBJECTIVES}, got {self.planner_objective!r}"
+            )
+        if self.plan_horizon < 1:
+            raise ValueError(f"plan_horizon must be >= 1, got {self.plan_horizon}")
+        if self.planner_samples < 2:
+            raise ValueError(f"planner_samples must be >= 2, got {self.planner_samples}")
+        if self.planner_iterations < 1:
+            raise ValueError(f"planner_iterations must be >= 1, got {self.planner_iterations}")
+        if not 1 <= self.planner_elites <= self.planner_samples:
+            raise ValueError(
+                f"planner_elites must be in [1, planner_samples={self.planner_samples}], got {self.planner_elites}"
+            )
+        if self.planner_init_std <= 0 or self.planner_min_std < 0 or self.planner_action_clip <= 0:
+            raise ValueError(
+                "planner_init_std and planner_action_clip must be > 0 and planner_min_std >= 0, got "
+                f"{self.planner_init_std}, {self.planner_action_clip}, {self.planner_min_std}"
+            )
+        if self.threshold_reference not in THRESHOLD_REFERENCES:
+            raise ValueError(
+                f"threshold_reference must be one of {THRESHOLD_REFERENCES}, got {self.threshold_reference!r}"
+            )
+        if not 0.0 <= self.heldout_quantile <= 1.0:
+            raise ValueError(f"heldout_quantile must be in [0, 1], got {self.heldout_quantile}")
+        if self.u_thr <= 0 or self.failure_factor <= 0:
+            raise ValueError(f"u_thr and failure_factor must be > 0, got {self.u_thr}, {self.failure_factor}")
+
+    def get_optimizer_preset(self) -> AdamConfig:
+        return AdamConfig(
+            lr=self.optimizer_lr,
+            weight_decay=self.optimizer_weight_decay,
+            grad_clip_norm=self.optimizer_grad_clip_norm,
+        )
+
+    def get_scheduler_preset(self) -> None:
+        return None
+
+    def validate_features(self) -> None:
+        state = (self.input_features or {}).get(OBS_STATE)
+        if state is None:
+            raise ValueError(
+                f"SAFARI needs the input feature '{OBS_STATE}' (a 1-d state vector); "
+                f"got input features {sorted(self.input_features or {})}"
+            )
+        if state.type is not FeatureType.STATE or len(state.shape) != 1:
+            raise ValueError(
+                f"'{OBS_STATE}' must be a STATE feature of shape (state_dim,), got {state.type} {state.shape}"
+            )
+        others = sorted(k for k in self.input_features if k != OBS_STATE)
+        if others:
+            raise ValueError(
+                f"SAFARI reads only '{OBS_STATE}'; remove or rename the extra input features {others} "
+                "(e.g. with --rename_map or by recording them outside observation.*)"
+            )
+        action = (self.output_features or {}).get(ACTION)
+        if action is None or action.type is not FeatureType.ACTION or len(action.shape) != 1:
+            raise ValueError(
+                f"SAFARI needs the output feature '{ACTION}' of type ACTION and shape (action_dim,), "
+                f"got output features {self.output_features}"
+            )
+
+    @property
+    def state_dim(self) -> int:
+        return self.input_features[OBS_STATE].shape[0]
+
+    @property
+    def action_dim(self) -> int:
+        return self.output_features[ACTION].shape[0]
+
+    @property
+    def observation_delta_indices(self) -> list[int]:
+        # The current state and the next one: the dynamics pair (s_t, a_t, s_{t+1}). LeRobot pads past an
+        # episode's end and flags it in `observation.state_is_pad`, so no pair crosses an episode boundary.
+        return [0, 1]
+
+    @property
+    def action_delta_indices(self) -> list[int]:
+        return [0]
+
+    @property
+    def reward_delta_indices(self) -> None:
+        return None

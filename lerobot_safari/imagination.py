@@ -1,0 +1,60 @@
+"""Uncertainty of a state and of the states the policy is about to visit (paper, Sec. III.B)."""
+
+import torch
+from torch import Tensor
+
+from lerobot_safari.networks import SafariDenoisingAutoencoder, SafariDynamicsNet, SafariPolicyNet
+
+
+def denoising_error(dae: SafariDenoisingAutoencoder, state: Tensor) -> Tensor:
+    """e(s) = sum_i (s_i - g(s)_i)^2, the denoising autoencoder's error on a (normalized) state.
+
+    Args:
+        dae: the uncertainty network g_phi.
+        state: (..., state_dim) normalized states.
+
+    Returns:
+        (...,) the squared reconstruction error of each state.
+    """
+    return (state - dae(state)).pow(2).sum(dim=-1)
+
+
+def imagine_policy_rollout(
+    policy: SafariPolicyNet, dynamics: SafariDynamicsNet, state: Tensor, horizon: int
+) -> Tensor:
+    """s_hat_0 = s_t, s_hat_{k+1} = s_hat_k + d(s_hat_k, f(s_hat_k)) for k < horizon.
+
+    Args:
+        state: (..., state_dim) normalized start states.
+        horizon: T, the number of imagined steps.
+
+    Returns:
+        (T + 1, ..., state_dim) the start state followed by the T imagined states.
+    """
+    states = [state]
+    for _ in range(horizon):
+        states.append(dynamics.step(states[-1], policy(states[-1])))
+    return torch.stack(states)
+
+
+def imagined_uncertainty(
+    policy: SafariPolicyNet,
+    dynamics: SafariDynamicsNet,
+    dae: SafariDenoisingAutoencoder,
+    state: Tensor,
+    horizon: int,
+) -> Tensor:
+    """u(s_t): the denoising error averaged over s_t and the T states imagined under the policy.
+
+    T = 0 gives e(s_t) alone. Every leading dimension is a batch dimension (one pass for all of them).
+
+    Args:
+        state: (..., state_dim) normalized states.
+        horizon: T, the number of imagined steps.
+
+    Returns:
+        (...,) the imagined uncertainty of each state.
+    """
+    states = imagine_policy_rollout(policy, dynamics, state, horizon)  # (T + 1, ..., state_dim)
+    return denoising_error(dae, states).mean(dim=0)  # (...,)
+

@@ -1,0 +1,237 @@
+"""SAFARI policy: behaviour cloning with imagined-rollout uncertainty, hybrid MPC acting and failure stops.
+
+Di Palo & Johns, "SAFARI: Safe and Active Robot Imitation Learning with Imagination". Everything in this
+module works on normalized tensors; normalization lives in `processor_safari.py`.
+"""
+
+import torch
+import torch.nn.functional as F  # noqa: N812
+from torch import Tensor, nn
+
+from lerobot.policies.pretrained import PreTrainedPolicy
+from lerobot.utils.constants import ACTION, OBS_STATE
+from lerobot_safari.calibration import (
+    N_QUANTILE_LEVELS,
+    err_train,
+    failure_threshold,
+    heldout_quantiles,
+    query_threshold,
+)
+from lerobot_safari.configuration_safari import SafariConfig
+from lerobot_safari.imagination import denoising_error, imagined_uncertainty
+from lerobot_safari.networks import SafariDenoisingAutoencoder, SafariDynamicsNet, SafariPolicyNet
+from lerobot_safari.planner import PlannerSettings, plan_familiar_actions, shift_plan
+
+OBS_STATE_IS_PAD = f"{OBS_STATE}_is_pad"
+
+
+class SafariPolicy(PreTrainedPolicy):
+    """SAFARI as a LeRobot policy.
+
+    After `select_action`, `last_uncertainty` holds u(s_t) for each batch element and, once calibrated,
+    `failure_predicted` says which episodes have crossed the failure threshold since the last `reset()`.
+    """
+
+    config_class = SafariConfig
+    name = "safari"
+
+    def __init__(self, config: SafariConfig, dataset_stats: dict | None = None, **kwargs):
+        super().__init__(config)
+        config.validate_features()
+        self.config = config
+        self.model = SafariModel(config)
+        # Calibration (lerobot_safari.calibration), saved with the weights. NaN = not calibrated.
+        self.register_buffer("err_train", torch.tensor(float("nan")))
+        self.register_buffer("heldout_u_quantiles", torch.full((N_QUANTILE_LEVELS,), float("nan")))
+        self.reset()
+
+    def get_optim_params(self) -> dict:
+        return self.parameters()
+
+    def reset(self):
+        """Clear the planner's warm start and the per-episode uncertainty and failure state."""
+        self._plan: Tensor | None = None
+        self.last_uncertainty: Tensor | None = None
+        self._failure_predicted: Tensor | None = None
+
+    # Training.
+
+    def forward(self, batch: dict[str, Tensor]) -> tuple[Tensor, dict]:
+        """Joint loss of the three heads on a batch with observation deltas [0, 1] and action delta [0].
+
+        Dynamics pairs whose next state is padding (`observation.state_is_pad`) are excluded, so no
+        transition is learned across an episode boundary.
+        """
+        states = batch[OBS_STATE]  # (B, 2, state_dim)
+        if states.dim() != 3 or states.shape[1] != 2:
+            raise ValueError(
+                f"forward expects '{OBS_STATE}' of shape (B, 2, state_dim) (observation_delta_indices [0, 1]), "
+                f"got {tuple(states.shape)}"
+            )
+        state, next_state = states[:, 0], states[:, 1]  # (B, state_dim)
+        action = batch[ACTION][:, 0] if batch[ACTION].dim() == 3 else batch[ACTION]  # (B, action_dim)
+        is_pad = batch.get(OBS_STATE_IS_PAD)
+        valid = ~is_pad[:, 1] if is_pad is not None else torch.ones_like(state[:, 0], dtype=torch.bool)
+        losses = self.model.losses(state, action, next_state, valid)
+        info = {k: v.item() for k, v in losses.items()}
+        info["valid_pairs"] = valid.float().mean().item()
+        return losses["loss"], info
+
+    # Uncertainty, calibration and thresholds.
+
+    @torch.no_grad()
+    def imagined_uncertainty(self, batch: dict[str, Tensor] | Tensor, horizon: int | None = None) -> Tensor:
+        """u(s) for a batch of normalized states (a tensor (..., state_dim) or a batch dict), shape (...,)."""
+        state = batch[OBS_STATE] if isinstance(batch, dict) else batch
+        check_finite_state(state)
+        horizon = self.config.imagination_horizon if horizon is None else horizon
+        m = self.model
+        return imagined_uncertainty(m.policy, m.dynamics, m.dae, state, horizon)
+
+    @torch.no_grad()
+    def set_calibration(self, u_train: Tensor, u_heldout: Tensor) -> None:
+        """Store err_train (mean u on training states) and the quantiles of u on held-out states."""
+        self.err_train.copy_(err_train(u_train.to(self.err_train)))
+        self.heldout_u_quantiles.copy_(heldout_quantiles(u_heldout.to(self.heldout_u_quantiles)))
+
+    @property
+    def is_calibrated(self) -> bool:
+        return bool(torch.isfinite(self.err_train)) and bool(torch.isfinite(self.heldout_u_quantiles).all())
+
+    def _require_calibration(self, what: str) -> None:
+        if not self.is_calibrated:
+            raise RuntimeError(
+                f"SAFARI cannot {what}: the policy is not calibrated (err_train and held-out u are unset). "
+                "Run `safari-calibrate --policy.path=...` (or lerobot_safari.training.calibrate_policy) "
+                "after training."
+            )
+
+    @property
+    def query_threshold(self) -> float:
+        """u above which the robot asks for an expert demonstration."""
+        self._require_calibration("gate on uncertainty")
+        return float(query_threshold(self.config, self.err_train, self.heldout_u_quantiles))
+
+    @property
+    def failure_threshold(self) -> float:
+        """u above which a failure is predicted and execution should stop."""
+        self._require_calibration("predict failures")
+        return float(failure_threshold(self.config, self.err_train, self.heldout_u_quantiles))
+
+    def needs_expert(self, uncertainty: Tensor) -> Tensor:
+        """Active-learning gate: u > u_thr x reference, elementwise (bool)."""
+        return uncertainty > self.query_threshold
+
+    def predicts_failure(self, uncertainty: Tensor) -> Tensor:
+        """Failure prediction: u > failure_factor x reference, elementwise (bool)."""
+        return uncertainty > self.failure_threshold
+
+    @property
+    def failure_predicted(self) -> Tensor:
+        """(B,) bool: which episodes predicted a failure since the last reset (sticky)."""
+        self._require_calibration("report predicted failures")
+        if self._failure_predicted is None:
+            raise RuntimeError("failure_predicted is set by select_action; call it first")
+        return self._failure_predicted
+
+    # Acting.
+
+    @torch.no_grad()
+    def predict_action_chunk(self, batch: dict[str, Tensor], **kwargs) -> Tensor:
+        return self.select_action(batch).unsqueeze(1)  # (B, 1, action_dim)
+
+    @torch.no_grad()
+    def select_action(self, batch: dict[str, Tensor], **kwargs) -> Tensor:
+        """Eq. (1): a_t = f(s_t) + beta * a_p0, with a_p the uncertainty-minimizing plan (MPC, warm start).
+
+        beta = 0 is plain BC (no planning). Also records u(s_t) in `last_uncertainty` and, when calibrated,
+        updates `failure_predicted`.
+        """
+        state = batch[OBS_STATE]
+        if state.dim() == 3:  # (B, n_obs_steps, state_dim)
+            state = state[:, -1]
+        check_finite_state(state)
+        m = self.model
+        action = m.policy(state)  # (B, action_dim)
+        if self.config.beta > 0:
+            if self._plan is not None and self._plan.shape[0] != state.shape[0]:
+                self._plan = None
+            plan = plan_familiar_actions(
+                m.policy, m.dynamics, m.dae, state, self._plan, planner_settings(self.config)
+            )  # (B, H, action_dim)
+            self._plan = shift_plan(plan)
+            action = action + self.config.beta * plan[:, 0]
+        uncertainty = imagined_uncertainty(m.policy, m.dynamics, m.dae, state, self.config.imagination_horizon)
+        self.last_uncertainty = uncertainty  # (B,)
+        if self.is_calibrated:
+            failed = self.predicts_failure(uncertainty)
+            if self._failure_predicted is None or self._failure_predicted.shape != failed.shape:
+                self._failure_predicted = failed
+            else:
+                self._failure_predicted = self._failure_predicted | failed
+        if not torch.isfinite(action).all():
+            raise FloatingPointError(
+                "SAFARI produced a non-finite action from a finite state: the checkpoint weights are corrupt"
+            )
+        return action
+
+
+class SafariModel(nn.Module):
+    """The three heads: policy f_theta, dynamics d_gamma, denoising autoencoder g_phi."""
+
+    def __init__(self, config: SafariConfig):
+        super().__init__()
+        self.config = config
+        s, a = config.state_dim, config.action_dim
+        self.policy = SafariPolicyNet(s, a, config.policy_hidden_dims)
+        self.dynamics = SafariDynamicsNet(s, a, config.dynamics_hidden_dims)
+        self.dae = SafariDenoisingAutoencoder(s, config.dae_hidden_dims, config.dae_latent_dim)
+
+    def losses(self, state: Tensor, action: Tensor, next_state: Tensor, valid: Tensor) -> dict[str, Tensor]:
+        """Named losses of the three heads and their weighted total.
+
+        Args:
+            state, next_state: (B, state_dim) normalized s_t and s_{t+1}.
+            action: (B, action_dim) normalized expert action a_t.
+            valid: (B,) bool, False where s_{t+1} lies past the episode's end.
+        """
+        cfg = self.config
+        policy_loss = F.mse_loss(self.policy(state), action)
+        delta_error = (self.dynamics(state, action) - (next_state - state)).pow(2).mean(dim=-1)  # (B,)
+        dynamics_loss = (delta_error * valid).sum() / valid.sum().clamp_min(1)
+        noisy = state + cfg.dae_noise_std * torch.randn_like(state)  # (B, state_dim)
+        dae_loss = F.mse_loss(self.dae(noisy), state)
+        loss = (
+            cfg.policy_loss_weight * policy_loss
+            + cfg.dynamics_loss_weight * dynamics_loss
+            + cfg.dae_loss_weight * dae_loss
+        )
+        return {"policy_loss": policy_loss, "dynamics_loss": dynamics_loss, "dae_loss": dae_loss, "loss": loss}
+
+    def denoising_error(self, state: Tensor) -> Tensor:
+        return denoising_error(self.dae, state)
+
+
+def planner_settings(config: SafariConfig) -> PlannerSettings:
+    return PlannerSettings(
+        method=config.planner,
+        horizon=config.plan_horizon,
+        samples=config.planner_samples,
+        iterations=config.planner_iterations,
+        elites=config.planner_elites,
+        init_std=config.planner_init_std,
+        min_std=config.planner_min_std,
+        action_clip=config.planner_action_clip,
+        objective=config.planner_objective,
+        imagination_horizon=config.imagination_horizon,
+    )
+
+
+def check_finite_state(state: Tensor) -> None:
+    """Raise a ValueError naming the batch rows whose observation.state holds NaN or inf."""
+    finite = torch.isfinite(state)
+    if not finite.all():
+        rows = (~finite).reshape(state.shape[0], -1).any(dim=1).nonzero().flatten().tolist() if state.dim() > 1 else []
+        raise ValueError(
+            f"'{OBS_STATE}' contains NaN or inf (batch rows {rows}); refusing to act on a corrupt observation"
+        )
