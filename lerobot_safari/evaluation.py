@@ -1,0 +1,101 @@
+"""Batched evaluation of a SAFARI policy on a SAFARI sim, with per-step uncertainty and failure prediction.
+
+lerobot-eval reports success; this loop also records u(s_t) at every step and the first step at which the
+policy predicted a failure, and can stop an episode there (the paper's safety stop).
+"""
+
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+import torch
+from tqdm import trange
+
+from lerobot.envs.configs import EnvConfig
+from lerobot.utils.constants import OBS_STATE
+from lerobot_safari.envs.factory import make_safari_env
+from lerobot_safari.modeling_safari import SafariPolicy
+
+
+@dataclass
+class EpisodeResult:
+    seed: int
+    success: bool
+    length: int
+    # First step at which u crossed the failure threshold (None: never, or the policy is uncalibrated).
+    failure_step: int | None
+    stopped: bool
+    uncertainty: list[float] = field(default_factory=list)
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+@torch.no_grad()
+def rollout_policy(
+    policy: SafariPolicy,
+    preprocessor,
+    postprocessor,
+    env_cfg: EnvConfig,
+    seeds: list[int],
+    stop_on_failure: bool = False,
+    progress: bool = True,
+) -> list[EpisodeResult]:
+    """Run one episode per seed, all envs in lock-step and the policy batched over them.
+
+    Args:
+        stop_on_failure: end an episode (as a failure) at the first step where a failure is predicted.
+            Needs a calibrated policy.
+    """
+    if stop_on_failure and not policy.is_calibrated:
+        policy.failure_threshold  # noqa: B018  (raises the calibration error)
+    envs = [make_safari_env(env_cfg) for _ in seeds]
+    observations = [env.reset(seed=seed)[0] for env, seed in zip(envs, seeds, strict=True)]
+    results = [EpisodeResult(seed, False, 0, None, False) for seed in seeds]
+    active = np.ones(len(seeds), dtype=bool)
+    max_steps = envs[0].unwrapped._max_episode_steps
+    policy.reset()
+    try:
+        for step in trange(max_steps, desc="evaluating", leave=False, disable=not progress):
+            state = torch.from_numpy(np.stack([obs["agent_pos"] for obs in observations]))  # (B, D)
+            batch = preprocessor({OBS_STATE: state})
+            action = postprocessor(policy.select_action(batch)).numpy()  # (B, A)
+            uncertainty = policy.last_uncertainty.cpu().numpy()  # (B,)
+            failed = policy.failure_predicted.cpu().numpy() if policy.is_calibrated else np.zeros_like(active)
+            for i in np.flatnonzero(active):
+                result = results[i]
+                result.uncertainty.append(float(uncertainty[i]))
+                if failed[i] and result.failure_step is None:
+                    result.failure_step = step
+                if stop_on_failure and failed[i]:
+                    result.stopped, active[i] = True, False
+                    continue
+                observations[i], _, terminated, truncated, info = envs[i].step(action[i])
+                result.length = step + 1
+                result.success = bool(info["is_success"])
+                if terminated or truncated:
+                    active[i] = False
+            if not active.any():
+                break
+    finally:
+        for env in envs:
+            env.close()
+    return results
+
+
+def failure_prediction_scores(results: list[EpisodeResult]) -> dict[str, float]:
+    """Precision, recall and F1 of "a failure was predicted" against "the episode failed"."""
+    predicted = np.array([r.failure_step is not None for r in results])
+    failed = np.array([not r.success for r in results])
+    tp = float(np.sum(predicted & failed))
+    precision = tp / predicted.sum() if predicted.any() else float("nan")
+    recall = tp / failed.sum() if failed.any() else float("nan")
+    f1 = 2 * tp / (predicted.sum() + failed.sum()) if (predicted.any() or failed.any()) else float("nan")
+    steps = [r.failure_step for r in results if r.failure_step is not None and not r.success]
+    return {
+        "predicted_failures": int(predicted.sum()),
+        "failures": int(failed.sum()),
+        "precision": precision,
+        "recall": recall,
+        "f1": f1,
+        "median_steps_to_predict": float(np.median(steps)) if steps else float("nan"),
+    }

@@ -1,0 +1,227 @@
+"""The quickstart: record demos, train and calibrate SAFARI, compare hybrid acting with plain BC.
+
+Per training seed: its own expert demos (nominal starts) plus held-out demos for calibration; SAFARI
+trained in-process on the LeRobotDataset; the same networks evaluated with beta > 0 (eq. 1) and beta = 0
+(plain BC) on the same reserved test seeds, started after `perturb_steps` random actions.
+"""
+
+import json
+import logging
+import shutil
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+from tqdm import tqdm
+
+from lerobot.datasets import LeRobotDataset, LeRobotDatasetMetadata
+from lerobot_safari.configuration_safari import SafariConfig
+from lerobot_safari.envs.configs import TEST_SEED_START, SafariFetchPickPlaceEnv
+from lerobot_safari.envs.experts import make_expert
+from lerobot_safari.envs.factory import dataset_features
+from lerobot_safari.evaluation import EpisodeResult, failure_prediction_scores, rollout_policy
+from lerobot_safari.experiments.stats import auroc, mean_and_se, paired_summary
+from lerobot_safari.record.loop import record_expert_episodes
+from lerobot_safari.training import (
+    calibrate_policy,
+    load_states,
+    load_transitions,
+    make_policy_for_dataset,
+    train_policy,
+)
+
+
+@dataclass
+class QuickstartConfig:
+    # Everything (dataset, policies, results, plot) goes here.
+    output_dir: Path = Path("outputs/quickstart")
+    # The task; its perturb_steps apply to the test episodes only (demos start from the nominal reset).
+    env: SafariFetchPickPlaceEnv = field(default_factory=lambda: SafariFetchPickPlaceEnv(perturb_steps=10))
+    policy: SafariConfig = field(default_factory=lambda: SafariConfig(device="cpu"))
+    # Training demos per seed: 20 is where BC is far from saturated on this task (platform.md: ~60-70%).
+    n_demos: int = 20
+    # Held-out demos per seed, never trained on, for calibrating the thresholds.
+    n_heldout: int = 4
+    n_seeds: int = 3
+    n_test: int = 50
+    train_steps: int = 5000
+    batch_size: int = 64
+    seed: int = 0
+
+    def __post_init__(self):
+        for name in ("n_demos", "n_heldout", "n_seeds", "n_test", "train_steps", "batch_size"):
+            if getattr(self, name) < 1:
+                raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
+
+
+def record_quickstart_demos(cfg: QuickstartConfig, root: Path) -> LeRobotDataset:
+    """n_seeds x (n_demos + n_heldout) expert episodes from nominal starts, seeds cfg.seed... ."""
+    if root.exists():
+        shutil.rmtree(root)
+    demo_env = SafariFetchPickPlaceEnv(episode_length=cfg.env.episode_length)
+    dataset = LeRobotDataset.create(
+        repo_id="local/safari_quickstart",
+        fps=demo_env.fps,
+        features=dataset_features(demo_env),
+        root=root,
+        robot_type=demo_env.type,
+        use_videos=False,
+    )
+    try:
+        record_expert_episodes(
+            demo_env,
+            dataset,
+            make_expert(demo_env.type),
+            cfg.n_seeds * (cfg.n_demos + cfg.n_heldout),
+            seeds=range(cfg.seed, TEST_SEED_START),
+            task="Pick up the cube and place it at the goal.",
+        )
+    finally:
+        dataset.finalize()
+    return dataset
+
+
+def run_seed(cfg: QuickstartConfig, root: Path, k: int, test_seeds: list[int]) -> dict:
+    """Train, calibrate, save and evaluate (hybrid and BC) the SAFARI policy of training seed k."""
+    per_seed = cfg.n_demos + cfg.n_heldout
+    train_eps = list(range(k * per_seed, k * per_seed + cfg.n_demos))
+    heldout_eps = list(range(k * per_seed + cfg.n_demos, (k + 1) * per_seed))
+    meta = LeRobotDatasetMetadata("local/safari_quickstart", root=root)
+    # Normalization stats from the training episodes only.
+    policy, pre, post = make_policy_for_dataset(cfg.policy, meta, seed=cfg.seed + k)
+    data = load_transitions("local/safari_quickstart", root, train_eps, cfg.policy, pre)
+    history = train_policy(policy, data, cfg.train_steps, cfg.batch_size, seed=cfg.seed + k)
+    calibration = calibrate_policy(
+        policy,
+        load_states("local/safari_quickstart", root, train_eps, pre),
+        load_states("local/safari_quickstart", root, heldout_eps, pre),
+    )
+    policy_dir = cfg.output_dir / f"policy_seed{k}"
+    policy.save_pretrained(policy_dir)
+    pre.save_pretrained(policy_dir)
+    post.save_pretrained(policy_dir)
+    beta = policy.config.beta
+    runs = {}
+    for method, method_beta in (("hybrid", beta), ("bc", 0.0)):
+        policy.config.beta = method_beta
+        runs[method] = rollout_policy(policy, pre, post, cfg.env, test_seeds, progress=False)
+    policy.config.beta = beta
+    return {
+        "seed": k,
+        "train_episodes": train_eps,
+        "heldout_episodes": heldout_eps,
+        "final_losses": history[-1],
+        "calibration": calibration,
+        "policy_dir": str(policy_dir),
+        "episodes": {m: [r.to_dict() for r in rs] for m, rs in runs.items()},
+        "success": {m: float(np.mean([r.success for r in rs])) for m, rs in runs.items()},
+        "failure_prediction": {m: failure_prediction_scores(rs) for m, rs in runs.items()},
+        "auroc_max_u": {
+            m: auroc([max(r.uncertainty) for r in rs], [not r.success for r in rs]) for m, rs in runs.items()
+        },
+    }
+
+
+def plot_uncertainty(results: list[EpisodeResult], threshold: float, path: Path, title: str) -> bool:
+    """Per-step u of one successful and one failed episode, with the failure threshold. False if either
+    kind of episode is missing."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    success = next((r for r in results if r.success), None)
+    failure = next((r for r in results if not r.success), None)
+    if success is None or failure is None:
+        return False
+    fig, ax = plt.subplots(figsize=(6, 3.5))
+    ax.plot(success.uncertainty, color="tab:green", label=f"success (seed {success.seed})")
+    ax.plot(failure.uncertainty, color="tab:red", label=f"failure (seed {failure.seed})")
+    ax.axhline(threshold, color="black", ls="--", lw=1, label="failure threshold")
+    ax.set_yscale("log")
+    ax.set_xlabel("step")
+    ax.set_ylabel("imagined uncertainty u(s_t)")
+    ax.set_title(title)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return True
+
+
+def results_table(seeds: list[dict]) -> str:
+    lines = [
+        "| method | success (mean ± SE over seeds) | predicted failures | actual failures | F1 | AUROC max-u |",
+        "|---|---|---|---|---|---|",
+    ]
+    for method in ("hybrid", "bc"):
+        mean, se = mean_and_se([100 * s["success"][method] for s in seeds])
+        predicted = sum(s["failure_prediction"][method]["predicted_failures"] for s in seeds)
+        failures = sum(s["failure_prediction"][method]["failures"] for s in seeds)
+        f1 = np.nanmean([s["failure_prediction"][method]["f1"] for s in seeds])
+        roc = np.nanmean([s["auroc_max_u"][method] for s in seeds])
+        label = f"hybrid (beta={seeds[0]['beta']})" if method == "hybrid" else "BC (beta=0)"
+        lines.append(f"| {label} | {mean:.1f} ± {se:.1f} % | {predicted} | {failures} | {f1:.2f} | {roc:.2f} |")
+    return "\n".join(lines)
+
+
+def run_quickstart(cfg: QuickstartConfig) -> dict:
+    start = time.time()
+    cfg.output_dir.mkdir(parents=True, exist_ok=True)
+    root = cfg.output_dir / "dataset"
+    record_quickstart_demos(cfg, root)
+    test_seeds = list(range(TEST_SEED_START, TEST_SEED_START + cfg.n_test))
+    seeds = []
+    for k in tqdm(range(cfg.n_seeds), desc="seeds", unit="seed"):
+        result = run_seed(cfg, root, k, test_seeds)
+        result["beta"] = cfg.policy.beta
+        seeds.append(result)
+    paired = paired_summary(
+        [100 * s["success"]["hybrid"] for s in seeds], [100 * s["success"]["bc"] for s in seeds]
+    )
+    summary = {
+        "command": " ".join(["safari-quickstart", *sys.argv[1:]]),
+        "config": {
+            "n_demos": cfg.n_demos,
+            "n_heldout": cfg.n_heldout,
+            "n_seeds": cfg.n_seeds,
+            "n_test": cfg.n_test,
+            "train_steps": cfg.train_steps,
+            "perturb_steps": cfg.env.perturb_steps,
+            "beta": cfg.policy.beta,
+            "planner": cfg.policy.planner,
+            "threshold_reference": cfg.policy.threshold_reference,
+            "heldout_quantile": cfg.policy.heldout_quantile,
+            "failure_factor": cfg.policy.failure_factor,
+        },
+        "hybrid_minus_bc_points": paired,
+        "seeds": seeds,
+        "wall_s": time.time() - start,
+    }
+    (cfg.output_dir / "results.json").write_text(json.dumps(summary, indent=2))
+    first = seeds[0]
+    episodes = [EpisodeResult(**e) for e in first["episodes"]["bc"]]
+    plotted = plot_uncertainty(
+        episodes,
+        first["calibration"]["failure_threshold"],
+        cfg.output_dir / "uncertainty.png",
+        f"SAFARI on Fetch pick-and-place, BC acting, seed 0 ({cfg.n_demos} demos)",
+    )
+    table = results_table(seeds)
+    (cfg.output_dir / "results.md").write_text(table + "\n")
+    print(table)
+    print(
+        f"hybrid - BC: {paired['mean_diff']:+.1f} ± {paired['se']:.1f} points "
+        f"(95% CI {paired['ci95_low']:+.1f} .. {paired['ci95_high']:+.1f}; "
+        f"{paired['wins']} wins / {paired['ties']} ties / {paired['losses']} losses over {cfg.n_seeds} seeds)"
+    )
+    print(f"results: {cfg.output_dir / 'results.json'}")
+    if plotted:
+        print(f"plot: {cfg.output_dir / 'uncertainty.png'}")
+    else:
+        print("plot skipped: seed 0 had no successful or no failed BC episode")
+    print(f"made by: {summary['command']}  ({summary['wall_s']:.0f} s)")
+    logging.info("quickstart done in %.0f s", summary["wall_s"])
+    return summary
