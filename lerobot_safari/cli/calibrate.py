@@ -1,0 +1,107 @@
+"""safari-calibrate: store err_train and held-out uncertainty quantiles in a trained SAFARI checkpoint.
+
+After `lerobot-train --policy.type=safari --dataset.eval_split=0.1 ...` the held-out episodes are the ones
+lerobot-train held out (recomputed with LeRobot's own split from the checkpoint's train_config.json):
+
+    safari-calibrate --policy_path=outputs/train/safari/checkpoints/last/pretrained_model
+
+Episodes can also be given explicitly: --train_episodes='[0,1,2]' --heldout_episodes='[3]'.
+"""
+
+import json
+import logging
+from dataclasses import dataclass
+from pathlib import Path
+
+from lerobot.configs import parser
+from lerobot.configs.train import TrainPipelineConfig
+from lerobot.datasets.factory import make_train_eval_datasets
+from lerobot.policies.factory import make_pre_post_processors
+from lerobot_safari.hub import push_policy_to_hub, write_policy_folder
+from lerobot_safari.modeling_safari import SafariPolicy
+from lerobot_safari.training import calibrate_policy, load_states
+
+
+@dataclass
+class CalibrateConfig:
+    # A `pretrained_model` folder written by lerobot-train (or save_pretrained).
+    policy_path: Path | None = None
+    # The training dataset; defaults to the one in the checkpoint's train_config.json.
+    dataset_repo_id: str | None = None
+    dataset_root: Path | None = None
+    # Episodes the policy was trained on and held-out episodes it never saw. Default: the split
+    # lerobot-train made (dataset.episodes and dataset.eval_split in train_config.json).
+    train_episodes: list[int] | None = None
+    heldout_episodes: list[int] | None = None
+    # Where to write the calibrated policy; default: in place.
+    output_dir: Path | None = None
+    push_to_hub: bool = False
+    repo_id: str | None = None
+
+    def __post_init__(self):
+        if self.policy_path is None:
+            raise ValueError("--policy_path is required (a pretrained_model folder)")
+        if self.push_to_hub and not self.repo_id:
+            raise ValueError("--push_to_hub=true needs --repo_id")
+
+
+def split_from_train_config(policy_path: Path) -> tuple[str, Path | None, list[int], list[int]]:
+    """Dataset and (train, held-out) episodes as lerobot-train split them for this checkpoint."""
+    train_config = policy_path / "train_config.json"
+    if not train_config.is_file():
+        raise FileNotFoundError(
+            f"{train_config} not found: pass --dataset_repo_id, --train_episodes and --heldout_episodes"
+        )
+    cfg = TrainPipelineConfig.from_pretrained(policy_path)
+    if cfg.dataset.eval_split == 0.0:
+        raise ValueError(
+            f"{policy_path} was trained with dataset.eval_split=0 (no held-out episodes): retrain with "
+            "--dataset.eval_split=0.1 or pass --heldout_episodes with episodes that were not trained on"
+        )
+    train_ds, eval_ds = make_train_eval_datasets(cfg)
+    return cfg.dataset.repo_id, cfg.dataset.root, list(train_ds.episodes), list(eval_ds.episodes)
+
+
+def calibrate(cfg: CalibrateConfig) -> dict:
+    path = Path(cfg.policy_path)
+    if cfg.train_episodes is None or cfg.heldout_episodes is None or cfg.dataset_repo_id is None:
+        repo_id, root, train_eps, heldout_eps = split_from_train_config(path)
+    else:
+        repo_id, root, train_eps, heldout_eps = cfg.dataset_repo_id, cfg.dataset_root, [], []
+    repo_id = cfg.dataset_repo_id or repo_id
+    root = cfg.dataset_root or root
+    train_eps = cfg.train_episodes if cfg.train_episodes is not None else train_eps
+    heldout_eps = cfg.heldout_episodes if cfg.heldout_episodes is not None else heldout_eps
+    overlap = sorted(set(train_eps) & set(heldout_eps))
+    if overlap:
+        raise ValueError(f"held-out episodes must not be trained on; both lists contain {overlap}")
+    policy = SafariPolicy.from_pretrained(path)
+    pre, post = make_pre_post_processors(policy.config, pretrained_path=str(path))
+    summary = calibrate_policy(
+        policy, load_states(repo_id, root, train_eps, pre), load_states(repo_id, root, heldout_eps, pre)
+    )
+    summary.update(train_episodes=len(train_eps), heldout_episodes=heldout_eps)
+    out = Path(cfg.output_dir) if cfg.output_dir else path
+    write_policy_folder(policy, pre, post, out, dataset_repo_id=repo_id)
+    if out != path and (path / "train_config.json").is_file():
+        (out / "train_config.json").write_text((path / "train_config.json").read_text())
+    print(json.dumps(summary, indent=2))
+    print(f"calibrated policy written to {out}")
+    if cfg.push_to_hub:
+        print(push_policy_to_hub(policy, pre, post, cfg.repo_id, dataset_repo_id=repo_id))
+    return summary
+
+
+@parser.wrap()
+def calibrate_cli(cfg: CalibrateConfig) -> None:
+    calibrate(cfg)
+
+
+def main() -> None:
+    logging.basicConfig(level=logging.INFO)
+    logging.getLogger("lerobot.utils.import_utils").setLevel(logging.ERROR)
+    calibrate_cli()
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,61 @@
+import pytest
+
+from lerobot.configs import FeatureType, PolicyFeature, PreTrainedConfig
+from lerobot.policies.factory import get_policy_class
+from lerobot.utils.constants import ACTION, OBS_STATE
+from lerobot.utils.import_utils import register_third_party_plugins
+from lerobot_safari import SafariConfig, SafariPolicy
+from lerobot_safari.envs.configs import SafariFetchPickPlaceEnv
+
+
+def test_plugin_discovery_registers_policy_and_env():
+    register_third_party_plugins()
+    from lerobot.envs.configs import EnvConfig
+
+    assert PreTrainedConfig.get_choice_class("safari") is SafariConfig
+    assert get_policy_class("safari") is SafariPolicy
+    assert EnvConfig.get_choice_class("safari_fetch_pick_place") is SafariFetchPickPlaceEnv
+
+
+def test_paper_defaults():
+    cfg = SafariConfig()
+    assert cfg.dae_noise_std == 0.1
+    assert cfg.imagination_horizon == 5
+    assert cfg.beta == 0.2
+    assert cfg.policy_hidden_dims == [128, 128, 128]
+    assert cfg.observation_delta_indices == [0, 1]
+    assert cfg.action_delta_indices == [0]
+    assert cfg.get_optimizer_preset().lr == 1e-3
+
+
+@pytest.mark.parametrize(
+    ("field", "value", "message"),
+    [
+        ("beta", -0.1, "beta"),
+        ("planner", "mppi", "planner"),
+        ("plan_horizon", 0, "plan_horizon"),
+        ("planner_elites", 1000, "planner_elites"),
+        ("heldout_quantile", 1.5, "heldout_quantile"),
+        ("threshold_reference", "median", "threshold_reference"),
+        ("imagination_horizon", -1, "imagination_horizon"),
+    ],
+)
+def test_bad_hyperparameter_names_the_field(field, value, message):
+    with pytest.raises(ValueError, match=message):
+        SafariConfig(**{field: value})
+
+
+def test_validate_features_names_missing_and_extra_features():
+    cfg = SafariConfig(output_features={ACTION: PolicyFeature(FeatureType.ACTION, (4,))})
+    with pytest.raises(ValueError, match="observation.state"):
+        cfg.validate_features()
+    cfg.input_features = {
+        OBS_STATE: PolicyFeature(FeatureType.STATE, (28,)),
+        "observation.image": PolicyFeature(FeatureType.VISUAL, (3, 32, 32)),
+    }
+    with pytest.raises(ValueError, match="observation.image"):
+        cfg.validate_features()
+    cfg.input_features = {OBS_STATE: PolicyFeature(FeatureType.STATE, (28,))}
+    cfg.output_features = {}
+    with pytest.raises(ValueError, match="action"):
+        cfg.validate_features()

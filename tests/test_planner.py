@@ -1,0 +1,48 @@
+import pytest
+import torch
+
+from lerobot_safari.modeling_safari import planner_settings
+from lerobot_safari.planner import plan_cost, plan_familiar_actions, shift_plan
+from tests.helpers import known_answer_policy
+
+
+@pytest.mark.parametrize("planner", ["cem", "random_shooting"])
+@pytest.mark.parametrize("objective", ["final", "trajectory"])
+def test_planner_moves_toward_the_familiar_state(planner, objective):
+    policy = known_answer_policy(dim=2, planner=planner, planner_objective=objective, planner_samples=256)
+    m, settings = policy.model, planner_settings(policy.config)
+    state = torch.tensor([[3.0, -2.0], [-1.5, 1.0]])  # (B=2, 2); the familiar state is the origin
+    plan = plan_familiar_actions(m.policy, m.dynamics, m.dae, state, None, settings)  # (B, H, 2)
+    zero = torch.zeros_like(plan)
+    cost = plan_cost(m.policy, m.dynamics, m.dae, state, plan[None], settings)[0]
+    cost_zero = plan_cost(m.policy, m.dynamics, m.dae, state, zero[None], settings)[0]
+    assert torch.all(cost < 0.5 * cost_zero)
+    if objective == "final":
+        # Only where the plan ends counts: it ends (near) the origin, whatever its first action.
+        assert torch.all((state + plan.sum(1)).norm(dim=-1) < 0.5 * state.norm(dim=-1))
+    else:
+        # Every planned state counts: the first action already points toward the origin.
+        assert torch.all((plan[:, 0] * -state).sum(-1) > 0)
+
+
+def test_select_action_adds_beta_times_first_planned_action():
+    policy = known_answer_policy(dim=2, beta=0.5, planner_objective="trajectory")
+    state = torch.tensor([[3.0, -2.0]])
+    action = policy.select_action({"observation.state": state})
+    # f(s) = 0, so the action is beta * a_p0 and points toward the origin.
+    assert (action * -state).sum() > 0
+    policy.config.beta = 0.0
+    policy.reset()
+    torch.testing.assert_close(policy.select_action({"observation.state": state}), torch.zeros(1, 2))
+
+
+def test_warm_start_is_the_shifted_plan_and_is_kept():
+    plan = torch.arange(6.0).view(1, 3, 2)
+    torch.testing.assert_close(shift_plan(plan), torch.tensor([[[2.0, 3.0], [4.0, 5.0], [4.0, 5.0]]]))
+    policy = known_answer_policy(dim=2, planner_samples=2, planner_elites=2, planner_iterations=1, planner_init_std=1e-6)
+    m, settings = policy.model, planner_settings(policy.config)
+    state = torch.tensor([[1.0, 1.0]])
+    warm = torch.full((1, settings.horizon, 2), -0.2)
+    # Near-zero sampling spread: the result is the warm start itself (candidate 0), not a fresh start.
+    out = plan_familiar_actions(m.policy, m.dynamics, m.dae, state, warm, settings)
+    torch.testing.assert_close(out, warm, rtol=0, atol=1e-4)
