@@ -81,7 +81,9 @@ class SafariConfig(PreTrainedConfig):
     def __post_init__(self):
         super().__post_init__()
         if self.n_obs_steps != 1:
-            raise ValueError(f"n_obs_steps must be 1 (SAFARI acts on the current state), got {self.n_obs_steps}")
+            raise ValueError(
+                f"n_obs_steps must be 1 (SAFARI acts on the current state), got {self.n_obs_steps}"
+            )
         for name in ("policy_hidden_dims", "dynamics_hidden_dims", "dae_hidden_dims"):
             dims = getattr(self, name)
             if any(d < 1 for d in dims):

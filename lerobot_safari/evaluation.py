@@ -8,10 +8,10 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 import torch
-from tqdm import trange
-
 from lerobot.envs.configs import EnvConfig
 from lerobot.utils.constants import OBS_STATE
+from tqdm import trange
+
 from lerobot_safari.envs.factory import make_safari_env
 from lerobot_safari.modeling_safari import SafariPolicy
 

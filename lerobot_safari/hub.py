@@ -57,7 +57,9 @@ def push_policy_to_hub(
     api = HfApi()
     repo_id = api.create_repo(repo_id=repo_id, private=private, exist_ok=True).repo_id
     with TemporaryDirectory(ignore_cleanup_errors=True) as tmp:
-        folder = write_policy_folder(policy, preprocessor, postprocessor, Path(tmp) / "policy", dataset_repo_id)
+        folder = write_policy_folder(
+            policy, preprocessor, postprocessor, Path(tmp) / "policy", dataset_repo_id
+        )
         info = api.upload_folder(
             repo_id=repo_id,
             repo_type="model",

@@ -57,4 +57,3 @@ def imagined_uncertainty(
     """
     states = imagine_policy_rollout(policy, dynamics, state, horizon)  # (T + 1, ..., state_dim)
     return denoising_error(dae, states).mean(dim=0)  # (...,)
-

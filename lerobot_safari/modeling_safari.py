@@ -6,10 +6,10 @@ module works on normalized tensors; normalization lives in `processor_safari.py`
 
 import torch
 import torch.nn.functional as F  # noqa: N812
-from torch import Tensor, nn
-
 from lerobot.policies.pretrained import PreTrainedPolicy
 from lerobot.utils.constants import ACTION, OBS_STATE
+from torch import Tensor, nn
+
 from lerobot_safari.calibration import (
     N_QUANTILE_LEVELS,
     err_train,
@@ -161,7 +161,9 @@ class SafariPolicy(PreTrainedPolicy):
             )  # (B, H, action_dim)
             self._plan = shift_plan(plan)
             action = action + self.config.beta * plan[:, 0]
-        uncertainty = imagined_uncertainty(m.policy, m.dynamics, m.dae, state, self.config.imagination_horizon)
+        uncertainty = imagined_uncertainty(
+            m.policy, m.dynamics, m.dae, state, self.config.imagination_horizon
+        )
         self.last_uncertainty = uncertainty  # (B,)
         if self.is_calibrated:
             failed = self.predicts_failure(uncertainty)
@@ -206,7 +208,12 @@ class SafariModel(nn.Module):
             + cfg.dynamics_loss_weight * dynamics_loss
             + cfg.dae_loss_weight * dae_loss
         )
-        return {"policy_loss": policy_loss, "dynamics_loss": dynamics_loss, "dae_loss": dae_loss, "loss": loss}
+        return {
+            "policy_loss": policy_loss,
+            "dynamics_loss": dynamics_loss,
+            "dae_loss": dae_loss,
+            "loss": loss,
+        }
 
     def denoising_error(self, state: Tensor) -> Tensor:
         return denoising_error(self.dae, state)
@@ -231,7 +238,11 @@ def check_finite_state(state: Tensor) -> None:
     """Raise a ValueError naming the batch rows whose observation.state holds NaN or inf."""
     finite = torch.isfinite(state)
     if not finite.all():
-        rows = (~finite).reshape(state.shape[0], -1).any(dim=1).nonzero().flatten().tolist() if state.dim() > 1 else []
+        rows = (
+            (~finite).reshape(state.shape[0], -1).any(dim=1).nonzero().flatten().tolist()
+            if state.dim() > 1
+            else []
+        )
         raise ValueError(
             f"'{OBS_STATE}' contains NaN or inf (batch rows {rows}); refusing to act on a corrupt observation"
         )

@@ -3,8 +3,8 @@
 from typing import Any
 
 import torch
-
 from lerobot.processor import PolicyAction, PolicyProcessorPipeline, make_default_pre_post_processors
+
 from lerobot_safari.configuration_safari import SafariConfig
 
 

@@ -10,13 +10,13 @@ import logging
 from dataclasses import dataclass
 
 import torch
-from torch import Tensor
-from tqdm import trange
-
 from lerobot.configs.types import FeatureType, PolicyFeature
 from lerobot.datasets import LeRobotDataset, LeRobotDatasetMetadata
 from lerobot.datasets.factory import resolve_delta_timestamps
 from lerobot.utils.constants import ACTION, OBS_STATE
+from torch import Tensor
+from tqdm import trange
+
 from lerobot_safari.configuration_safari import SafariConfig
 from lerobot_safari.modeling_safari import OBS_STATE_IS_PAD, SafariPolicy
 from lerobot_safari.processor_safari import make_safari_pre_post_processors

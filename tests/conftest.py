@@ -5,8 +5,8 @@ os.environ.setdefault("HF_HUB_OFFLINE", "1")
 
 import pytest  # noqa: E402
 import torch  # noqa: E402
-
 from lerobot.datasets import LeRobotDataset  # noqa: E402
+
 from lerobot_safari.envs.configs import SafariFetchPickPlaceEnv  # noqa: E402
 from lerobot_safari.envs.experts import make_expert  # noqa: E402
 from lerobot_safari.envs.factory import dataset_features  # noqa: E402
@@ -46,6 +46,7 @@ def _seed():
 def trained(demo_root):
     """A SAFARI policy trained on episodes 0-9 of the demo dataset and calibrated on episodes 10-11."""
     from lerobot.datasets import LeRobotDatasetMetadata
+
     from lerobot_safari import SafariConfig
     from lerobot_safari.training import (
         calibrate_policy,

@@ -1,9 +1,9 @@
 """Hand-built SAFARI networks with known behaviour, for tests with a known answer."""
 
 import torch
-
 from lerobot.configs import FeatureType, PolicyFeature
 from lerobot.utils.constants import ACTION, OBS_STATE
+
 from lerobot_safari import SafariConfig, SafariPolicy
 
 
@@ -27,7 +27,9 @@ def known_answer_policy(dim: int = 2, **kwargs) -> SafariPolicy:
     l1, l2, l3 = (m for m in policy.model.dynamics.net if isinstance(m, torch.nn.Linear))
     eye = torch.eye(dim)
     zeros = torch.zeros(dim, dim)
-    l1.weight.copy_(torch.cat([torch.cat([zeros, eye], 1), torch.cat([zeros, -eye], 1)]))  # [relu(a), relu(-a)]
+    l1.weight.copy_(
+        torch.cat([torch.cat([zeros, eye], 1), torch.cat([zeros, -eye], 1)])
+    )  # [relu(a), relu(-a)]
     l2.weight.copy_(torch.eye(2 * dim))
     l3.weight.copy_(torch.cat([eye, -eye], 1))  # relu(a) - relu(-a) = a
     for layer in (l1, l2, l3):

@@ -1,9 +1,9 @@
 import pytest
-
 from lerobot.configs import FeatureType, PolicyFeature, PreTrainedConfig
 from lerobot.policies.factory import get_policy_class
 from lerobot.utils.constants import ACTION, OBS_STATE
 from lerobot.utils.import_utils import register_third_party_plugins
+
 from lerobot_safari import SafariConfig, SafariPolicy
 from lerobot_safari.envs.configs import SafariFetchPickPlaceEnv
 

@@ -1,9 +1,8 @@
 import torch
 
+from lerobot_safari import SafariPolicy
 from lerobot_safari.imagination import denoising_error, imagine_policy_rollout, imagined_uncertainty
 from tests.helpers import known_answer_policy, state_config
-
-from lerobot_safari import SafariPolicy
 
 
 def test_known_answer_uncertainty_is_squared_norm():

@@ -3,11 +3,11 @@ import math
 import numpy as np
 import pytest
 import torch
-
 from lerobot.datasets import LeRobotDataset
 from lerobot.policies.factory import make_pre_post_processors
 from lerobot.processor import PolicyProcessorPipeline
 from lerobot.utils.constants import ACTION, OBS_STATE
+
 from lerobot_safari import SafariConfig, SafariPolicy
 from lerobot_safari.hub import HUB_ALLOW_PATTERNS, write_policy_folder
 from lerobot_safari.modeling_safari import OBS_STATE_IS_PAD
@@ -44,7 +44,9 @@ def test_save_load_round_trip_is_exact_with_calibration_and_processors(trained, 
     pre2, post2 = make_pre_post_processors(loaded.config, pretrained_path=str(folder))
     state = trained["train_states"][:5]
     raw = torch.randn(5, 28)
-    torch.testing.assert_close(pre2({OBS_STATE: raw})[OBS_STATE], pre({OBS_STATE: raw})[OBS_STATE], rtol=0, atol=0)
+    torch.testing.assert_close(
+        pre2({OBS_STATE: raw})[OBS_STATE], pre({OBS_STATE: raw})[OBS_STATE], rtol=0, atol=0
+    )
     policy.config.beta = loaded.config.beta = 0.0
     a1, a2 = policy.select_action({OBS_STATE: state}), loaded.select_action({OBS_STATE: state})
     policy.config.beta = loaded.config.beta = 0.2
@@ -69,7 +71,9 @@ def test_thresholds_follow_the_reference(trained):
     assert policy.query_threshold == pytest.approx(policy.config.u_thr * float(q[90]), rel=1e-6)
     policy.config.threshold_reference = "err_train"
     try:
-        assert policy.failure_threshold == pytest.approx(policy.config.failure_factor * float(policy.err_train))
+        assert policy.failure_threshold == pytest.approx(
+            policy.config.failure_factor * float(policy.err_train)
+        )
     finally:
         policy.config.threshold_reference = "heldout_quantile"
 
@@ -119,7 +123,9 @@ def test_no_dynamics_pair_crosses_an_episode_boundary(tmp_path):
         OBS_STATE: {"dtype": "float32", "shape": (2,), "names": None},
         ACTION: {"dtype": "float32", "shape": (1,), "names": None},
     }
-    dataset = LeRobotDataset.create("local/boundaries", fps=10, features=features, root=root, use_videos=False)
+    dataset = LeRobotDataset.create(
+        "local/boundaries", fps=10, features=features, root=root, use_videos=False
+    )
     lengths = [7, 4, 9, 5]
     for ep, length in enumerate(lengths):
         for t in range(length):

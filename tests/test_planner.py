@@ -39,7 +39,9 @@ def test_select_action_adds_beta_times_first_planned_action():
 def test_warm_start_is_the_shifted_plan_and_is_kept():
     plan = torch.arange(6.0).view(1, 3, 2)
     torch.testing.assert_close(shift_plan(plan), torch.tensor([[[2.0, 3.0], [4.0, 5.0], [4.0, 5.0]]]))
-    policy = known_answer_policy(dim=2, planner_samples=2, planner_elites=2, planner_iterations=1, planner_init_std=1e-6)
+    policy = known_answer_policy(
+        dim=2, planner_samples=2, planner_elites=2, planner_iterations=1, planner_init_std=1e-6
+    )
     m, settings = policy.model, planner_settings(policy.config)
     state = torch.tensor([[1.0, 1.0]])
     warm = torch.full((1, settings.horizon, 2), -0.2)

@@ -17,6 +17,7 @@ from lerobot.configs import parser
 from lerobot.configs.train import TrainPipelineConfig
 from lerobot.datasets.factory import make_train_eval_datasets
 from lerobot.policies.factory import make_pre_post_processors
+
 from lerobot_safari.hub import push_policy_to_hub, write_policy_folder
 from lerobot_safari.modeling_safari import SafariPolicy
 from lerobot_safari.training import calibrate_policy, load_states

@@ -1,12 +1,13 @@
 """safari-quickstart: record demos, train SAFARI, calibrate, compare hybrid acting with plain BC.
 
-    safari-quickstart                      # the embedded default, Fetch pick-and-place, ~minutes on 2 CPUs
-    safari-quickstart --n_seeds=5 --policy.beta=0.1
+safari-quickstart                      # the embedded default, Fetch pick-and-place, ~minutes on 2 CPUs
+safari-quickstart --n_seeds=5 --policy.beta=0.1
 """
 
 import logging
 
 from lerobot.configs import parser
+
 from lerobot_safari.experiments.quickstart import QuickstartConfig, run_quickstart
 
 

@@ -11,6 +11,7 @@ from pathlib import Path
 from lerobot.configs import parser
 from lerobot.datasets import LeRobotDataset
 from lerobot.envs.configs import EnvConfig
+
 from lerobot_safari.envs.configs import SafariFetchPickPlaceEnv
 from lerobot_safari.envs.experts import make_expert
 from lerobot_safari.envs.factory import dataset_features

@@ -44,7 +44,10 @@ class FetchPickPlaceExpert:
         width = state[FINGERS].sum()
         held = np.linalg.norm(to_cube) < 0.02 and width < self.grasp_width
         if held:
-            target, gripper = goal + (grip - cube), -1.0  # carry: bring the cube, not the fingers, to the goal
+            target, gripper = (
+                goal + (grip - cube),
+                -1.0,
+            )  # carry: bring the cube, not the fingers, to the goal
         elif np.linalg.norm(to_cube[:2]) > self.xy_tol:
             target, gripper = cube + np.array([0.0, 0.0, self.hover]), 1.0
         elif abs(to_cube[2]) > self.z_tol:

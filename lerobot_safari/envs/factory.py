@@ -1,10 +1,10 @@
 """Build single SAFARI envs (for recording and our own evaluation) from their LeRobot `EnvConfig`."""
 
 import gymnasium as gym
-
 from lerobot.configs import FeatureType
 from lerobot.envs.configs import EnvConfig
 from lerobot.utils.constants import ACTION
+
 from lerobot_safari.envs.configs import SafariEnvConfig
 
 
@@ -27,7 +27,11 @@ def dataset_features(env_cfg: EnvConfig) -> dict[str, dict]:
         if ft.type in (FeatureType.STATE, FeatureType.ENV, FeatureType.ACTION):
             features[name] = {"dtype": "float32", "shape": tuple(ft.shape), "names": None}
         elif ft.type is FeatureType.VISUAL:
-            features[name] = {"dtype": "image", "shape": tuple(ft.shape), "names": ["height", "width", "channels"]}
+            features[name] = {
+                "dtype": "image",
+                "shape": tuple(ft.shape),
+                "names": ["height", "width", "channels"],
+            }
         else:
             raise ValueError(f"Unsupported feature type {ft.type} for env key {key!r}")
     if ACTION not in features:

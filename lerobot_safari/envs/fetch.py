@@ -73,7 +73,9 @@ class FetchPickAndPlaceEnv(gym.Env):
         if max_episode_steps < 1:
             raise ValueError(f"max_episode_steps must be >= 1, got {max_episode_steps}")
         if perturb_steps < 0 or perturb_std < 0:
-            raise ValueError(f"perturb_steps and perturb_std must be >= 0, got {perturb_steps}, {perturb_std}")
+            raise ValueError(
+                f"perturb_steps and perturb_std must be >= 0, got {perturb_steps}, {perturb_std}"
+            )
         if render_mode not in (None, "rgb_array"):
             raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
         self._env = MujocoFetchPickAndPlaceEnv(

@@ -14,9 +14,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+from lerobot.datasets import LeRobotDataset, LeRobotDatasetMetadata
 from tqdm import tqdm
 
-from lerobot.datasets import LeRobotDataset, LeRobotDatasetMetadata
 from lerobot_safari.configuration_safari import SafariConfig
 from lerobot_safari.envs.configs import TEST_SEED_START, SafariFetchPickPlaceEnv
 from lerobot_safari.envs.experts import make_expert
@@ -163,7 +163,9 @@ def results_table(seeds: list[dict]) -> str:
         f1 = np.nanmean([s["failure_prediction"][method]["f1"] for s in seeds])
         roc = np.nanmean([s["auroc_max_u"][method] for s in seeds])
         label = f"hybrid (beta={seeds[0]['beta']})" if method == "hybrid" else "BC (beta=0)"
-        lines.append(f"| {label} | {mean:.1f} ± {se:.1f} % | {predicted} | {failures} | {f1:.2f} | {roc:.2f} |")
+        lines.append(
+            f"| {label} | {mean:.1f} ± {se:.1f} % | {predicted} | {failures} | {f1:.2f} | {roc:.2f} |"
+        )
     return "\n".join(lines)
 
 

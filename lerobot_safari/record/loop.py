@@ -9,11 +9,11 @@ from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 
 import numpy as np
-from tqdm import tqdm
-
 from lerobot.datasets import LeRobotDataset
 from lerobot.envs.configs import EnvConfig
 from lerobot.utils.constants import ACTION
+from tqdm import tqdm
+
 from lerobot_safari.envs.configs import TEST_SEEDS
 from lerobot_safari.envs.factory import make_safari_env, observation_to_frame
 
