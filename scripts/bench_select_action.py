@@ -11,9 +11,9 @@ import statistics
 import time
 
 import torch
-
 from lerobot.configs import FeatureType, PolicyFeature
 from lerobot.utils.constants import ACTION, OBS_STATE
+
 from lerobot_safari import SafariConfig, SafariPolicy
 from lerobot_safari.modeling_safari import planner_settings
 from lerobot_safari.planner import plan_cost
