@@ -30,6 +30,7 @@ class SafariConfig(PreTrainedConfig):
 
     normalization_mapping: dict[str, NormalizationMode] = field(
         default_factory=lambda: {
+            "VISUAL": NormalizationMode.IDENTITY,
             "STATE": NormalizationMode.MEAN_STD,
             "ENV": NormalizationMode.MEAN_STD,
             "ACTION": NormalizationMode.MEAN_STD,
@@ -49,6 +50,13 @@ class SafariConfig(PreTrainedConfig):
     dae_latent_dim: int = 16
     dae_noise_std: float = 0.1
     dae_loss_weight: float = 1.0
+
+    # Vision. With one camera feature, s = [frozen conv-autoencoder code (standardized), observation.state].
+    # The autoencoder is trained beforehand on frames from random interaction (safari-train-encoder); its
+    # weights are copied into the policy, so a saved policy no longer needs this folder.
+    vision_encoder_path: str | None = None
+    vision_latent_dim: int = 16
+    vision_channels: int = 32
 
     # Imagination. u(s_t) = mean of e over s_t and T imagined states under the policy and the dynamics.
     imagination_horizon: int = 5
@@ -123,6 +131,11 @@ class SafariConfig(PreTrainedConfig):
             )
         if not 0.0 <= self.heldout_quantile <= 1.0:
             raise ValueError(f"heldout_quantile must be in [0, 1], got {self.heldout_quantile}")
+        if self.vision_latent_dim < 1 or self.vision_channels < 1:
+            raise ValueError(
+                f"vision_latent_dim and vision_channels must be >= 1, got {self.vision_latent_dim}, "
+                f"{self.vision_channels}"
+            )
         if self.u_thr <= 0 or self.failure_factor <= 0:
             raise ValueError(f"u_thr and failure_factor must be > 0, got {self.u_thr}, {self.failure_factor}")
 
@@ -147,12 +160,24 @@ class SafariConfig(PreTrainedConfig):
             raise ValueError(
                 f"'{OBS_STATE}' must be a STATE feature of shape (state_dim,), got {state.type} {state.shape}"
             )
-        others = sorted(k for k in self.input_features if k != OBS_STATE)
+        images = self.image_features
+        others = sorted(k for k in self.input_features if k != OBS_STATE and k not in images)
         if others:
             raise ValueError(
-                f"SAFARI reads only '{OBS_STATE}'; remove or rename the extra input features {others} "
-                "(e.g. with --rename_map or by recording them outside observation.*)"
+                f"SAFARI reads '{OBS_STATE}' and at most one camera; remove or rename the extra input features "
+                f"{others} (e.g. with --rename_map or by recording them outside observation.*)"
             )
+        if len(images) > 1:
+            raise ValueError(f"SAFARI handles at most one camera feature, got {sorted(images)}")
+        if images:
+            key, image = next(iter(images.items()))
+            if len(image.shape) != 3 or image.shape[0] != 3 or image.shape[1] != image.shape[2]:
+                raise ValueError(f"'{key}' must be a square RGB image of shape (3, S, S), got {image.shape}")
+            if self.vision_encoder_path is None:
+                raise ValueError(
+                    f"'{key}' is a camera feature: set --policy.vision_encoder_path to a frozen vision "
+                    "autoencoder (train one with safari-train-encoder)"
+                )
         action = (self.output_features or {}).get(ACTION)
         if action is None or action.type is not FeatureType.ACTION or len(action.shape) != 1:
             raise ValueError(
@@ -161,8 +186,14 @@ class SafariConfig(PreTrainedConfig):
             )
 
     @property
+    def image_key(self) -> str | None:
+        return next(iter(self.image_features), None)
+
+    @property
     def state_dim(self) -> int:
-        return self.input_features[OBS_STATE].shape[0]
+        """Dimension of SAFARI's state s: observation.state, plus the vision code with a camera."""
+        code = self.vision_latent_dim if self.image_key else 0
+        return self.input_features[OBS_STATE].shape[0] + code
 
     @property
     def action_dim(self) -> int:

@@ -4,6 +4,8 @@ Di Palo & Johns, "SAFARI: Safe and Active Robot Imitation Learning with Imaginat
 module works on normalized tensors; normalization lives in `processor_safari.py`.
 """
 
+from pathlib import Path
+
 import torch
 import torch.nn.functional as F  # noqa: N812
 from lerobot.policies.pretrained import PreTrainedPolicy
@@ -21,6 +23,7 @@ from lerobot_safari.configuration_safari import SafariConfig
 from lerobot_safari.imagination import denoising_error, imagined_uncertainty
 from lerobot_safari.networks import SafariDenoisingAutoencoder, SafariDynamicsNet, SafariPolicyNet
 from lerobot_safari.planner import PlannerSettings, plan_familiar_actions, shift_plan
+from lerobot_safari.vision import ENCODER_WEIGHTS, SafariConvAutoencoder
 
 OBS_STATE_IS_PAD = f"{OBS_STATE}_is_pad"
 
@@ -39,14 +42,37 @@ class SafariPolicy(PreTrainedPolicy):
         super().__init__(config)
         config.validate_features()
         self.config = config
+        self.vision = make_frozen_vision_encoder(config) if config.image_key else None
         self.model = SafariModel(config)
         # Calibration (lerobot_safari.calibration), saved with the weights. NaN = not calibrated.
         self.register_buffer("err_train", torch.tensor(float("nan")))
         self.register_buffer("heldout_u_quantiles", torch.full((N_QUANTILE_LEVELS,), float("nan")))
+        if self.vision is not None:
+            # True once trained encoder weights are in: loaded from the path now, or from a checkpoint later.
+            self.register_buffer("vision_ready", torch.tensor(self.vision.ready))
         self.reset()
 
     def get_optim_params(self) -> dict:
-        return self.parameters()
+        return [p for p in self.parameters() if p.requires_grad]  # the vision encoder stays frozen
+
+    def policy_state(self, batch: dict[str, Tensor]) -> Tensor:
+        """SAFARI's state s from a (normalized) batch: observation.state, preceded by the standardized code
+        of the camera frame when the policy has a camera. Leading dimensions are kept: (..., state_dim)."""
+        state = batch[OBS_STATE]
+        check_finite(state, OBS_STATE)
+        if self.vision is None:
+            return state
+        key = self.config.image_key
+        frames = batch[key]  # (..., 3, S, S) in [0, 1]
+        check_finite(frames, key)
+        if not bool(self.vision_ready):
+            raise RuntimeError(
+                f"the vision encoder was never loaded: {self.config.vision_encoder_path!r} did not exist when "
+                "the policy was built and no trained checkpoint was loaded"
+            )
+        with torch.no_grad():
+            code = self.vision.encode(frames)  # (..., latent_dim)
+        return torch.cat([code, state], dim=-1)
 
     def reset(self):
         """Clear the planner's warm start and the per-episode uncertainty and failure state."""
@@ -62,7 +88,7 @@ class SafariPolicy(PreTrainedPolicy):
         Dynamics pairs whose next state is padding (`observation.state_is_pad`) are excluded, so no
         transition is learned across an episode boundary.
         """
-        states = batch[OBS_STATE]  # (B, 2, state_dim)
+        states = self.policy_state(batch)  # (B, 2, state_dim)
         if states.dim() != 3 or states.shape[1] != 2:
             raise ValueError(
                 f"forward expects '{OBS_STATE}' of shape (B, 2, state_dim) (observation_delta_indices [0, 1]), "
@@ -81,9 +107,9 @@ class SafariPolicy(PreTrainedPolicy):
 
     @torch.no_grad()
     def imagined_uncertainty(self, batch: dict[str, Tensor] | Tensor, horizon: int | None = None) -> Tensor:
-        """u(s) for a batch of normalized states (a tensor (..., state_dim) or a batch dict), shape (...,)."""
-        state = batch[OBS_STATE] if isinstance(batch, dict) else batch
-        check_finite_state(state)
+        """u(s) for normalized states (a tensor (..., state_dim) of SAFARI states, or a batch dict), (...,)."""
+        state = self.policy_state(batch) if isinstance(batch, dict) else batch
+        check_finite(state, OBS_STATE)
         horizon = self.config.imagination_horizon if horizon is None else horizon
         m = self.model
         return imagined_uncertainty(m.policy, m.dynamics, m.dae, state, horizon)
@@ -147,10 +173,9 @@ class SafariPolicy(PreTrainedPolicy):
         beta = 0 is plain BC (no planning). Also records u(s_t) in `last_uncertainty` and, when calibrated,
         updates `failure_predicted`.
         """
-        state = batch[OBS_STATE]
+        state = self.policy_state(batch)
         if state.dim() == 3:  # (B, n_obs_steps, state_dim)
             state = state[:, -1]
-        check_finite_state(state)
         m = self.model
         action = m.policy(state)  # (B, action_dim)
         if self.config.beta > 0:
@@ -234,15 +259,33 @@ def planner_settings(config: SafariConfig) -> PlannerSettings:
     )
 
 
-def check_finite_state(state: Tensor) -> None:
-    """Raise a ValueError naming the batch rows whose observation.state holds NaN or inf."""
-    finite = torch.isfinite(state)
+def check_finite(tensor: Tensor, key: str) -> None:
+    """Raise a ValueError naming the feature and the batch rows that hold NaN or inf."""
+    finite = torch.isfinite(tensor)
     if not finite.all():
-        rows = (
-            (~finite).reshape(state.shape[0], -1).any(dim=1).nonzero().flatten().tolist()
-            if state.dim() > 1
-            else []
-        )
+        bad = ~finite.reshape(tensor.shape[0], -1).all(dim=1) if tensor.dim() > 1 else ~finite
+        rows = bad.nonzero().flatten().tolist()
         raise ValueError(
-            f"'{OBS_STATE}' contains NaN or inf (batch rows {rows}); refusing to act on a corrupt observation"
+            f"'{key}' contains NaN or inf (batch rows {rows}); refusing to act on a corrupt observation"
         )
+
+
+def make_frozen_vision_encoder(config: SafariConfig) -> SafariConvAutoencoder:
+    """The camera's autoencoder: loaded from `vision_encoder_path` when it exists (a fresh policy), else an
+    empty shell whose weights come from the checkpoint being loaded (`from_pretrained`)."""
+    size = config.image_features[config.image_key].shape[-1]
+    path = Path(config.vision_encoder_path) if config.vision_encoder_path else None
+    if path is not None and (path / ENCODER_WEIGHTS).is_file():
+        encoder = SafariConvAutoencoder.load(path)
+        expected = (size, config.vision_latent_dim, config.vision_channels)
+        found = (encoder.image_size, encoder.latent_dim, encoder.channels)
+        if found != expected:
+            raise ValueError(
+                f"vision encoder at {path} has (image_size, latent_dim, channels) = {found}; the policy expects "
+                f"{expected} (set --policy.vision_latent_dim / vision_channels to match)"
+            )
+        encoder.ready = True
+    else:
+        encoder = SafariConvAutoencoder(size, config.vision_latent_dim, config.vision_channels)
+        encoder.ready = False
+    return encoder.eval().requires_grad_(False)

@@ -10,10 +10,11 @@ import logging
 from dataclasses import dataclass
 
 import torch
-from lerobot.configs.types import FeatureType, PolicyFeature
+from lerobot.configs.types import FeatureType
 from lerobot.datasets import LeRobotDataset, LeRobotDatasetMetadata
 from lerobot.datasets.factory import resolve_delta_timestamps
 from lerobot.utils.constants import ACTION, OBS_STATE
+from lerobot.utils.feature_utils import dataset_to_policy_features
 from torch import Tensor
 from tqdm import trange
 
@@ -23,16 +24,13 @@ from lerobot_safari.processor_safari import make_safari_pre_post_processors
 
 
 def policy_features_from_meta(meta: LeRobotDatasetMetadata) -> tuple[dict, dict]:
-    """Input/output PolicyFeatures of a state-based dataset (observation.state -> action)."""
+    """Input and output PolicyFeatures of a dataset, as lerobot-train derives them."""
+    features = dataset_to_policy_features(meta.features)
     for key in (OBS_STATE, ACTION):
-        if key not in meta.features:
+        if key not in features:
             raise ValueError(f"dataset {meta.repo_id} lacks the feature '{key}'; has {sorted(meta.features)}")
-    state_shape = tuple(meta.features[OBS_STATE]["shape"])
-    action_shape = tuple(meta.features[ACTION]["shape"])
-    return (
-        {OBS_STATE: PolicyFeature(type=FeatureType.STATE, shape=state_shape)},
-        {ACTION: PolicyFeature(type=FeatureType.ACTION, shape=action_shape)},
-    )
+    outputs = {k: ft for k, ft in features.items() if ft.type is FeatureType.ACTION}
+    return {k: ft for k, ft in features.items() if k not in outputs}, outputs
 
 
 def make_policy_for_dataset(config: SafariConfig, meta: LeRobotDatasetMetadata, seed: int):
@@ -40,24 +38,42 @@ def make_policy_for_dataset(config: SafariConfig, meta: LeRobotDatasetMetadata, 
     config.input_features, config.output_features = policy_features_from_meta(meta)
     torch.manual_seed(seed)
     policy = SafariPolicy(config)
-    stats = {k: meta.stats[k] for k in (OBS_STATE, ACTION)}
+    stats = {k: meta.stats[k] for k in (*config.input_features, ACTION)}
     preprocessor, postprocessor = make_safari_pre_post_processors(config, dataset_stats=stats)
     return policy, preprocessor, postprocessor
 
 
 @dataclass
 class TransitionData:
-    """All training items of some episodes, normalized: states (n, 2, D), pad mask (n, 2), actions (n, 1, A)."""
+    """All training items of some episodes, normalized: every policy input with its (s_t, s_{t+1}) time axis
+    (e.g. observation.state (n, 2, D)), the next-state pad mask (n, 2) and the actions (n, 1, A)."""
 
-    states: Tensor
+    inputs: dict[str, Tensor]
     is_pad: Tensor
     actions: Tensor
 
     def __len__(self) -> int:
-        return self.states.shape[0]
+        return self.actions.shape[0]
+
+    @property
+    def states(self) -> Tensor:
+        return self.inputs[OBS_STATE]
 
     def batch(self, idx: Tensor) -> dict[str, Tensor]:
-        return {OBS_STATE: self.states[idx], OBS_STATE_IS_PAD: self.is_pad[idx], ACTION: self.actions[idx]}
+        return {
+            **{k: v[idx] for k, v in self.inputs.items()},
+            OBS_STATE_IS_PAD: self.is_pad[idx],
+            ACTION: self.actions[idx],
+        }
+
+
+def stack_items(dataset: LeRobotDataset, keys: list[str]) -> dict[str, Tensor]:
+    """Every item of a LeRobotDataset (decoded by LeRobot), the given keys stacked along a new first axis."""
+    items = [
+        dataset[i]
+        for i in trange(len(dataset), desc="reading frames", leave=False, disable=len(dataset) < 5000)
+    ]
+    return {key: torch.stack([item[key] for item in items]) for key in keys}
 
 
 def load_transitions(
@@ -67,23 +83,19 @@ def load_transitions(
     meta = LeRobotDatasetMetadata(repo_id, root=root)
     delta_timestamps = resolve_delta_timestamps(config, meta)
     dataset = LeRobotDataset(repo_id, root=root, episodes=episodes, delta_timestamps=delta_timestamps)
-    items = [dataset[i] for i in range(len(dataset))]
-    batch = {
-        OBS_STATE: torch.stack([it[OBS_STATE] for it in items]),  # (n, 2, D)
-        OBS_STATE_IS_PAD: torch.stack([it[OBS_STATE_IS_PAD] for it in items]),  # (n, 2)
-        ACTION: torch.stack([it[ACTION] for it in items]),  # (n, 1, A)
-    }
-    batch = preprocessor(batch)
-    return TransitionData(batch[OBS_STATE], batch[OBS_STATE_IS_PAD], batch[ACTION])
+    input_keys = list(config.input_features)
+    batch = preprocessor(stack_items(dataset, [*input_keys, OBS_STATE_IS_PAD, ACTION]))
+    return TransitionData({k: batch[k] for k in input_keys}, batch[OBS_STATE_IS_PAD], batch[ACTION])
 
 
-def load_states(repo_id: str, root, episodes: list[int], preprocessor) -> Tensor:
-    """The normalized observation.state of every frame of `episodes`, shape (n, D)."""
+def load_frames(
+    repo_id: str, root, episodes: list[int], config: SafariConfig, preprocessor
+) -> dict[str, Tensor]:
+    """The policy inputs of every frame of `episodes`, normalized: e.g. observation.state (n, D)."""
     dataset = LeRobotDataset(repo_id, root=root, episodes=episodes)
-    columns = dataset.hf_dataset.with_format("torch")
-    keep = torch.isin(torch.as_tensor(list(columns["episode_index"])), torch.tensor(episodes))
-    states = torch.stack(list(columns[OBS_STATE]))[keep]  # (n, D)
-    return preprocessor({OBS_STATE: states})[OBS_STATE]
+    keys = list(config.input_features)
+    batch = preprocessor(stack_items(dataset, keys))
+    return {key: batch[key] for key in keys}
 
 
 def train_policy(
@@ -115,12 +127,21 @@ def train_policy(
 
 @torch.no_grad()
 def calibrate_policy(
-    policy: SafariPolicy, train_states: Tensor, heldout_states: Tensor, batch_size: int = 4096
+    policy: SafariPolicy,
+    train_frames: dict[str, Tensor],
+    heldout_frames: dict[str, Tensor],
+    batch_size: int = 2048,
 ) -> dict[str, float]:
-    """Compute u on training and held-out states (normalized) and store err_train and held-out quantiles."""
+    """Compute u on training and held-out frames (normalized batches, `load_frames`) and store err_train and
+    the held-out quantiles in the policy."""
     policy.eval()
-    u_train = torch.cat([policy.imagined_uncertainty(s) for s in train_states.split(batch_size)])
-    u_heldout = torch.cat([policy.imagined_uncertainty(s) for s in heldout_states.split(batch_size)])
+
+    def uncertainty(frames: dict[str, Tensor]) -> Tensor:
+        n = next(iter(frames.values())).shape[0]
+        chunks = [{k: v[i : i + batch_size] for k, v in frames.items()} for i in range(0, n, batch_size)]
+        return torch.cat([policy.imagined_uncertainty(chunk) for chunk in chunks])
+
+    u_train, u_heldout = uncertainty(train_frames), uncertainty(heldout_frames)
     policy.set_calibration(u_train, u_heldout)
     summary = {
         "err_train": float(policy.err_train),

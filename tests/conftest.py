@@ -5,28 +5,29 @@ os.environ.setdefault("HF_HUB_OFFLINE", "1")
 
 import pytest  # noqa: E402
 import torch  # noqa: E402
-from lerobot.datasets import LeRobotDataset  # noqa: E402
 
 from lerobot_safari.envs.configs import SafariFetchPickPlaceEnv  # noqa: E402
 from lerobot_safari.envs.experts import make_expert  # noqa: E402
-from lerobot_safari.envs.factory import dataset_features  # noqa: E402
-from lerobot_safari.record.loop import record_expert_episodes  # noqa: E402
+from lerobot_safari.record.loop import DurableRecorder, record_expert_episodes  # noqa: E402
 
 REPO_ID = "local/safari_test_demos"
 
 
-def record_demos(root, num_episodes: int, seed: int = 0) -> LeRobotDataset:
+def record_demos(root, num_episodes: int, seed: int = 0):
     env_cfg = SafariFetchPickPlaceEnv()
-    dataset = LeRobotDataset.create(
-        repo_id=REPO_ID, fps=env_cfg.fps, features=dataset_features(env_cfg), root=root, use_videos=False
-    )
+    recorder = DurableRecorder.create(REPO_ID, root, env_cfg)
     try:
         record_expert_episodes(
-            env_cfg, dataset, make_expert(env_cfg.type), num_episodes, range(seed, 900), task="pick and place"
+            env_cfg,
+            recorder,
+            make_expert(env_cfg.type),
+            num_episodes,
+            range(seed, 900),
+            task="pick and place",
         )
     finally:
-        dataset.finalize()
-    return dataset
+        recorder.close()
+    return recorder.dataset
 
 
 @pytest.fixture(scope="session")
@@ -50,7 +51,7 @@ def trained(demo_root):
     from lerobot_safari import SafariConfig
     from lerobot_safari.training import (
         calibrate_policy,
-        load_states,
+        load_frames,
         load_transitions,
         make_policy_for_dataset,
         train_policy,
@@ -62,6 +63,7 @@ def trained(demo_root):
     train_eps, heldout_eps = list(range(10)), [10, 11]
     data = load_transitions(REPO_ID, demo_root, train_eps, cfg, pre)
     history = train_policy(policy, data, steps=1500, seed=0, progress=False)
-    train_states = load_states(REPO_ID, demo_root, train_eps, pre)
-    calibrate_policy(policy, train_states, load_states(REPO_ID, demo_root, heldout_eps, pre))
+    train_frames = load_frames(REPO_ID, demo_root, train_eps, cfg, pre)
+    calibrate_policy(policy, train_frames, load_frames(REPO_ID, demo_root, heldout_eps, cfg, pre))
+    train_states = train_frames["observation.state"]
     return {"policy": policy, "pre": pre, "post": post, "history": history, "train_states": train_states}

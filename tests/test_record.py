@@ -5,8 +5,8 @@ from lerobot.utils.constants import ACTION, OBS_STATE
 
 from lerobot_safari.envs.configs import TEST_SEED_START, SafariFetchPickPlaceEnv
 from lerobot_safari.envs.experts import make_expert
-from lerobot_safari.envs.factory import dataset_features, make_safari_env
-from lerobot_safari.record.loop import record_expert_episodes
+from lerobot_safari.envs.factory import make_safari_env
+from lerobot_safari.record.loop import DurableRecorder, record_expert_episodes
 from tests.conftest import REPO_ID
 
 
@@ -31,13 +31,11 @@ def test_recorded_dataset_loads_back_with_expert_actions(demo_root):
 
 def test_recording_refuses_test_seeds(tmp_path):
     env_cfg = SafariFetchPickPlaceEnv()
-    dataset = LeRobotDataset.create(
-        "local/x", fps=env_cfg.fps, features=dataset_features(env_cfg), root=tmp_path / "x", use_videos=False
-    )
+    recorder = DurableRecorder.create("local/x", tmp_path / "x", env_cfg)
     with pytest.raises(ValueError, match="reserved for testing"):
         record_expert_episodes(
-            env_cfg, dataset, make_expert(env_cfg.type), 3, range(TEST_SEED_START - 1, 2000), task="t"
+            env_cfg, recorder, make_expert(env_cfg.type), 3, range(TEST_SEED_START - 1, 2000), task="t"
         )
-    dataset.finalize()
+    recorder.close()
     # The episode recorded before the refusal is kept and readable.
     assert LeRobotDataset("local/x", root=tmp_path / "x").meta.total_episodes == 1

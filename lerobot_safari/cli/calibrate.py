@@ -20,7 +20,7 @@ from lerobot.policies.factory import make_pre_post_processors
 
 from lerobot_safari.hub import push_policy_to_hub, write_policy_folder
 from lerobot_safari.modeling_safari import SafariPolicy
-from lerobot_safari.training import calibrate_policy, load_states
+from lerobot_safari.training import calibrate_policy, load_frames
 
 
 @dataclass
@@ -79,7 +79,9 @@ def calibrate(cfg: CalibrateConfig) -> dict:
     policy = SafariPolicy.from_pretrained(path)
     pre, post = make_pre_post_processors(policy.config, pretrained_path=str(path))
     summary = calibrate_policy(
-        policy, load_states(repo_id, root, train_eps, pre), load_states(repo_id, root, heldout_eps, pre)
+        policy,
+        load_frames(repo_id, root, train_eps, policy.config, pre),
+        load_frames(repo_id, root, heldout_eps, policy.config, pre),
     )
     summary.update(train_episodes=len(train_eps), heldout_episodes=heldout_eps)
     out = Path(cfg.output_dir) if cfg.output_dir else path

@@ -1,7 +1,12 @@
 """safari-record: expert demonstrations of a SAFARI sim into a LeRobotDataset v3 (lerobot-record's flags).
 
-    safari-record --env.type=safari_fetch_pick_place --dataset.repo_id=local/pp \
+    safari-record --env.type=safari_fetch_pick_place --dataset.repo_id=local/pp \\
         --dataset.root=outputs/datasets/pp --dataset.num_episodes=50
+    safari-record ... --mode=dart --dart_noise_std=0.1      # DART: noisy execution, clean labels
+    safari-record ... --resume=true --dataset.num_episodes=20   # append 20 more episodes
+
+Every finished episode is durable on disk as soon as it is saved; an interruption loses only the episode
+in progress, and `--resume=true` continues with the next unused seed.
 """
 
 import logging
@@ -9,22 +14,21 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from lerobot.configs import parser
-from lerobot.datasets import LeRobotDataset
 from lerobot.envs.configs import EnvConfig
 
-from lerobot_safari.envs.configs import SafariFetchPickPlaceEnv
+from lerobot_safari.envs.configs import TEST_SEED_START, SafariFetchPickPlaceEnv
 from lerobot_safari.envs.experts import make_expert
-from lerobot_safari.envs.factory import dataset_features
-from lerobot_safari.record.loop import record_expert_episodes
+from lerobot_safari.envs.factory import make_safari_env
+from lerobot_safari.record.loop import RECORD_MODES, DurableRecorder, record_expert_episodes
 
 
 @dataclass
 class SafariDatasetRecordConfig:
     # Dataset identifier, e.g. `local/fetch_pick_place` or `{hf_user}/{name}` for the Hub.
     repo_id: str = "local/safari_demos"
-    # Local folder of the dataset (must not exist yet). Defaults to $HF_LEROBOT_HOME/{repo_id}.
+    # Local folder of the dataset (must not exist yet unless --resume). Default: $HF_LEROBOT_HOME/{repo_id}.
     root: str | Path | None = None
-    # Number of episodes to record (failed expert episodes are discarded and do not count).
+    # Number of episodes to record in this run (failed expert episodes are discarded and do not count).
     num_episodes: int = 50
     # Task string stored with every frame; defaults to the env's task description.
     single_task: str | None = None
@@ -32,7 +36,8 @@ class SafariDatasetRecordConfig:
     push_to_hub: bool = False
     private: bool = False
     tags: list[str] | None = None
-    # Store image features as videos (vision tasks only).
+    # Store camera frames as MP4 videos instead of PNG images in parquet. Off by default: 32x32 frames are
+    # tiny, PNG is lossless and decodes without FFmpeg, and training reads random frames fast.
     video: bool = False
 
 
@@ -40,52 +45,62 @@ class SafariDatasetRecordConfig:
 class SafariRecordConfig:
     env: EnvConfig = field(default_factory=SafariFetchPickPlaceEnv)
     dataset: SafariDatasetRecordConfig = field(default_factory=SafariDatasetRecordConfig)
-    # Seed of the first episode; episode i uses seed + i (seeds reserved for testing are refused).
+    # Seed of the first episode; later episodes use the next seeds (seeds reserved for testing are refused).
     seed: int = 0
-    # passive: the scripted expert acts for the whole episode.
+    # passive: the expert's actions are executed; dart: expert action + N(0, dart_noise_std^2) is executed
+    # and the clean expert action is stored (Laskey et al. 2017).
     mode: str = "passive"
+    # DART noise (action units, all 4 dims, clipped to [-1, 1]). 0.1 keeps the Fetch experts' success at
+    # 100% (pick-and-place) and ~90% (stack) while visibly widening the visited states.
+    dart_noise_std: float = 0.1
+    # Append to an existing dataset at --dataset.root, continuing after its largest recorded seed.
+    resume: bool = False
 
     def __post_init__(self):
-        if self.mode != "passive":
-            raise ValueError(f"mode must be 'passive', got {self.mode!r}")
+        if self.mode not in RECORD_MODES:
+            raise ValueError(f"mode must be one of {RECORD_MODES}, got {self.mode!r}")
+        if self.dart_noise_std < 0:
+            raise ValueError(f"dart_noise_std must be >= 0, got {self.dart_noise_std}")
         if self.dataset.num_episodes < 1:
             raise ValueError(f"dataset.num_episodes must be >= 1, got {self.dataset.num_episodes}")
 
 
-def record(cfg: SafariRecordConfig) -> LeRobotDataset:
+def record(cfg: SafariRecordConfig) -> Path:
     env_cfg = cfg.env
     task = cfg.dataset.single_task or make_task_description(env_cfg)
-    dataset = LeRobotDataset.create(
-        repo_id=cfg.dataset.repo_id,
-        fps=env_cfg.fps,
-        features=dataset_features(env_cfg),
-        root=cfg.dataset.root,
-        robot_type=env_cfg.type,
-        use_videos=cfg.dataset.video,
-    )
+    if cfg.resume:
+        if cfg.dataset.root is None or not Path(cfg.dataset.root).exists():
+            raise FileNotFoundError(f"--resume=true needs an existing --dataset.root, got {cfg.dataset.root}")
+        recorder = DurableRecorder.resume(cfg.dataset.repo_id, cfg.dataset.root, env_cfg)
+        used = recorder.recorded_seeds()
+        start = max(cfg.seed, max(used) + 1) if used else cfg.seed
+    else:
+        recorder = DurableRecorder.create(cfg.dataset.repo_id, cfg.dataset.root, env_cfg, cfg.dataset.video)
+        start = cfg.seed
+    seeds = range(start, TEST_SEED_START) if start < TEST_SEED_START else range(start, 2**31 - 1)
     try:
         summary = record_expert_episodes(
             env_cfg,
-            dataset,
+            recorder,
             make_expert(env_cfg.type),
             cfg.dataset.num_episodes,
-            seeds=range(cfg.seed, 2**31),
+            seeds=seeds,
             task=task,
+            mode=cfg.mode,
+            dart_noise_std=cfg.dart_noise_std,
         )
     finally:
-        dataset.finalize()
+        recorder.close()
     print(
-        f"Recorded {summary.saved} episodes to {dataset.root} "
-        f"(expert success {summary.expert_success_rate:.0%} over {len(summary.episodes)} tries)"
+        f"Recorded {summary.saved} {cfg.mode} episodes to {recorder.root} ({recorder.num_episodes} in total; "
+        f"expert success {summary.expert_success_rate:.0%} over {len(summary.episodes)} tries)"
     )
     if cfg.dataset.push_to_hub:
-        dataset.push_to_hub(tags=cfg.dataset.tags, private=cfg.dataset.private)
-    return dataset
+        recorder.dataset.push_to_hub(tags=cfg.dataset.tags, private=cfg.dataset.private)
+    return recorder.root
 
 
 def make_task_description(env_cfg: EnvConfig) -> str:
-    from lerobot_safari.envs.factory import make_safari_env
-
     env = make_safari_env(env_cfg)
     try:
         return env.unwrapped.task_description
@@ -100,6 +115,7 @@ def record_cli(cfg: SafariRecordConfig) -> None:
 
 def main() -> None:
     logging.basicConfig(level=logging.INFO)
+    logging.getLogger("lerobot.utils.import_utils").setLevel(logging.ERROR)
     record_cli()
 
 

@@ -2,9 +2,22 @@
 
 import gymnasium as gym
 
-from lerobot_safari.envs.configs import TEST_SEEDS, SafariEnvConfig, SafariFetchPickPlaceEnv
+from lerobot_safari.envs.configs import (
+    TEST_SEEDS,
+    SafariEnvConfig,
+    SafariFetchPickPlaceEnv,
+    SafariFetchStackEnv,
+    SafariSawyerNutPegEnv,
+    SafariSawyerPushVisionEnv,
+)
 
-GYM_IDS = {"lerobot_safari/FetchPickAndPlace-v0": "lerobot_safari.envs.fetch:FetchPickAndPlaceEnv"}
+GYM_IDS = {
+    "lerobot_safari/FetchPickAndPlace-v0": "lerobot_safari.envs.fetch:FetchPickAndPlaceEnv",
+    "lerobot_safari/FetchStack-v0": "lerobot_safari.envs.fetch:FetchStackEnv",
+    "lerobot_safari/SawyerNutPeg-v0": "lerobot_safari.envs.metaworld:SawyerNutPegEnv",
+    "lerobot_safari/SawyerPushVision-v0": "lerobot_safari.envs.metaworld:SawyerPushVisionEnv",
+}
+ENV_CONFIGS = [SafariFetchPickPlaceEnv, SafariFetchStackEnv, SafariSawyerNutPegEnv, SafariSawyerPushVisionEnv]
 
 
 def register_gym_envs() -> None:
@@ -15,4 +28,14 @@ def register_gym_envs() -> None:
 
 register_gym_envs()
 
-__all__ = ["GYM_IDS", "TEST_SEEDS", "SafariEnvConfig", "SafariFetchPickPlaceEnv", "register_gym_envs"]
+__all__ = [
+    "ENV_CONFIGS",
+    "GYM_IDS",
+    "TEST_SEEDS",
+    "SafariEnvConfig",
+    "SafariFetchPickPlaceEnv",
+    "SafariFetchStackEnv",
+    "SafariSawyerNutPegEnv",
+    "SafariSawyerPushVisionEnv",
+    "register_gym_envs",
+]

@@ -4,7 +4,7 @@ from dataclasses import dataclass, field
 
 from lerobot.configs import FeatureType, PolicyFeature
 from lerobot.envs.configs import EnvConfig
-from lerobot.utils.constants import ACTION, OBS_STATE
+from lerobot.utils.constants import ACTION, OBS_IMAGE, OBS_STATE
 
 # Episode seeds reserved for testing: safari-record refuses them, lerobot-eval's default --seed=1000 uses them.
 TEST_SEED_START = 1000
@@ -12,9 +12,11 @@ TEST_SEED_COUNT = 1000
 TEST_SEEDS = range(TEST_SEED_START, TEST_SEED_START + TEST_SEED_COUNT)
 
 
-def overlapping_test_seeds(seeds: range | list[int]) -> list[int]:
-    """The members of `seeds` that are reserved for testing."""
-    return [s for s in seeds if s in TEST_SEEDS]
+def state_features(dim: int) -> dict[str, PolicyFeature]:
+    return {
+        ACTION: PolicyFeature(type=FeatureType.ACTION, shape=(4,)),
+        "agent_pos": PolicyFeature(type=FeatureType.STATE, shape=(dim,)),
+    }
 
 
 @dataclass
@@ -28,6 +30,9 @@ class SafariEnvConfig(EnvConfig):
     render_mode: str = "rgb_array"
     render_width: int = 128
     render_height: int = 128
+    features_map: dict[str, str] = field(
+        default_factory=lambda: {ACTION: ACTION, "agent_pos": OBS_STATE, "pixels": OBS_IMAGE}
+    )
 
     @property
     def package_name(self) -> str:
@@ -53,10 +58,50 @@ class SafariFetchPickPlaceEnv(SafariEnvConfig):
     task: str | None = "FetchPickAndPlace-v0"
     fps: int = 25
     episode_length: int = 50
-    features: dict[str, PolicyFeature] = field(
-        default_factory=lambda: {
-            ACTION: PolicyFeature(type=FeatureType.ACTION, shape=(4,)),
-            "agent_pos": PolicyFeature(type=FeatureType.STATE, shape=(28,)),
+    features: dict[str, PolicyFeature] = field(default_factory=lambda: state_features(28))
+
+
+@EnvConfig.register_subclass("safari_fetch_stack")
+@dataclass
+class SafariFetchStackEnv(SafariEnvConfig):
+    """Fetch 2-cube stack at a goal, 40-d state = observation (34) + bottom and top targets (6)."""
+
+    task: str | None = "FetchStack-v0"
+    fps: int = 25
+    episode_length: int = 100
+    features: dict[str, PolicyFeature] = field(default_factory=lambda: state_features(40))
+
+
+@EnvConfig.register_subclass("safari_sawyer_nut_peg")
+@dataclass
+class SafariSawyerNutPegEnv(SafariEnvConfig):
+    """Sawyer nut onto peg (Meta-World assembly-v3), the full 39-d state."""
+
+    task: str | None = "SawyerNutPeg-v0"
+    fps: int = 80
+    episode_length: int = 150
+    features: dict[str, PolicyFeature] = field(default_factory=lambda: state_features(39))
+
+
+@EnvConfig.register_subclass("safari_sawyer_push_vision")
+@dataclass
+class SafariSawyerPushVisionEnv(SafariEnvConfig):
+    """Sawyer push (Meta-World push-v3) from a 32x32 RGB camera plus end-effector position and velocity."""
+
+    task: str | None = "SawyerPushVision-v0"
+    fps: int = 80
+    episode_length: int = 100
+    image_size: int = 32
+    features: dict[str, PolicyFeature] = field(default_factory=dict)
+
+    def __post_init__(self):
+        if self.image_size < 8:
+            raise ValueError(f"image_size must be >= 8, got {self.image_size}")
+        self.features = {
+            **state_features(6),
+            "pixels": PolicyFeature(type=FeatureType.VISUAL, shape=(self.image_size, self.image_size, 3)),
         }
-    )
-    features_map: dict[str, str] = field(default_factory=lambda: {ACTION: ACTION, "agent_pos": OBS_STATE})
+
+    @property
+    def gym_kwargs(self) -> dict:
+        return {**super().gym_kwargs, "image_size": self.image_size}

@@ -18,9 +18,10 @@ def make_safari_env(env_cfg: EnvConfig, render: bool = False) -> gym.Env:
     return gym.make(env_cfg.gym_id, disable_env_checker=True, **kwargs)
 
 
-def dataset_features(env_cfg: EnvConfig) -> dict[str, dict]:
+def dataset_features(env_cfg: EnvConfig, use_videos: bool = False) -> dict[str, dict]:
     """LeRobotDataset feature spec of an env: its raw keys renamed by `features_map` (agent_pos ->
-    observation.state, ...), float32 vectors for state and action."""
+    observation.state, pixels -> observation.image), float32 vectors for state and action, camera frames
+    as `image` (PNG in parquet, lossless) or, with `use_videos`, `video` (MP4)."""
     features = {}
     for key, ft in env_cfg.features.items():
         name = env_cfg.features_map[key]

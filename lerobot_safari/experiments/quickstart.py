@@ -14,19 +14,18 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-from lerobot.datasets import LeRobotDataset, LeRobotDatasetMetadata
+from lerobot.datasets import LeRobotDatasetMetadata
 from tqdm import tqdm
 
 from lerobot_safari.configuration_safari import SafariConfig
 from lerobot_safari.envs.configs import TEST_SEED_START, SafariFetchPickPlaceEnv
 from lerobot_safari.envs.experts import make_expert
-from lerobot_safari.envs.factory import dataset_features
 from lerobot_safari.evaluation import EpisodeResult, failure_prediction_scores, rollout_policy
 from lerobot_safari.experiments.stats import auroc, mean_and_se, paired_summary
-from lerobot_safari.record.loop import record_expert_episodes
+from lerobot_safari.record.loop import DurableRecorder, record_expert_episodes
 from lerobot_safari.training import (
     calibrate_policy,
-    load_states,
+    load_frames,
     load_transitions,
     make_policy_for_dataset,
     train_policy,
@@ -56,31 +55,23 @@ class QuickstartConfig:
                 raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
 
 
-def record_quickstart_demos(cfg: QuickstartConfig, root: Path) -> LeRobotDataset:
+def record_quickstart_demos(cfg: QuickstartConfig, root: Path) -> None:
     """n_seeds x (n_demos + n_heldout) expert episodes from nominal starts, seeds cfg.seed... ."""
     if root.exists():
         shutil.rmtree(root)
     demo_env = SafariFetchPickPlaceEnv(episode_length=cfg.env.episode_length)
-    dataset = LeRobotDataset.create(
-        repo_id="local/safari_quickstart",
-        fps=demo_env.fps,
-        features=dataset_features(demo_env),
-        root=root,
-        robot_type=demo_env.type,
-        use_videos=False,
-    )
+    recorder = DurableRecorder.create("local/safari_quickstart", root, demo_env)
     try:
         record_expert_episodes(
             demo_env,
-            dataset,
+            recorder,
             make_expert(demo_env.type),
             cfg.n_seeds * (cfg.n_demos + cfg.n_heldout),
             seeds=range(cfg.seed, TEST_SEED_START),
             task="Pick up the cube and place it at the goal.",
         )
     finally:
-        dataset.finalize()
-    return dataset
+        recorder.close()
 
 
 def run_seed(cfg: QuickstartConfig, root: Path, k: int, test_seeds: list[int]) -> dict:
@@ -95,8 +86,8 @@ def run_seed(cfg: QuickstartConfig, root: Path, k: int, test_seeds: list[int]) -
     history = train_policy(policy, data, cfg.train_steps, cfg.batch_size, seed=cfg.seed + k)
     calibration = calibrate_policy(
         policy,
-        load_states("local/safari_quickstart", root, train_eps, pre),
-        load_states("local/safari_quickstart", root, heldout_eps, pre),
+        load_frames("local/safari_quickstart", root, train_eps, cfg.policy, pre),
+        load_frames("local/safari_quickstart", root, heldout_eps, cfg.policy, pre),
     )
     policy_dir = cfg.output_dir / f"policy_seed{k}"
     policy.save_pretrained(policy_dir)

@@ -1,0 +1,280 @@
+"""Sawyer tasks from Meta-World 3.1.1 with the full state (nut onto peg) or a 32x32 camera (push)."""
+
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+from lerobot_safari.envs.fetch import make_fast_renderer
+
+SAWYER_NUT_PEG_TASK = "Pick up the nut and place it onto the peg."
+SAWYER_PUSH_TASK = "Push the blue puck to the goal."
+METAWORLD_STATE_DIM = (
+    39  # hand (3), gripper (1), object pos+quat (7), padding (7), previous frame (18), goal (3)
+)
+HAND_POS = slice(0, 3)
+# The push camera: in front of the table, facing the robot, so that puck, goal and gripper are all in view.
+PUSH_CAMERA_POS = np.array([0.0, 1.25, 0.6])
+PUSH_CAMERA_TARGET = np.array([0.0, 0.72, 0.0])
+PUSH_CAMERA_FOVY = 40.0
+PUSH_CAMERA = "topview"  # the scene camera that is re-posed to PUSH_CAMERA_*
+PUCK_RGBA = np.array(
+    [0.2, 0.6, 1.0, 1.0]
+)  # blue, as in the paper's real task (metaworld's is red like the arm)
+
+
+def make_metaworld_env(env_name: str, **kwargs):
+    """A Meta-World v3 env with its goal observable, randomized afresh from `np_random` at every reset."""
+    from metaworld.env_dict import ALL_V3_ENVIRONMENTS
+
+    env = ALL_V3_ENVIRONMENTS[env_name](**kwargs)
+    env._partially_observable = False  # goal in the observation
+    del env.sawyer_observation_space  # cached property: recompute for the observable goal
+    env._set_task_called = True
+    env._freeze_rand_vec = False
+    env.seeded_rand_vec = True  # object and goal positions from env.np_random, i.e. from the seed
+    return env
+
+
+def look_at_quat(pos: np.ndarray, target: np.ndarray) -> np.ndarray:
+    """MuJoCo camera quaternion (w, x, y, z) looking from `pos` at `target` with world z up."""
+    import mujoco
+
+    forward = (target - pos) / np.linalg.norm(target - pos)
+    z = -forward  # a MuJoCo camera looks along its -z axis
+    x = np.cross([0.0, 0.0, 1.0], z)
+    x /= np.linalg.norm(x)
+    y = np.cross(z, x)
+    quat = np.zeros(4)
+    mujoco.mju_mat2Quat(quat, np.stack([x, y, z], axis=1).flatten())
+    return quat
+
+
+class MetaWorldSafariEnv(gym.Env):
+    """Common episode logic of the Meta-World tasks: seeded randomization, perturbed starts (k random
+    actions with the gripper open), success termination (`info["success"]`), fixed maximum length."""
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 80}
+    env_name: str
+    task_description: str
+
+    def __init__(self, inner, max_episode_steps: int, perturb_steps: int, perturb_std: float, render_mode):
+        if max_episode_steps < 1:
+            raise ValueError(f"max_episode_steps must be >= 1, got {max_episode_steps}")
+        if perturb_steps < 0 or perturb_std < 0:
+            raise ValueError(
+                f"perturb_steps and perturb_std must be >= 0, got {perturb_steps}, {perturb_std}"
+            )
+        if max_episode_steps + perturb_steps > inner.max_path_length:
+            raise ValueError(
+                f"max_episode_steps + perturb_steps must be <= {inner.max_path_length} (Meta-World's path "
+                f"length), got {max_episode_steps} + {perturb_steps}"
+            )
+        if render_mode not in (None, "rgb_array"):
+            raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
+        self._env = inner
+        make_fast_renderer(inner.model)
+        self._max_episode_steps = max_episode_steps
+        self.perturb_steps = perturb_steps
+        self.perturb_std = perturb_std
+        self.render_mode = render_mode
+        self.task = self.env_name
+        self.action_space = gym.spaces.Box(-1.0, 1.0, (4,), np.float32)
+        self._steps = 0
+        self._raw: np.ndarray | None = None
+        self.metadata = {**self.metadata, "render_fps": round(1.0 / inner.dt)}
+
+    def expert_state(self) -> np.ndarray:
+        """The full 39-d Meta-World state the scripted expert reads (privileged for the vision task)."""
+        return self._raw.copy()
+
+    def _observation(self) -> dict[str, np.ndarray]:
+        raise NotImplementedError
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        super().reset(seed=seed)
+        if seed is not None:
+            self._env.seed(seed)
+        raw, _ = self._env.reset()
+        info = {"success": 0.0}
+        for _ in range(self.perturb_steps):
+            action = np.clip(self.np_random.normal(0.0, self.perturb_std, 4), -1.0, 1.0)
+            action[3] = -1.0  # gripper open
+            raw, _, _, _, info = self._env.step(action.astype(np.float32))
+        self._raw = raw
+        self._steps = 0
+        return self._observation(), {"is_success": bool(info["success"])}
+
+    def step(self, action: np.ndarray):
+        action = np.asarray(action, dtype=np.float32)
+        if action.shape != (4,) or not np.all(np.isfinite(action)):
+            raise ValueError(f"action must be a finite array of shape (4,), got {action!r}")
+        self._raw, reward, _, _, info = self._env.step(np.clip(action, -1.0, 1.0))
+        self._steps += 1
+        success = bool(info["success"])
+        truncated = self._steps >= self._max_episode_steps and not success
+        return self._observation(), float(reward), success, truncated, {"is_success": success}
+
+    def close(self) -> None:
+        self._env.close()
+
+
+class SawyerNutPegEnv(MetaWorldSafariEnv):
+    """Sawyer arm picks up a nut (a ring with a handle) and places it onto a peg.
+
+    ## Description
+    Meta-World 3.1.1 `assembly-v3` with the goal observable and the object and peg positions sampled
+    from the episode seed. The policy sees the full state (not LeRobot's pixels-only Meta-World wrapper).
+
+    ## Action Space
+    `Box(-1, 1, (4,), float32)`: end-effector displacement x, y, z (mocap, 1/100 m per unit) and gripper
+    effort (-1 open, +1 close).
+
+    ## Observation Space
+    `Dict(agent_pos=Box(-inf, inf, (39,), float32))`: hand position (3), gripper opening (1), nut position
+    and quaternion (7), zero padding (7), the same 18 values of the previous step, goal (3).
+
+    ## Rewards
+    Meta-World's v2 shaped reward for assembly (0-10).
+
+    ## Success Criteria
+    `info["is_success"]` is Meta-World's `info["success"]`: the nut is on the peg.
+
+    ## Starting State
+    Hand at Meta-World's home pose; nut and peg positions uniform in Meta-World's ranges, drawn from the
+    seed. With `perturb_steps=k > 0`, k random actions (xyz ~ N(0, perturb_std^2), gripper open) run first.
+
+    ## Episode Termination
+    Terminated on success; truncated after `max_episode_steps` policy steps.
+
+    ## Arguments
+    - `max_episode_steps` (int, default 150), `perturb_steps` (int, default 0), `perturb_std` (0.3),
+      `render_mode` (`"rgb_array"` or None), `render_width`, `render_height` (default 128; "corner" camera).
+    """
+
+    env_name = "assembly-v3"
+    task_description = SAWYER_NUT_PEG_TASK
+
+    def __init__(
+        self,
+        max_episode_steps: int = 150,
+        perturb_steps: int = 0,
+        perturb_std: float = 0.3,
+        render_mode: str | None = None,
+        render_width: int = 128,
+        render_height: int = 128,
+    ):
+        inner = make_metaworld_env(
+            self.env_name,
+            render_mode=render_mode,
+            camera_name="corner",
+            width=render_width,
+            height=render_height,
+        )
+        super().__init__(inner, max_episode_steps, perturb_steps, perturb_std, render_mode)
+        self.observation_space = gym.spaces.Dict(
+            {"agent_pos": gym.spaces.Box(-np.inf, np.inf, (METAWORLD_STATE_DIM,), np.float32)}
+        )
+
+    def _observation(self) -> dict[str, np.ndarray]:
+        return {"agent_pos": self._raw.astype(np.float32)}
+
+    def render(self) -> np.ndarray | None:
+        # Meta-World's corner cameras come out rotated by 180 degrees.
+        return None if self.render_mode is None else np.flip(self._env.render(), (0, 1)).copy()
+
+
+class SawyerPushVisionEnv(MetaWorldSafariEnv):
+    """Sawyer arm pushes a puck to a goal, seen through a 32x32 RGB camera.
+
+    ## Description
+    Meta-World 3.1.1 `push-v3`, randomized per seed, observed as the SAFARI paper's real-robot task: a
+    32x32 camera image plus the end-effector position and velocity. The puck is recoloured blue so that it
+    stands out from the red arm at 32x32. Rendering is off-screen (`MUJOCO_GL=egl`) with shadows and
+    multisampling off. The scripted expert reads the privileged full state (`expert_state()`).
+
+    ## Action Space
+    `Box(-1, 1, (4,), float32)`: end-effector displacement x, y, z and gripper effort (-1 open, +1 close).
+
+    ## Observation Space
+    `Dict(pixels=Box(0, 255, (32, 32, 3), uint8), agent_pos=Box(-inf, inf, (6,), float32))`: the camera
+    image (HWC, first row = top of the view; the camera stands in front of the table facing the robot) and
+    the hand position (3, m) and velocity (3, m/s, from the last two positions).
+
+    ## Rewards
+    Meta-World's v2 shaped reward for push (0-10).
+
+    ## Success Criteria
+    `info["is_success"]` is Meta-World's `info["success"]`: the puck is within 5 cm of the goal.
+
+    ## Starting State
+    Hand at Meta-World's home pose; puck and goal uniform in Meta-World's ranges, drawn from the seed. With
+    `perturb_steps=k > 0`, k random actions (xyz ~ N(0, perturb_std^2), gripper open) run first.
+
+    ## Episode Termination
+    Terminated on success; truncated after `max_episode_steps` policy steps.
+
+    ## Arguments
+    - `max_episode_steps` (int, default 100), `perturb_steps` (int, default 0), `perturb_std` (0.3),
+      `render_mode` (`"rgb_array"` or None: `render()` returns the camera frame upscaled to
+      `render_width` x `render_height`, default 128), `image_size` (int, default 32).
+    """
+
+    env_name = "push-v3"
+    task_description = SAWYER_PUSH_TASK
+
+    def __init__(
+        self,
+        max_episode_steps: int = 100,
+        perturb_steps: int = 0,
+        perturb_std: float = 0.3,
+        render_mode: str | None = None,
+        render_width: int = 128,
+        render_height: int = 128,
+        image_size: int = 32,
+    ):
+        # The camera renders every step (it is the observation), whatever render_mode says.
+        inner = make_metaworld_env(
+            self.env_name,
+            render_mode="rgb_array",
+            camera_name=PUSH_CAMERA,
+            width=image_size,
+            height=image_size,
+        )
+        model = inner.model
+        camera = model.camera(PUSH_CAMERA).id
+        model.cam_pos[camera] = PUSH_CAMERA_POS
+        model.cam_quat[camera] = look_at_quat(PUSH_CAMERA_POS, PUSH_CAMERA_TARGET)
+        model.cam_fovy[camera] = PUSH_CAMERA_FOVY
+        puck = model.body("obj").id
+        model.geom_rgba[model.geom_bodyid == puck] = PUCK_RGBA
+        super().__init__(inner, max_episode_steps, perturb_steps, perturb_std, render_mode)
+        self.image_size = image_size
+        self.render_width, self.render_height = render_width, render_height
+        self.observation_space = gym.spaces.Dict(
+            {
+                "pixels": gym.spaces.Box(0, 255, (image_size, image_size, 3), np.uint8),
+                "agent_pos": gym.spaces.Box(-np.inf, np.inf, (6,), np.float32),
+            }
+        )
+        self._frame: np.ndarray | None = None
+
+    def camera_frame(self) -> np.ndarray:
+        """The current 32x32 RGB frame, HWC uint8, oriented as a pinhole image of the camera (MuJoCo's
+        off-screen buffer through gymnasium's renderer comes out mirrored left-right)."""
+        return np.ascontiguousarray(np.flip(self._env.render(), axis=1))
+
+    def _observation(self) -> dict[str, np.ndarray]:
+        hand, previous = self._raw[HAND_POS], self._raw[18:21]
+        velocity = (hand - previous) / self._env.dt
+        self._frame = self.camera_frame()
+        return {
+            "pixels": self._frame.copy(),
+            "agent_pos": np.concatenate([hand, velocity]).astype(np.float32),
+        }
+
+    def render(self) -> np.ndarray | None:
+        if self.render_mode is None:
+            return None
+        ry, rx = self.render_height // self.image_size, self.render_width // self.image_size
+        return np.kron(self._frame, np.ones((max(ry, 1), max(rx, 1), 1), dtype=np.uint8))
