@@ -6,6 +6,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 BIN = Path(sys.executable).parent
@@ -132,3 +133,143 @@ def test_safari_quickstart_smoke(tmp_path):
     assert all(len(s["episodes"]["hybrid"]) == 4 and len(s["episodes"]["bc"]) == 4 for s in results["seeds"])
     assert "| BC (beta=0) |" in proc.stdout and "hybrid - BC" in proc.stdout
     assert (out / "policy_seed0" / "model.safetensors").is_file()
+
+
+def committed_episodes(root: Path) -> int:
+    commit = root / "meta" / "safari_commit.json"
+    if not commit.exists():
+        return 0
+    return sum(f.startswith("meta/episodes/") for f in json.loads(commit.read_text())["files"])
+
+
+@pytest.mark.slow
+def test_sigkill_mid_recording_loses_only_that_episode_then_resume(tmp_path):
+    import signal
+    import time
+
+    from lerobot.datasets import LeRobotDataset
+
+    from lerobot_safari.record.loop import EPISODE_SEED, recover_dataset
+
+    root = tmp_path / "killed"
+    args = ["--env.type=safari_fetch_pick_place", "--dataset.repo_id=local/killed", f"--dataset.root={root}"]
+    proc = subprocess.Popen(
+        [str(BIN / "safari-record"), *args, "--dataset.num_episodes=200"],
+        env=ENV,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
+    deadline = time.time() + 180
+    while committed_episodes(root) < 3 and time.time() < deadline and proc.poll() is None:
+        time.sleep(0.02)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    assert proc.returncode == -signal.SIGKILL
+    recover_dataset(root)
+    kept = committed_episodes(root)
+    assert 3 <= kept < 200
+    dataset = LeRobotDataset("local/killed", root=root)
+    assert dataset.meta.total_episodes == kept
+    assert len(dataset) == dataset.meta.total_frames and dataset[len(dataset) - 1] is not None
+
+    run("safari-record", *args, "--dataset.num_episodes=2", "--resume=true", cwd=tmp_path)
+    dataset = LeRobotDataset("local/killed", root=root)
+    assert dataset.meta.total_episodes == kept + 2
+    seeds = np.asarray(dataset.hf_dataset[EPISODE_SEED]).ravel()
+    episodes = np.asarray(dataset.hf_dataset["episode_index"])
+    per_episode = [int(seeds[episodes == e][0]) for e in range(kept + 2)]
+    assert per_episode == sorted(set(per_episode))  # resumed with new seeds, no duplicate demos
+
+
+CRASH_IN_COMMIT = """
+import os, signal, sys
+from lerobot_safari.envs.configs import SafariFetchPickPlaceEnv
+from lerobot_safari.envs.experts import make_expert
+from lerobot_safari.record import loop
+env_cfg = SafariFetchPickPlaceEnv()
+recorder = loop.DurableRecorder.create("local/crash", sys.argv[1], env_cfg)
+loop.record_expert_episodes(env_cfg, recorder, make_expert(env_cfg.type), 2, range(0, 900), task="t")
+def crash():  # SIGKILL after the episode's files and info.json are written, before the writers close
+    os.kill(os.getpid(), signal.SIGKILL)
+recorder.dataset.finalize = crash
+loop.record_expert_episodes(env_cfg, recorder, make_expert(env_cfg.type), 1, range(10, 900), task="t")
+"""
+
+
+@pytest.mark.slow
+def test_crash_while_committing_an_episode_rolls_back_to_the_last_commit(tmp_path):
+    from lerobot.datasets import LeRobotDataset
+
+    from lerobot_safari.record.loop import recover_dataset
+
+    root = tmp_path / "crash"
+    proc = subprocess.run([sys.executable, "-c", CRASH_IN_COMMIT, str(root)], env=ENV, capture_output=True)
+    assert proc.returncode == -9, proc.stderr.decode()[-2000:]
+    info = json.loads((root / "meta" / "info.json").read_text())
+    assert info["total_episodes"] == 3  # the half-committed third episode is announced but not readable
+    assert recover_dataset(root)
+    dataset = LeRobotDataset("local/crash", root=root)
+    assert dataset.meta.total_episodes == 2
+    assert len(dataset) == dataset.meta.total_frames
+
+
+ENCODER_ARGS = ["--num_frames=200", "--steps=30", "--batch_size=16"]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(
+    "env_type", ["safari_fetch_stack", "safari_sawyer_nut_peg", "safari_sawyer_push_vision"]
+)
+def test_record_train_eval_on_each_new_env_type(tmp_path, env_type):
+    data, train_dir, out = tmp_path / "demos", tmp_path / "train", tmp_path / "eval"
+    run(
+        "safari-record",
+        f"--env.type={env_type}",
+        "--dataset.repo_id=local/demos",
+        f"--dataset.root={data}",
+        "--dataset.num_episodes=3",
+        "--mode=dart",
+        cwd=tmp_path,
+    )
+    extra = []
+    if env_type == "safari_sawyer_push_vision":
+        run(
+            "safari-train-encoder",
+            f"--env.type={env_type}",
+            f"--output_dir={tmp_path / 'enc'}",
+            *ENCODER_ARGS,
+            cwd=tmp_path,
+        )
+        extra = [f"--policy.vision_encoder_path={tmp_path / 'enc'}"]
+    run(
+        "lerobot-train",
+        "--policy.type=safari",
+        *extra,
+        "--dataset.repo_id=local/demos",
+        f"--dataset.root={data}",
+        "--dataset.eval_split=0.34",
+        f"--output_dir={train_dir}",
+        "--steps=10",
+        "--batch_size=8",
+        "--save_freq=10",
+        "--num_workers=0",
+        "--policy.device=cpu",
+        "--policy.push_to_hub=false",
+        cwd=tmp_path,
+    )
+    model = train_dir / "checkpoints" / "last" / "pretrained_model"
+    run("safari-calibrate", f"--policy_path={model}", cwd=tmp_path)
+    run(
+        "lerobot-eval",
+        f"--policy.path={model}",
+        f"--env.type={env_type}",
+        "--env.episode_length=15",
+        "--eval.n_episodes=2",
+        "--eval.batch_size=2",
+        "--policy.device=cpu",
+        f"--output_dir={out}",
+        cwd=tmp_path,
+    )
+    info = json.loads((out / "eval_info.json").read_text())
+    assert info["overall"]["n_episodes"] == 2
+    assert len(list((out / "videos").rglob("*.mp4"))) == 2

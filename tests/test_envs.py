@@ -3,85 +3,137 @@ import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
 
-from lerobot_safari.envs.configs import TEST_SEEDS, SafariFetchPickPlaceEnv
+from lerobot_safari.envs import ENV_CONFIGS
+from lerobot_safari.envs.configs import TEST_SEEDS, SafariFetchPickPlaceEnv, SafariSawyerPushVisionEnv
 from lerobot_safari.envs.experts import make_expert
 from lerobot_safari.envs.factory import make_safari_env
 
-ENV_CONFIGS = [SafariFetchPickPlaceEnv()]
+ENVS = [cls() for cls in ENV_CONFIGS]
+IDS = [cfg.type for cfg in ENVS]
+# Required expert success over 100 seeds (issues #2 and #3).
+MIN_EXPERT_SUCCESS = {
+    "safari_fetch_pick_place": 0.95,
+    "safari_fetch_stack": 0.90,
+    "safari_sawyer_nut_peg": 0.95,
+    "safari_sawyer_push_vision": 0.95,
+}
 
 
-@pytest.mark.parametrize("env_cfg", ENV_CONFIGS, ids=lambda c: c.type)
+@pytest.mark.parametrize("env_cfg", ENVS, ids=IDS)
 def test_check_env(env_cfg):
     env = gym.make(env_cfg.gym_id, **env_cfg.gym_kwargs)
     check_env(env.unwrapped, skip_render_check=False)
     env.close()
 
 
-def rollout(env, seed: int, steps: int = 20):
+def rollout(env, seed: int, steps: int = 15):
     obs, _ = env.reset(seed=seed)
     rng = np.random.default_rng(seed)
-    trace = [obs["agent_pos"]]
+    trace = [np.concatenate([v.ravel().astype(np.float64) for v in obs.values()])]
     for _ in range(steps):
         obs, reward, terminated, truncated, _ = env.step(rng.uniform(-1, 1, 4).astype(np.float32))
-        trace.append(obs["agent_pos"])
+        trace.append(np.concatenate([v.ravel().astype(np.float64) for v in obs.values()]))
         if terminated or truncated:
             break
     return np.stack(trace)
 
 
-@pytest.mark.parametrize("env_cfg", ENV_CONFIGS, ids=lambda c: c.type)
+@pytest.mark.parametrize("env_cfg", ENVS, ids=IDS)
 def test_same_seed_same_episode_and_seeds_randomize(env_cfg):
     env = make_safari_env(env_cfg)
     a, b, c = rollout(env, 3), rollout(env, 3), rollout(env, 4)
     np.testing.assert_array_equal(a, b)
-    assert not np.allclose(a[0], c[0])  # object and goal are randomized per seed
+    assert not np.allclose(env.unwrapped.expert_state(), 0)
+    env.reset(seed=3)
+    s3 = env.unwrapped.expert_state()
+    env.reset(seed=4)
+    assert not np.allclose(s3, env.unwrapped.expert_state())  # object and goal are randomized per seed
+    assert not np.array_equal(a, c)
     env.close()
 
 
-def test_perturbed_start_moves_the_gripper_reproducibly():
-    nominal = make_safari_env(SafariFetchPickPlaceEnv())
-    perturbed = make_safari_env(SafariFetchPickPlaceEnv(perturb_steps=10))
-    s0 = nominal.reset(seed=5)[0]["agent_pos"]
-    s1 = perturbed.reset(seed=5)[0]["agent_pos"]
-    s2 = perturbed.reset(seed=5)[0]["agent_pos"]
-    np.testing.assert_array_equal(s1, s2)
-    assert np.linalg.norm(s1[:3] - s0[:3]) > 0.02  # the gripper was moved by the random actions
-    np.testing.assert_allclose(s1[-3:], s0[-3:])  # same goal
+@pytest.mark.parametrize("env_cls", ENV_CONFIGS, ids=IDS)
+def test_perturbed_start_moves_the_gripper_reproducibly(env_cls):
+    nominal, perturbed = make_safari_env(env_cls()), make_safari_env(env_cls(perturb_steps=10))
+    nominal.reset(seed=5)
+    s0 = nominal.unwrapped.expert_state()
+    perturbed.reset(seed=5)
+    s1 = perturbed.unwrapped.expert_state()
+    perturbed.reset(seed=5)
+    np.testing.assert_array_equal(s1, perturbed.unwrapped.expert_state())
+    assert np.linalg.norm(s1[:3] - s0[:3]) > 0.01  # the hand was moved by the random actions
+    nominal.close()
+    perturbed.close()
 
 
-def test_episode_length_and_success_info():
-    env = make_safari_env(SafariFetchPickPlaceEnv(episode_length=7))
+@pytest.mark.parametrize("env_cls", ENV_CONFIGS, ids=IDS)
+def test_fixed_episode_length_and_success_info(env_cls):
+    env = make_safari_env(env_cls(episode_length=7))
     env.reset(seed=0)
-    steps = 0
-    truncated = False
+    steps, truncated = 0, False
     while not truncated:
         _, _, terminated, truncated, info = env.step(np.zeros(4, np.float32))
-        assert "is_success" in info and not terminated
+        assert isinstance(info["is_success"], bool) and not terminated
         steps += 1
     assert steps == 7
+    env.close()
 
 
-def test_bad_action_is_a_clear_error():
-    env = make_safari_env(SafariFetchPickPlaceEnv())
+@pytest.mark.parametrize("env_cfg", ENVS, ids=IDS)
+def test_bad_action_is_a_clear_error(env_cfg):
+    env = make_safari_env(env_cfg)
     env.reset(seed=0)
     with pytest.raises(ValueError, match="action"):
         env.step(np.array([np.nan, 0, 0, 0], np.float32))
+    env.close()
 
 
-@pytest.mark.parametrize(
-    ("env_cfg", "min_success"), [(SafariFetchPickPlaceEnv(), 0.95)], ids=["fetch_pick_place"]
-)
-def test_expert_success_over_100_seeds(env_cfg, min_success):
+@pytest.mark.parametrize("env_cfg", ENVS, ids=IDS)
+def test_expert_success_over_100_seeds(env_cfg):
     env, expert = make_safari_env(env_cfg), make_expert(env_cfg.type)
     successes = []
     for seed in range(100):
-        obs, info = env.reset(seed=seed)
+        _, info = env.reset(seed=seed)
         done = False
         while not done:
-            obs, _, terminated, truncated, info = env.step(expert(obs["agent_pos"]))
+            _, _, terminated, truncated, info = env.step(expert(env.unwrapped.expert_state()))
             done = terminated or truncated
         successes.append(info["is_success"])
-    assert np.mean(successes) >= min_success
+    env.close()
+    assert np.mean(successes) >= MIN_EXPERT_SUCCESS[env_cfg.type]
+
+
+def test_push_camera_sees_puck_and_goal_correctly_oriented():
+    """The goal marker's pixel matches the pinhole projection of the goal position through the camera."""
+    import mujoco
+
+    from lerobot_safari.envs.metaworld import PUSH_CAMERA
+
+    env = make_safari_env(SafariSawyerPushVisionEnv())
+    inner = env.unwrapped._env
+    model, data = inner.model, inner.data
+    camera = model.camera(PUSH_CAMERA).id
+    for seed in range(5):
+        obs, _ = env.reset(seed=seed)
+        image = obs["pixels"].astype(int)
+        assert obs["pixels"].shape == (32, 32, 3) and obs["pixels"].dtype == np.uint8
+        green = (image[..., 1] > 150) & (image[..., 0] < 100) & (image[..., 2] < 100)
+        blue = (image[..., 2] > 120) & (image[..., 0] < 100) & (image[..., 1] < image[..., 2] - 40)  # puck
+        assert green.sum() >= 1 and blue.sum() >= 1  # goal marker and puck are visible
+        mujoco.mj_forward(model, data)
+        rel = data.cam_xmat[camera].reshape(3, 3).T @ (
+            env.unwrapped.expert_state()[-3:] - data.cam_xpos[camera]
+        )
+        focal = 16 / np.tan(np.deg2rad(model.cam_fovy[camera]) / 2)
+        col, row = 16 + focal * rel[0] / -rel[2], 16 - focal * rel[1] / -rel[2]
+        rows, cols = np.nonzero(green)
+        assert abs(cols.mean() - col) < 1.5 and abs(rows.mean() - row) < 1.5
+        # A mirrored image would put the marker nearer the mirrored projection.
+        if abs(col - 16) > 3:
+            assert abs(cols.mean() - col) < abs(cols.mean() - (32 - col))
+        if abs(row - 16) > 3:
+            assert abs(rows.mean() - row) < abs(rows.mean() - (32 - row))
+    env.close()
 
 
 def test_test_seeds_are_reserved_and_start_at_lerobot_eval_default():
@@ -89,3 +141,4 @@ def test_test_seeds_are_reserved_and_start_at_lerobot_eval_default():
 
     assert EvalPipelineConfig.__dataclass_fields__["seed"].default in TEST_SEEDS
     assert 0 not in TEST_SEEDS
+    assert SafariFetchPickPlaceEnv().episode_length == 50

@@ -6,7 +6,7 @@ from lerobot.utils.constants import ACTION, OBS_STATE
 from lerobot_safari.envs.configs import TEST_SEED_START, SafariFetchPickPlaceEnv
 from lerobot_safari.envs.experts import make_expert
 from lerobot_safari.envs.factory import make_safari_env
-from lerobot_safari.record.loop import DurableRecorder, record_expert_episodes
+from lerobot_safari.record.loop import EPISODE_SEED, DurableRecorder, record_expert_episodes
 from tests.conftest import REPO_ID
 
 
@@ -39,3 +39,49 @@ def test_recording_refuses_test_seeds(tmp_path):
     recorder.close()
     # The episode recorded before the refusal is kept and readable.
     assert LeRobotDataset("local/x", root=tmp_path / "x").meta.total_episodes == 1
+
+
+def test_dart_executes_noisy_actions_and_stores_clean_expert_labels(tmp_path):
+    env_cfg = SafariFetchPickPlaceEnv()
+    recorder = DurableRecorder.create("local/dart", tmp_path / "dart", env_cfg)
+    expert = make_expert(env_cfg.type)
+    record_expert_episodes(
+        env_cfg, recorder, expert, 2, range(50, 900), task="t", mode="dart", dart_noise_std=0.3
+    )
+    recorder.close()
+    frames = LeRobotDataset("local/dart", root=tmp_path / "dart").hf_dataset.with_format("numpy")
+    states, actions = np.stack(frames[OBS_STATE]), np.stack(frames[ACTION])
+    episodes = np.asarray(frames["episode_index"])
+    # Labels are the clean expert action of each stored state (the expert is a function of the state).
+    np.testing.assert_allclose(np.stack([expert(s) for s in states]), actions, atol=1e-6)
+    # The executed actions were not the labels: replaying the labels from the same seed diverges.
+    env = make_safari_env(env_cfg)
+    obs, _ = env.reset(seed=int(np.asarray(frames[EPISODE_SEED]).ravel()[0]))
+    ep0 = episodes == 0
+    for action in actions[ep0][:5]:
+        obs, *_ = env.step(action)
+    assert not np.allclose(obs["agent_pos"], states[ep0][5], atol=1e-3)
+    env.close()
+
+
+def test_vision_dataset_stores_32x32_images(tmp_path):
+    from lerobot.utils.constants import OBS_IMAGE
+
+    from lerobot_safari.envs.configs import SafariSawyerPushVisionEnv
+
+    env_cfg = SafariSawyerPushVisionEnv()
+    recorder = DurableRecorder.create("local/vision", tmp_path / "vision", env_cfg)
+    record_expert_episodes(env_cfg, recorder, make_expert(env_cfg.type), 1, range(7, 900), task="push")
+    recorder.close()
+    dataset = LeRobotDataset("local/vision", root=tmp_path / "vision")
+    assert dataset.meta.features[OBS_IMAGE]["dtype"] == "image"
+    item = dataset[0]
+    assert (
+        item[OBS_IMAGE].shape == (3, 32, 32) and 0.0 <= item[OBS_IMAGE].min() <= item[OBS_IMAGE].max() <= 1.0
+    )
+    assert item[OBS_STATE].shape == (6,)
+    # The stored frame is the env's frame of that seed (lossless PNG).
+    env = make_safari_env(env_cfg)
+    obs, _ = env.reset(seed=7)
+    np.testing.assert_array_equal((item[OBS_IMAGE].numpy().transpose(1, 2, 0) * 255).round(), obs["pixels"])
+    env.close()

@@ -246,8 +246,9 @@ class SawyerPushVisionEnv(MetaWorldSafariEnv):
         model.cam_pos[camera] = PUSH_CAMERA_POS
         model.cam_quat[camera] = look_at_quat(PUSH_CAMERA_POS, PUSH_CAMERA_TARGET)
         model.cam_fovy[camera] = PUSH_CAMERA_FOVY
-        puck = model.body("obj").id
-        model.geom_rgba[model.geom_bodyid == puck] = PUCK_RGBA
+        puck = model.geom_bodyid == model.body("obj").id
+        model.geom_matid[puck] = -1  # drop the textured material so that the colour shows
+        model.geom_rgba[puck] = PUCK_RGBA
         super().__init__(inner, max_episode_steps, perturb_steps, perturb_std, render_mode)
         self.image_size = image_size
         self.render_width, self.render_height = render_width, render_height
@@ -260,9 +261,13 @@ class SawyerPushVisionEnv(MetaWorldSafariEnv):
         self._frame: np.ndarray | None = None
 
     def camera_frame(self) -> np.ndarray:
-        """The current 32x32 RGB frame, HWC uint8, oriented as a pinhole image of the camera (MuJoCo's
-        off-screen buffer through gymnasium's renderer comes out mirrored left-right)."""
-        return np.ascontiguousarray(np.flip(self._env.render(), axis=1))
+        """The current 32x32 RGB frame, HWC uint8, first row at the top of the view. Kinematics are
+        recomputed first: Meta-World moves the goal site on reset without updating the derived positions,
+        which would render the previous episode's goal."""
+        import mujoco
+
+        mujoco.mj_forward(self._env.model, self._env.data)
+        return np.ascontiguousarray(self._env.render())
 
     def _observation(self) -> dict[str, np.ndarray]:
         hand, previous = self._raw[HAND_POS], self._raw[18:21]

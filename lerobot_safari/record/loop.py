@@ -4,12 +4,17 @@ Modes are policies of *how the expert acts*: `passive` executes the expert's act
 2017) executes the expert's action plus Gaussian noise and stores the clean expert action as the label.
 
 Durability: LeRobot v3 keeps its parquet writers open until `finalize()`, so a killed process would leave
-the files of the whole session unreadable. `DurableRecorder` therefore finalizes after every saved episode
-and resumes the dataset for the next one (each episode lands in its own data file): a crash, Ctrl-C or
-SIGKILL loses only the episode in progress.
+the files of the whole session unreadable. `DurableRecorder` therefore commits every saved episode: it
+finalizes (each episode lands in files of its own), records the committed file list in
+`meta/safari_commit.json`, and resumes the dataset for the next episode. A crash, Ctrl-C or SIGKILL loses only
+the episode in progress; if it struck while an episode was being committed, `recover_dataset` (run by
+`--resume`) rolls the dataset back to the last commit.
 """
 
+import json
 import logging
+import os
+import shutil
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -36,12 +41,65 @@ def record_features(env_cfg: EnvConfig, use_videos: bool = False) -> dict[str, d
     }
 
 
+COMMIT_FILE = "meta/safari_commit.json"
+PENDING_DIR = ".safari_pending"  # info.json and stats.json of the last commit while the next one is written
+ROLLBACK_FILES = ("meta/info.json", "meta/stats.json", "meta/tasks.parquet")
+
+
+def dataset_files(root: Path) -> list[str]:
+    """Parquet and video files of a dataset, relative to its root."""
+    return sorted(
+        str(p.relative_to(root))
+        for sub in ("data", "meta/episodes", "videos")
+        for p in (root / sub).rglob("*")
+        if p.is_file()
+    )
+
+
+def write_commit(root: Path) -> None:
+    """Atomically record the dataset's current (complete) files as the last commit."""
+    tmp = root / (COMMIT_FILE + ".tmp")
+    tmp.write_text(json.dumps({"files": dataset_files(root)}))
+    os.replace(tmp, root / COMMIT_FILE)
+
+
+def recover_dataset(root) -> bool:
+    """Roll a dataset back to its last commit after a crash during a commit; True if anything was undone.
+
+    Removes files written after the commit and restores info.json / stats.json; also drops the image
+    files of an episode that was never saved.
+    """
+    root = Path(root)
+    changed = False
+    if (root / "images").exists():
+        shutil.rmtree(root / "images")
+        changed = True
+    pending = root / PENDING_DIR
+    if not pending.exists():
+        return changed
+    committed = set(json.loads((root / COMMIT_FILE).read_text())["files"])
+    for rel in dataset_files(root):
+        if rel not in committed:
+            (root / rel).unlink()
+    for rel in ROLLBACK_FILES:
+        saved = pending / Path(rel).name
+        if saved.exists():
+            shutil.copyfile(saved, root / rel)
+        elif (root / rel).exists():
+            (root / rel).unlink()
+    shutil.rmtree(pending)
+    logging.warning("rolled %s back to its last committed episode", root)
+    return True
+
+
 class DurableRecorder:
     """A writable LeRobotDataset whose finished episodes are on disk, complete, as soon as they are saved."""
 
     def __init__(self, dataset: LeRobotDataset):
         self.dataset = dataset
         self.repo_id, self.root = dataset.repo_id, Path(dataset.root)
+        if not (self.root / COMMIT_FILE).exists():
+            write_commit(self.root)
 
     @classmethod
     def create(cls, repo_id: str, root, env_cfg: EnvConfig, use_videos: bool = False) -> "DurableRecorder":
@@ -57,6 +115,7 @@ class DurableRecorder:
 
     @classmethod
     def resume(cls, repo_id: str, root, env_cfg: EnvConfig) -> "DurableRecorder":
+        recover_dataset(root)
         dataset = LeRobotDataset.resume(repo_id, root=root)
         expected = record_features(env_cfg, use_videos=False)
         for key, spec in expected.items():
@@ -87,9 +146,16 @@ class DurableRecorder:
         self.dataset.clear_episode_buffer()
 
     def save_episode(self) -> None:
-        """Save the buffered episode and make it durable (finalize, then reopen for the next one)."""
+        """Save the buffered episode and commit it (finalize, record the files, reopen for the next one)."""
+        pending = self.root / PENDING_DIR
+        pending.mkdir(exist_ok=True)
+        for rel in ROLLBACK_FILES:
+            if (self.root / rel).exists():
+                shutil.copyfile(self.root / rel, pending / Path(rel).name)
         self.dataset.save_episode()
         self.dataset.finalize()
+        write_commit(self.root)
+        shutil.rmtree(pending)
         self.dataset = LeRobotDataset.resume(self.repo_id, root=self.root)
 
     def close(self) -> None:
