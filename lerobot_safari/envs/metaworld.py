@@ -3,6 +3,7 @@
 from typing import Any
 
 import gymnasium as gym
+import mujoco
 import numpy as np
 
 from lerobot_safari.envs.fetch import make_fast_renderer
@@ -38,8 +39,6 @@ def make_metaworld_env(env_name: str, **kwargs):
 
 def look_at_quat(pos: np.ndarray, target: np.ndarray) -> np.ndarray:
     """MuJoCo camera quaternion (w, x, y, z) looking from `pos` at `target` with world z up."""
-    import mujoco
-
     forward = (target - pos) / np.linalg.norm(target - pos)
     z = -forward  # a MuJoCo camera looks along its -z axis
     x = np.cross([0.0, 0.0, 1.0], z)
@@ -101,6 +100,9 @@ class MetaWorldSafariEnv(gym.Env):
             action = np.clip(self.np_random.normal(0.0, self.perturb_std, 4), -1.0, 1.0)
             action[3] = -1.0  # gripper open
             raw, _, _, _, info = self._env.step(action.astype(np.float32))
+        # Meta-World moves the goal site on reset without recomputing derived positions: without this, frames
+        # rendered before the first step show the previous episode's goal.
+        mujoco.mj_forward(self._env.model, self._env.data)
         self._raw = raw
         self._steps = 0
         return self._observation(), {"is_success": bool(info["success"])}
@@ -261,12 +263,7 @@ class SawyerPushVisionEnv(MetaWorldSafariEnv):
         self._frame: np.ndarray | None = None
 
     def camera_frame(self) -> np.ndarray:
-        """The current 32x32 RGB frame, HWC uint8, first row at the top of the view. Kinematics are
-        recomputed first: Meta-World moves the goal site on reset without updating the derived positions,
-        which would render the previous episode's goal."""
-        import mujoco
-
-        mujoco.mj_forward(self._env.model, self._env.data)
+        """The current 32x32 RGB frame, HWC uint8, first row at the top of the view."""
         return np.ascontiguousarray(self._env.render())
 
     def _observation(self) -> dict[str, np.ndarray]:
