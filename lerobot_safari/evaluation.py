@@ -46,8 +46,8 @@ def rollout_policy(
         stop_on_failure: end an episode (as a failure) at the first step where a failure is predicted.
             Needs a calibrated policy.
     """
-    if stop_on_failure and not policy.is_calibrated:
-        policy.failure_threshold  # noqa: B018  (raises the calibration error)
+    if stop_on_failure:
+        policy.require_calibration("stop on predicted failures")
     envs = [make_safari_env(env_cfg) for _ in seeds]
     observations = [env.reset(seed=seed)[0] for env, seed in zip(envs, seeds, strict=True)]
     results = [EpisodeResult(seed, False, 0, None, False) for seed in seeds]

@@ -20,7 +20,7 @@ from lerobot_safari.calibration import (
     query_threshold,
 )
 from lerobot_safari.configuration_safari import SafariConfig
-from lerobot_safari.imagination import denoising_error, imagined_uncertainty
+from lerobot_safari.imagination import imagined_uncertainty
 from lerobot_safari.networks import SafariDenoisingAutoencoder, SafariDynamicsNet, SafariPolicyNet
 from lerobot_safari.planner import PlannerSettings, plan_familiar_actions, shift_plan
 from lerobot_safari.vision import ENCODER_WEIGHTS, SafariConvAutoencoder
@@ -124,7 +124,7 @@ class SafariPolicy(PreTrainedPolicy):
     def is_calibrated(self) -> bool:
         return bool(torch.isfinite(self.err_train)) and bool(torch.isfinite(self.heldout_u_quantiles).all())
 
-    def _require_calibration(self, what: str) -> None:
+    def require_calibration(self, what: str) -> None:
         if not self.is_calibrated:
             raise RuntimeError(
                 f"SAFARI cannot {what}: the policy is not calibrated (err_train and held-out u are unset). "
@@ -135,13 +135,13 @@ class SafariPolicy(PreTrainedPolicy):
     @property
     def query_threshold(self) -> float:
         """u above which the robot asks for an expert demonstration."""
-        self._require_calibration("gate on uncertainty")
+        self.require_calibration("gate on uncertainty")
         return float(query_threshold(self.config, self.err_train, self.heldout_u_quantiles))
 
     @property
     def failure_threshold(self) -> float:
         """u above which a failure is predicted and execution should stop."""
-        self._require_calibration("predict failures")
+        self.require_calibration("predict failures")
         return float(failure_threshold(self.config, self.err_train, self.heldout_u_quantiles))
 
     def needs_expert(self, uncertainty: Tensor) -> Tensor:
@@ -155,7 +155,7 @@ class SafariPolicy(PreTrainedPolicy):
     @property
     def failure_predicted(self) -> Tensor:
         """(B,) bool: which episodes predicted a failure since the last reset (sticky)."""
-        self._require_calibration("report predicted failures")
+        self.require_calibration("report predicted failures")
         if self._failure_predicted is None:
             raise RuntimeError("failure_predicted is set by select_action; call it first")
         return self._failure_predicted
@@ -239,9 +239,6 @@ class SafariModel(nn.Module):
             "dae_loss": dae_loss,
             "loss": loss,
         }
-
-    def denoising_error(self, state: Tensor) -> Tensor:
-        return denoising_error(self.dae, state)
 
 
 def planner_settings(config: SafariConfig) -> PlannerSettings:
