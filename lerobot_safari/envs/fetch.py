@@ -12,6 +12,8 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
+from lerobot_safari.envs.base import SafariSimEnv
+
 FETCH_PICK_PLACE_TASK = "Pick up the cube and place it at the goal."
 FETCH_STACK_TASK = "Stack the second cube on the first one at the goal."
 # A close camera: the gymnasium-robotics default is far away from the table.
@@ -25,48 +27,40 @@ STACK_OBS_DIM, STACK_GOAL_DIM = 34, 6
 CUBE_SIZE = 0.05  # edge length of the Fetch cubes (m)
 
 
-def make_fast_renderer(model) -> None:
-    """Switch off shadows and multisampling: 4-30x faster off-screen rendering on a software renderer."""
-    model.vis.quality.shadowsize = 0
-    model.vis.quality.offsamples = 0
+class FetchSafariEnv(SafariSimEnv):
+    """The Fetch tasks: a gymnasium-robotics `MujocoFetchEnv` (built by `make_inner`) with its flat
+    observation and goal concatenated in `agent_pos`."""
 
-
-class FetchSafariEnv(gym.Env):
-    """Common episode logic of the Fetch tasks: flat state in `agent_pos`, perturbed starts, success
-    termination and a fixed maximum episode length. Subclasses build `self._env` (a gymnasium-robotics
-    `MujocoFetchEnv`)."""
-
-    metadata = {"render_modes": ["rgb_array"], "render_fps": 25}
     state_dim: int
-    task_description: str
+    default_episode_steps: int
+    gripper_open = 1.0
 
     def __init__(
         self,
-        inner: gym.Env,
-        max_episode_steps: int,
-        perturb_steps: int,
-        perturb_std: float,
-        render_mode: str | None,
+        max_episode_steps: int | None = None,
+        perturb_steps: int = 0,
+        perturb_std: float = 0.3,
+        render_mode: str | None = None,
+        render_width: int = 128,
+        render_height: int = 128,
     ):
-        if max_episode_steps < 1:
-            raise ValueError(f"max_episode_steps must be >= 1, got {max_episode_steps}")
-        if perturb_steps < 0 or perturb_std < 0:
-            raise ValueError(
-                f"perturb_steps and perturb_std must be >= 0, got {perturb_steps}, {perturb_std}"
-            )
-        self._env = inner
-        make_fast_renderer(self._env.model)
-        self._max_episode_steps = max_episode_steps
-        self.perturb_steps = perturb_steps
-        self.perturb_std = perturb_std
-        self.render_mode = render_mode
+        inner = self.make_inner(
+            render_mode=render_mode,
+            width=render_width,
+            height=render_height,
+            default_camera_config=FETCH_CAMERA,
+        )
+        steps = self.default_episode_steps if max_episode_steps is None else max_episode_steps
+        super().__init__(inner, steps, perturb_steps, perturb_std, render_mode)
         self.task = self.task_description
-        self.action_space = gym.spaces.Box(-1.0, 1.0, (4,), np.float32)
         self.observation_space = gym.spaces.Dict(
             {"agent_pos": gym.spaces.Box(-np.inf, np.inf, (self.state_dim,), np.float32)}
         )
-        self._steps = 0
         self._last_state: np.ndarray | None = None
+
+    @staticmethod
+    def make_inner(**kwargs) -> gym.Env:
+        raise NotImplementedError
 
     def _observation(self, raw: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
         self._last_state = np.concatenate([raw["observation"], raw["desired_goal"]]).astype(np.float32)
@@ -79,28 +73,17 @@ class FetchSafariEnv(gym.Env):
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         super().reset(seed=seed)
         raw, info = self._env.reset(seed=seed)
-        for _ in range(self.perturb_steps):
-            action = np.clip(self.np_random.normal(0.0, self.perturb_std, 4), -1.0, 1.0)
-            action[3] = 1.0  # gripper open
-            raw, _, _, _, info = self._env.step(action.astype(np.float32))
+        for action in self.perturbation_actions():
+            raw, _, _, _, info = self._env.step(action)
         self._steps = 0
         return self._observation(raw), {"is_success": bool(info.get("is_success", 0.0))}
 
-    def step(self, action: np.ndarray):
-        action = np.asarray(action, dtype=np.float32)
-        if action.shape != (4,) or not np.all(np.isfinite(action)):
-            raise ValueError(f"action must be a finite array of shape (4,), got {action!r}")
-        raw, reward, _, _, info = self._env.step(np.clip(action, -1.0, 1.0))
-        self._steps += 1
-        success = bool(info["is_success"])
-        truncated = self._steps >= self._max_episode_steps and not success
-        return self._observation(raw), float(reward), success, truncated, {"is_success": success}
+    def _inner_step(self, action: np.ndarray):
+        raw, reward, _, _, info = self._env.step(action)
+        return self._observation(raw), reward, bool(info["is_success"])
 
     def render(self) -> np.ndarray | None:
         return self._env.render()
-
-    def close(self) -> None:
-        self._env.close()
 
 
 class FetchPickAndPlaceEnv(FetchSafariEnv):
@@ -143,26 +126,13 @@ class FetchPickAndPlaceEnv(FetchSafariEnv):
 
     state_dim = FETCH_OBS_DIM + GOAL_DIM
     task_description = FETCH_PICK_PLACE_TASK
+    default_episode_steps = 50
 
-    def __init__(
-        self,
-        max_episode_steps: int = 50,
-        perturb_steps: int = 0,
-        perturb_std: float = 0.3,
-        render_mode: str | None = None,
-        render_width: int = 128,
-        render_height: int = 128,
-    ):
+    @staticmethod
+    def make_inner(**kwargs) -> gym.Env:
         from gymnasium_robotics.envs.fetch.pick_and_place import MujocoFetchPickAndPlaceEnv
 
-        check_render_mode(render_mode)
-        inner = MujocoFetchPickAndPlaceEnv(
-            render_mode=render_mode,
-            width=render_width,
-            height=render_height,
-            default_camera_config=FETCH_CAMERA,
-        )
-        super().__init__(inner, max_episode_steps, perturb_steps, perturb_std, render_mode)
+        return MujocoFetchPickAndPlaceEnv(**kwargs)
 
 
 class FetchStackEnv(FetchSafariEnv):
@@ -206,29 +176,11 @@ class FetchStackEnv(FetchSafariEnv):
 
     state_dim = STACK_OBS_DIM + STACK_GOAL_DIM
     task_description = FETCH_STACK_TASK
+    default_episode_steps = 100
 
-    def __init__(
-        self,
-        max_episode_steps: int = 100,
-        perturb_steps: int = 0,
-        perturb_std: float = 0.3,
-        render_mode: str | None = None,
-        render_width: int = 128,
-        render_height: int = 128,
-    ):
-        check_render_mode(render_mode)
-        inner = make_mujoco_fetch_stack_env(
-            render_mode=render_mode,
-            width=render_width,
-            height=render_height,
-            default_camera_config=FETCH_CAMERA,
-        )
-        super().__init__(inner, max_episode_steps, perturb_steps, perturb_std, render_mode)
-
-
-def check_render_mode(render_mode: str | None) -> None:
-    if render_mode not in (None, "rgb_array"):
-        raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
+    @staticmethod
+    def make_inner(**kwargs) -> gym.Env:
+        return make_mujoco_fetch_stack_env(**kwargs)
 
 
 @functools.cache

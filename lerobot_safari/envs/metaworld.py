@@ -6,7 +6,7 @@ import gymnasium as gym
 import mujoco
 import numpy as np
 
-from lerobot_safari.envs.fetch import make_fast_renderer
+from lerobot_safari.envs.base import SafariSimEnv
 
 SAWYER_NUT_PEG_TASK = "Pick up the nut and place it onto the peg."
 SAWYER_PUSH_TASK = "Push the blue puck to the goal."
@@ -49,37 +49,22 @@ def look_at_quat(pos: np.ndarray, target: np.ndarray) -> np.ndarray:
     return quat
 
 
-class MetaWorldSafariEnv(gym.Env):
-    """Common episode logic of the Meta-World tasks: seeded randomization, perturbed starts (k random
-    actions with the gripper open), success termination (`info["success"]`), fixed maximum length."""
+class MetaWorldSafariEnv(SafariSimEnv):
+    """The Meta-World tasks: seeded randomization, success from `info["success"]`, the full 39-d state kept
+    for the expert."""
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 80}
     env_name: str
-    task_description: str
+    gripper_open = -1.0
 
     def __init__(self, inner, max_episode_steps: int, perturb_steps: int, perturb_std: float, render_mode):
-        if max_episode_steps < 1:
-            raise ValueError(f"max_episode_steps must be >= 1, got {max_episode_steps}")
-        if perturb_steps < 0 or perturb_std < 0:
-            raise ValueError(
-                f"perturb_steps and perturb_std must be >= 0, got {perturb_steps}, {perturb_std}"
-            )
         if max_episode_steps + perturb_steps > inner.max_path_length:
             raise ValueError(
                 f"max_episode_steps + perturb_steps must be <= {inner.max_path_length} (Meta-World's path "
                 f"length), got {max_episode_steps} + {perturb_steps}"
             )
-        if render_mode not in (None, "rgb_array"):
-            raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
-        self._env = inner
-        make_fast_renderer(inner.model)
-        self._max_episode_steps = max_episode_steps
-        self.perturb_steps = perturb_steps
-        self.perturb_std = perturb_std
-        self.render_mode = render_mode
+        super().__init__(inner, max_episode_steps, perturb_steps, perturb_std, render_mode)
         self.task = self.env_name
-        self.action_space = gym.spaces.Box(-1.0, 1.0, (4,), np.float32)
-        self._steps = 0
         self._raw: np.ndarray | None = None
         self.metadata = {**self.metadata, "render_fps": round(1.0 / inner.dt)}
 
@@ -96,10 +81,8 @@ class MetaWorldSafariEnv(gym.Env):
             self._env.seed(seed)
         raw, _ = self._env.reset()
         info = {"success": 0.0}
-        for _ in range(self.perturb_steps):
-            action = np.clip(self.np_random.normal(0.0, self.perturb_std, 4), -1.0, 1.0)
-            action[3] = -1.0  # gripper open
-            raw, _, _, _, info = self._env.step(action.astype(np.float32))
+        for action in self.perturbation_actions():
+            raw, _, _, _, info = self._env.step(action)
         # Meta-World moves the goal site on reset without recomputing derived positions: without this, frames
         # rendered before the first step show the previous episode's goal.
         mujoco.mj_forward(self._env.model, self._env.data)
@@ -107,18 +90,9 @@ class MetaWorldSafariEnv(gym.Env):
         self._steps = 0
         return self._observation(), {"is_success": bool(info["success"])}
 
-    def step(self, action: np.ndarray):
-        action = np.asarray(action, dtype=np.float32)
-        if action.shape != (4,) or not np.all(np.isfinite(action)):
-            raise ValueError(f"action must be a finite array of shape (4,), got {action!r}")
-        self._raw, reward, _, _, info = self._env.step(np.clip(action, -1.0, 1.0))
-        self._steps += 1
-        success = bool(info["success"])
-        truncated = self._steps >= self._max_episode_steps and not success
-        return self._observation(), float(reward), success, truncated, {"is_success": success}
-
-    def close(self) -> None:
-        self._env.close()
+    def _inner_step(self, action: np.ndarray):
+        self._raw, reward, _, _, info = self._env.step(action)
+        return self._observation(), reward, bool(info["success"])
 
 
 class SawyerNutPegEnv(MetaWorldSafariEnv):

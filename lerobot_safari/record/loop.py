@@ -266,7 +266,6 @@ def collect_random_frames(
     env = make_safari_env(env_cfg)
     rng = np.random.default_rng(seed)
     frames: list[np.ndarray] = []
-    episode = 0
     try:
         with tqdm(total=num_frames, desc="random interaction", unit="frame") as bar:
             while len(frames) < num_frames:
@@ -285,7 +284,6 @@ def collect_random_frames(
                     )
                     if terminated or truncated:
                         break
-                episode += 1
     finally:
         env.close()
     return np.stack(frames).transpose(0, 3, 1, 2).astype(np.float32) / 255.0
