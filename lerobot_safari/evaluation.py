@@ -9,7 +9,7 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 import torch
 from lerobot.envs.configs import EnvConfig
-from lerobot.utils.constants import OBS_STATE
+from lerobot.envs.utils import preprocess_observation
 from tqdm import trange
 
 from lerobot_safari.envs.factory import make_safari_env
@@ -52,12 +52,14 @@ def rollout_policy(
     observations = [env.reset(seed=seed)[0] for env, seed in zip(envs, seeds, strict=True)]
     results = [EpisodeResult(seed, False, 0, None, False) for seed in seeds]
     active = np.ones(len(seeds), dtype=bool)
-    max_steps = envs[0].unwrapped._max_episode_steps
+    max_steps = envs[0].get_wrapper_attr("_max_episode_steps")  # what lerobot-eval reads
     policy.reset()
     try:
         for step in trange(max_steps, desc="evaluating", leave=False, disable=not progress):
-            state = torch.from_numpy(np.stack([obs["agent_pos"] for obs in observations]))  # (B, D)
-            batch = preprocessor({OBS_STATE: state})
+            # LeRobot's own observation mapping (agent_pos -> observation.state, pixels -> observation.image,
+            # environment_state -> ...), so every task and feature set is fed as lerobot-eval feeds it.
+            raw = {k: np.stack([obs[k] for obs in observations]) for k in observations[0]}  # (B, ...)
+            batch = preprocessor(preprocess_observation(raw))
             action = postprocessor(policy.select_action(batch)).numpy()  # (B, A)
             uncertainty = policy.last_uncertainty.cpu().numpy()  # (B,)
             failed = policy.failure_predicted.cpu().numpy() if policy.is_calibrated else np.zeros_like(active)

@@ -164,31 +164,20 @@ class SafariPolicy(PreTrainedPolicy):
 
     @torch.no_grad()
     def predict_action_chunk(self, batch: dict[str, Tensor], **kwargs) -> Tensor:
-        return self.select_action(batch).unsqueeze(1)  # (B, 1, action_dim)
+        """The action eq. (1) would take now, (B, 1, action_dim). Pure: it reads the planner's warm start but
+        changes no per-episode state (warm start, last_uncertainty, failure flags); `select_action` does."""
+        action, _, _ = self._act(batch)
+        return action.unsqueeze(1)  # (B, 1, action_dim)
 
     @torch.no_grad()
     def select_action(self, batch: dict[str, Tensor], **kwargs) -> Tensor:
         """Eq. (1): a_t = f(s_t) + beta * a_p0, with a_p the uncertainty-minimizing plan (MPC, warm start).
 
-        beta = 0 is plain BC (no planning). Also records u(s_t) in `last_uncertainty` and, when calibrated,
-        updates `failure_predicted`.
+        beta = 0 is plain BC (no planning). Owns the per-episode state: moves the warm start, records u(s_t) in
+        `last_uncertainty` and, when calibrated, updates the sticky `failure_predicted` flags.
         """
-        state = self.policy_state(batch)
-        if state.dim() == 3:  # (B, n_obs_steps, state_dim)
-            state = state[:, -1]
-        m = self.model
-        action = m.policy(state)  # (B, action_dim)
-        if self.config.beta > 0:
-            if self._plan is not None and self._plan.shape[0] != state.shape[0]:
-                self._plan = None
-            plan = plan_familiar_actions(
-                m.policy, m.dynamics, m.dae, state, self._plan, planner_settings(self.config)
-            )  # (B, H, action_dim)
-            self._plan = shift_plan(plan)
-            action = action + self.config.beta * plan[:, 0]
-        uncertainty = imagined_uncertainty(
-            m.policy, m.dynamics, m.dae, state, self.config.imagination_horizon
-        )
+        action, plan, uncertainty = self._act(batch)
+        self._plan = shift_plan(plan) if plan is not None else None
         self.last_uncertainty = uncertainty  # (B,)
         if self.is_calibrated:
             failed = self.predicts_failure(uncertainty)
@@ -196,11 +185,30 @@ class SafariPolicy(PreTrainedPolicy):
                 self._failure_predicted = failed
             else:
                 self._failure_predicted = self._failure_predicted | failed
+        return action
+
+    def _act(self, batch: dict[str, Tensor]) -> tuple[Tensor, Tensor | None, Tensor]:
+        """(action (B, A), plan (B, H, A) or None when beta = 0, u(s_t) (B,)) without touching any state."""
+        state = self.policy_state(batch)
+        if state.dim() == 3:  # (B, n_obs_steps, state_dim)
+            state = state[:, -1]
+        m = self.model
+        action = m.policy(state)  # (B, action_dim)
+        plan = None
+        if self.config.beta > 0:
+            warm = self._plan if self._plan is not None and self._plan.shape[0] == state.shape[0] else None
+            plan = plan_familiar_actions(
+                m.policy, m.dynamics, m.dae, state, warm, planner_settings(self.config)
+            )  # (B, H, action_dim)
+            action = action + self.config.beta * plan[:, 0]
+        uncertainty = imagined_uncertainty(
+            m.policy, m.dynamics, m.dae, state, self.config.imagination_horizon
+        )  # (B,)
         if not torch.isfinite(action).all():
             raise FloatingPointError(
                 "SAFARI produced a non-finite action from a finite state: the checkpoint weights are corrupt"
             )
-        return action
+        return action, plan, uncertainty
 
 
 class SafariModel(nn.Module):

@@ -8,11 +8,16 @@ normalizes them with the policy's preprocessor, and samples minibatches from mem
 
 import logging
 from dataclasses import dataclass
+from pathlib import Path
 
+import numpy as np
 import torch
 from lerobot.configs.types import FeatureType
 from lerobot.datasets import LeRobotDataset, LeRobotDatasetMetadata
+from lerobot.datasets.compute_stats import aggregate_stats
 from lerobot.datasets.factory import resolve_delta_timestamps
+from lerobot.datasets.io_utils import load_nested_dataset
+from lerobot.datasets.utils import EPISODES_DIR
 from lerobot.utils.constants import ACTION, OBS_STATE
 from lerobot.utils.feature_utils import dataset_to_policy_features
 from torch import Tensor
@@ -33,12 +38,45 @@ def policy_features_from_meta(meta: LeRobotDatasetMetadata) -> tuple[dict, dict]
     return {k: ft for k, ft in features.items() if k not in outputs}, outputs
 
 
-def make_policy_for_dataset(config: SafariConfig, meta: LeRobotDatasetMetadata, seed: int):
-    """A fresh SafariPolicy and its processors, with features and normalization stats from the dataset."""
+STAT_NAMES = ("min", "max", "mean", "std", "count")
+
+
+def episodes_stats(meta: LeRobotDatasetMetadata, episodes: list[int], keys: list[str]) -> dict[str, dict]:
+    """Normalization statistics of `keys` over the given episodes only: LeRobot's per-episode statistics
+    (stored in meta/episodes when each episode is saved) aggregated with LeRobot's `aggregate_stats`.
+
+    `meta.stats` aggregates every episode of the dataset, held-out calibration episodes included; a policy
+    must not see those, not even through its normalization.
+    """
+    if not episodes:
+        raise ValueError("normalization statistics need at least one training episode, got none")
+    table = load_nested_dataset(Path(meta.root) / EPISODES_DIR).with_format("numpy")
+    index = {int(e): row for row, e in enumerate(table["episode_index"])}
+    missing = sorted(set(episodes) - set(index))
+    if missing:
+        raise ValueError(f"episodes {missing} are not in {meta.root} (it has {meta.total_episodes} episodes)")
+    per_episode = []
+    for ep in episodes:
+        row = table[index[ep]]
+        per_episode.append(
+            {key: {stat: np.asarray(row[f"stats/{key}/{stat}"]) for stat in STAT_NAMES} for key in keys}
+        )
+    return aggregate_stats(per_episode)
+
+
+def make_policy_for_dataset(
+    config: SafariConfig, meta: LeRobotDatasetMetadata, seed: int, train_episodes: list[int] | None = None
+):
+    """A fresh SafariPolicy and its processors, with features from the dataset and normalization statistics
+    from `train_episodes` (default: every episode, as lerobot-train does)."""
     config.input_features, config.output_features = policy_features_from_meta(meta)
     torch.manual_seed(seed)
     policy = SafariPolicy(config)
-    stats = {k: meta.stats[k] for k in (*config.input_features, ACTION)}
+    keys = [*config.input_features, ACTION]
+    if train_episodes is None:
+        stats = {k: meta.stats[k] for k in keys}
+    else:
+        stats = episodes_stats(meta, train_episodes, keys)
     preprocessor, postprocessor = make_safari_pre_post_processors(config, dataset_stats=stats)
     return policy, preprocessor, postprocessor
 

@@ -59,8 +59,8 @@ def trained(demo_root):
 
     cfg = SafariConfig(device="cpu")
     meta = LeRobotDatasetMetadata(REPO_ID, root=demo_root)
-    policy, pre, post = make_policy_for_dataset(cfg, meta, seed=0)
     train_eps, heldout_eps = list(range(10)), [10, 11]
+    policy, pre, post = make_policy_for_dataset(cfg, meta, seed=0, train_episodes=train_eps)
     data = load_transitions(REPO_ID, demo_root, train_eps, cfg, pre)
     history = train_policy(policy, data, steps=1500, seed=0, progress=False)
     train_frames = load_frames(REPO_ID, demo_root, train_eps, cfg, pre)

@@ -133,6 +133,7 @@ def test_safari_quickstart_smoke(tmp_path):
     assert all(len(s["episodes"]["hybrid"]) == 4 and len(s["episodes"]["bc"]) == 4 for s in results["seeds"])
     assert "| BC (beta=0) |" in proc.stdout and "hybrid - BC" in proc.stdout
     assert (out / "policy_seed0" / "model.safetensors").is_file()
+    assert (out / "uncertainty.png").stat().st_size > 0
 
 
 def committed_episodes(root: Path) -> int:

@@ -142,3 +142,22 @@ def test_test_seeds_are_reserved_and_start_at_lerobot_eval_default():
     assert EvalPipelineConfig.__dataclass_fields__["seed"].default in TEST_SEEDS
     assert 0 not in TEST_SEEDS
     assert SafariFetchPickPlaceEnv().episode_length == 50
+
+
+@pytest.mark.parametrize("env_cls", ENV_CONFIGS, ids=IDS)
+def test_episode_length_above_the_class_default_is_honoured(env_cls):
+    # gym.make's own `max_episode_steps` only adds a TimeLimit wrapper; the length must reach the env itself,
+    # in our factory and in LeRobot's `create_envs` (what lerobot-eval builds and reads `_max_episode_steps` of).
+    cfg = env_cls(episode_length=env_cls().episode_length + 20)
+    env = make_safari_env(cfg)
+    env.reset(seed=0)
+    steps, done = 0, False
+    while not done:
+        _, _, terminated, truncated, _ = env.step(np.zeros(4, np.float32))
+        done = terminated or truncated
+        steps += 1
+    assert steps == cfg.episode_length
+    env.close()
+    vec = next(iter(cfg.create_envs(n_envs=1)[cfg.type].values()))
+    assert vec.call("_max_episode_steps")[0] == cfg.episode_length
+    vec.close()

@@ -34,3 +34,44 @@ def test_stop_on_failure_needs_calibration(trained):
         rollout_policy(
             policy, trained["pre"], trained["post"], SafariFetchPickPlaceEnv(), [0], stop_on_failure=True
         )
+
+
+def test_rollout_runs_the_full_configured_episode_length(trained):
+    # An untrained policy fails every episode, so each runs to the configured limit, above the class default.
+    policy = SafariPolicy(state_config())
+    env_cfg = SafariFetchPickPlaceEnv(episode_length=70)
+    results = rollout_policy(
+        policy, trained["pre"], trained["post"], env_cfg, [TEST_SEED_START], progress=False
+    )
+    assert results[0].length == 70 and len(results[0].uncertainty) == 70
+
+
+def test_rollout_feeds_camera_tasks_through_lerobots_observation_mapping(tmp_path):
+    import torch
+    from lerobot.datasets import LeRobotDatasetMetadata
+
+    from lerobot_safari import SafariConfig
+    from lerobot_safari.envs.configs import SafariSawyerPushVisionEnv
+    from lerobot_safari.envs.experts import make_expert
+    from lerobot_safari.record.loop import DurableRecorder, collect_random_frames, record_expert_episodes
+    from lerobot_safari.training import make_policy_for_dataset
+    from lerobot_safari.vision import train_conv_autoencoder
+
+    env_cfg = SafariSawyerPushVisionEnv(episode_length=12)
+    frames = torch.from_numpy(collect_random_frames(env_cfg, 64, seed=3))
+    encoder, _ = train_conv_autoencoder(frames, steps=5, progress=False)
+    encoder.save(tmp_path / "enc")
+    demo_cfg = SafariSawyerPushVisionEnv()
+    recorder = DurableRecorder.create("local/vision", tmp_path / "demos", demo_cfg)
+    record_expert_episodes(demo_cfg, recorder, make_expert(env_cfg.type), 1, range(7, 900), task="push")
+    recorder.close()
+    meta = LeRobotDatasetMetadata("local/vision", root=tmp_path / "demos")
+    cfg = SafariConfig(device="cpu", vision_encoder_path=str(tmp_path / "enc"), beta=0.0)
+    policy, pre, post = make_policy_for_dataset(cfg, meta, seed=0, train_episodes=[0])
+    results = rollout_policy(
+        policy, pre, post, env_cfg, [TEST_SEED_START, TEST_SEED_START + 1], progress=False
+    )
+    assert [len(r.uncertainty) for r in results] == [r.length for r in results]
+    assert all(r.length >= 1 and all(u >= 0 for u in r.uncertainty) for r in results)
+    # Different camera frames give different states, hence different uncertainty.
+    assert results[0].uncertainty[0] != results[1].uncertainty[0]

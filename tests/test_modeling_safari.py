@@ -158,3 +158,20 @@ def test_no_dynamics_pair_crosses_an_episode_boundary(tmp_path):
     _, info2 = policy.forward(corrupted)
     assert info2["dynamics_loss"] == info["dynamics_loss"]
     assert info["valid_pairs"] == pytest.approx((sum(lengths) - len(lengths)) / sum(lengths))
+
+
+def test_predict_action_chunk_has_no_side_effects(trained):
+    policy = trained["policy"]
+    batch = {"observation.state": trained["train_states"][:3]}
+    policy.reset()
+    torch.manual_seed(0)
+    chunk = policy.predict_action_chunk(batch)  # (B, 1, A)
+    assert chunk.shape == (3, 1, policy.config.action_dim)
+    assert policy._plan is None and policy.last_uncertainty is None and policy._failure_predicted is None
+    torch.manual_seed(0)
+    action = policy.select_action(batch)
+    torch.testing.assert_close(action, chunk[:, 0], rtol=0, atol=0)  # the same computation, same samples
+    warm, flags = policy._plan.clone(), policy.failure_predicted.clone()
+    policy.predict_action_chunk(batch)
+    torch.testing.assert_close(policy._plan, warm, rtol=0, atol=0)
+    torch.testing.assert_close(policy.failure_predicted, flags, rtol=0, atol=0)

@@ -18,16 +18,16 @@ class SafariSimEnv(gym.Env):
     start from `perturbation_actions()`.
 
     Every task: 4-d actions in [-1, 1] (x, y, z displacement and gripper), `info["is_success"]`, terminated on
-    success, truncated after `max_episode_steps` policy steps (perturbation steps not counted).
+    success, truncated after `episode_length` policy steps (perturbation steps not counted).
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 25}
     task_description: str
     gripper_open: float  # the gripper command that opens the fingers (+1 Fetch, -1 Sawyer)
 
-    def __init__(self, inner, max_episode_steps: int, perturb_steps: int, perturb_std: float, render_mode):
-        if max_episode_steps < 1:
-            raise ValueError(f"max_episode_steps must be >= 1, got {max_episode_steps}")
+    def __init__(self, inner, episode_length: int, perturb_steps: int, perturb_std: float, render_mode):
+        if episode_length < 1:
+            raise ValueError(f"episode_length must be >= 1, got {episode_length}")
         if perturb_steps < 0 or perturb_std < 0:
             raise ValueError(
                 f"perturb_steps and perturb_std must be >= 0, got {perturb_steps}, {perturb_std}"
@@ -36,7 +36,7 @@ class SafariSimEnv(gym.Env):
             raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
         self._env = inner
         make_fast_renderer(inner.model)
-        self._max_episode_steps = max_episode_steps
+        self._max_episode_steps = episode_length  # lerobot-eval reads this attribute
         self.perturb_steps = perturb_steps
         self.perturb_std = perturb_std
         self.render_mode = render_mode

@@ -40,8 +40,10 @@ class SafariEnvConfig(EnvConfig):
 
     @property
     def gym_kwargs(self) -> dict:
+        # The length goes to the env itself as `episode_length`, not as gym.make's `max_episode_steps`: that
+        # one only adds a TimeLimit wrapper, and the env's own (default) limit would still end the episode.
         return {
-            "max_episode_steps": self.episode_length,
+            "episode_length": self.episode_length,
             "perturb_steps": self.perturb_steps,
             "perturb_std": self.perturb_std,
             "render_mode": self.render_mode,

@@ -37,7 +37,7 @@ class FetchSafariEnv(SafariSimEnv):
 
     def __init__(
         self,
-        max_episode_steps: int | None = None,
+        episode_length: int | None = None,
         perturb_steps: int = 0,
         perturb_std: float = 0.3,
         render_mode: str | None = None,
@@ -50,7 +50,7 @@ class FetchSafariEnv(SafariSimEnv):
             height=render_height,
             default_camera_config=FETCH_CAMERA,
         )
-        steps = self.default_episode_steps if max_episode_steps is None else max_episode_steps
+        steps = self.default_episode_steps if episode_length is None else episode_length
         super().__init__(inner, steps, perturb_steps, perturb_std, render_mode)
         self.task = self.task_description
         self.observation_space = gym.spaces.Dict(
@@ -116,10 +116,10 @@ class FetchPickAndPlaceEnv(FetchSafariEnv):
     actions with xyz ~ N(0, perturb_std^2) (clipped) and the gripper open are executed first.
 
     ## Episode Termination
-    Terminated on success; truncated after `max_episode_steps` policy steps (perturbation steps not counted).
+    Terminated on success; truncated after `episode_length` policy steps (perturbation steps not counted).
 
     ## Arguments
-    - `max_episode_steps` (int, default 50): policy steps before truncation.
+    - `episode_length` (int, default 50): policy steps before truncation.
     - `perturb_steps` (int, default 0) and `perturb_std` (float, default 0.3): the perturbed start.
     - `render_mode` (`"rgb_array"` or None), `render_width`, `render_height` (int, default 128).
     """
@@ -167,10 +167,10 @@ class FetchStackEnv(FetchSafariEnv):
     k random actions (xyz ~ N(0, perturb_std^2), gripper open) are executed first.
 
     ## Episode Termination
-    Terminated on success; truncated after `max_episode_steps` policy steps (perturbation steps not counted).
+    Terminated on success; truncated after `episode_length` policy steps (perturbation steps not counted).
 
     ## Arguments
-    - `max_episode_steps` (int, default 100), `perturb_steps` (int, default 0), `perturb_std` (0.3),
+    - `episode_length` (int, default 100), `perturb_steps` (int, default 0), `perturb_std` (0.3),
       `render_mode` (`"rgb_array"` or None), `render_width`, `render_height` (int, default 128).
     """
 

@@ -57,13 +57,13 @@ class MetaWorldSafariEnv(SafariSimEnv):
     env_name: str
     gripper_open = -1.0
 
-    def __init__(self, inner, max_episode_steps: int, perturb_steps: int, perturb_std: float, render_mode):
-        if max_episode_steps + perturb_steps > inner.max_path_length:
+    def __init__(self, inner, episode_length: int, perturb_steps: int, perturb_std: float, render_mode):
+        if episode_length + perturb_steps > inner.max_path_length:
             raise ValueError(
-                f"max_episode_steps + perturb_steps must be <= {inner.max_path_length} (Meta-World's path "
-                f"length), got {max_episode_steps} + {perturb_steps}"
+                f"episode_length + perturb_steps must be <= {inner.max_path_length} (Meta-World's path "
+                f"length), got {episode_length} + {perturb_steps}"
             )
-        super().__init__(inner, max_episode_steps, perturb_steps, perturb_std, render_mode)
+        super().__init__(inner, episode_length, perturb_steps, perturb_std, render_mode)
         self.task = self.env_name
         self._raw: np.ndarray | None = None
         self.metadata = {**self.metadata, "render_fps": round(1.0 / inner.dt)}
@@ -121,10 +121,10 @@ class SawyerNutPegEnv(MetaWorldSafariEnv):
     seed. With `perturb_steps=k > 0`, k random actions (xyz ~ N(0, perturb_std^2), gripper open) run first.
 
     ## Episode Termination
-    Terminated on success; truncated after `max_episode_steps` policy steps.
+    Terminated on success; truncated after `episode_length` policy steps.
 
     ## Arguments
-    - `max_episode_steps` (int, default 150), `perturb_steps` (int, default 0), `perturb_std` (0.3),
+    - `episode_length` (int, default 150), `perturb_steps` (int, default 0), `perturb_std` (0.3),
       `render_mode` (`"rgb_array"` or None), `render_width`, `render_height` (default 128; "corner" camera).
     """
 
@@ -133,7 +133,7 @@ class SawyerNutPegEnv(MetaWorldSafariEnv):
 
     def __init__(
         self,
-        max_episode_steps: int = 150,
+        episode_length: int = 150,
         perturb_steps: int = 0,
         perturb_std: float = 0.3,
         render_mode: str | None = None,
@@ -147,7 +147,7 @@ class SawyerNutPegEnv(MetaWorldSafariEnv):
             width=render_width,
             height=render_height,
         )
-        super().__init__(inner, max_episode_steps, perturb_steps, perturb_std, render_mode)
+        super().__init__(inner, episode_length, perturb_steps, perturb_std, render_mode)
         self.observation_space = gym.spaces.Dict(
             {"agent_pos": gym.spaces.Box(-np.inf, np.inf, (METAWORLD_STATE_DIM,), np.float32)}
         )
@@ -188,10 +188,10 @@ class SawyerPushVisionEnv(MetaWorldSafariEnv):
     `perturb_steps=k > 0`, k random actions (xyz ~ N(0, perturb_std^2), gripper open) run first.
 
     ## Episode Termination
-    Terminated on success; truncated after `max_episode_steps` policy steps.
+    Terminated on success; truncated after `episode_length` policy steps.
 
     ## Arguments
-    - `max_episode_steps` (int, default 100), `perturb_steps` (int, default 0), `perturb_std` (0.3),
+    - `episode_length` (int, default 100), `perturb_steps` (int, default 0), `perturb_std` (0.3),
       `render_mode` (`"rgb_array"` or None: `render()` returns the camera frame upscaled to
       `render_width` x `render_height`, default 128), `image_size` (int, default 32).
     """
@@ -201,7 +201,7 @@ class SawyerPushVisionEnv(MetaWorldSafariEnv):
 
     def __init__(
         self,
-        max_episode_steps: int = 100,
+        episode_length: int = 100,
         perturb_steps: int = 0,
         perturb_std: float = 0.3,
         render_mode: str | None = None,
@@ -225,7 +225,7 @@ class SawyerPushVisionEnv(MetaWorldSafariEnv):
         puck = model.geom_bodyid == model.body("obj").id
         model.geom_matid[puck] = -1  # drop the textured material so that the colour shows
         model.geom_rgba[puck] = PUCK_RGBA
-        super().__init__(inner, max_episode_steps, perturb_steps, perturb_std, render_mode)
+        super().__init__(inner, episode_length, perturb_steps, perturb_std, render_mode)
         self.image_size = image_size
         self.render_width, self.render_height = render_width, render_height
         self.observation_space = gym.spaces.Dict(

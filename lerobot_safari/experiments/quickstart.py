@@ -21,6 +21,7 @@ from lerobot_safari.configuration_safari import SafariConfig
 from lerobot_safari.envs.configs import TEST_SEED_START, SafariFetchPickPlaceEnv
 from lerobot_safari.envs.experts import make_expert
 from lerobot_safari.evaluation import EpisodeResult, failure_prediction_scores, rollout_policy
+from lerobot_safari.experiments.plots import plot_uncertainty_by_outcome
 from lerobot_safari.experiments.stats import auroc, mean_and_se, paired_summary
 from lerobot_safari.record.loop import DurableRecorder, record_expert_episodes
 from lerobot_safari.training import (
@@ -81,7 +82,7 @@ def run_seed(cfg: QuickstartConfig, root: Path, k: int, test_seeds: list[int]) -
     heldout_eps = list(range(k * per_seed + cfg.n_demos, (k + 1) * per_seed))
     meta = LeRobotDatasetMetadata("local/safari_quickstart", root=root)
     # Normalization stats from the training episodes only.
-    policy, pre, post = make_policy_for_dataset(cfg.policy, meta, seed=cfg.seed + k)
+    policy, pre, post = make_policy_for_dataset(cfg.policy, meta, seed=cfg.seed + k, train_episodes=train_eps)
     data = load_transitions("local/safari_quickstart", root, train_eps, cfg.policy, pre)
     history = train_policy(policy, data, cfg.train_steps, cfg.batch_size, seed=cfg.seed + k)
     calibration = calibrate_policy(
@@ -113,33 +114,6 @@ def run_seed(cfg: QuickstartConfig, root: Path, k: int, test_seeds: list[int]) -
             m: auroc([max(r.uncertainty) for r in rs], [not r.success for r in rs]) for m, rs in runs.items()
         },
     }
-
-
-def plot_uncertainty(results: list[EpisodeResult], threshold: float, path: Path, title: str) -> bool:
-    """Per-step u of one successful and one failed episode, with the failure threshold. False if either
-    kind of episode is missing."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    success = next((r for r in results if r.success), None)
-    failure = next((r for r in results if not r.success), None)
-    if success is None or failure is None:
-        return False
-    fig, ax = plt.subplots(figsize=(6, 3.5))
-    ax.plot(success.uncertainty, color="tab:green", label=f"success (seed {success.seed})")
-    ax.plot(failure.uncertainty, color="tab:red", label=f"failure (seed {failure.seed})")
-    ax.axhline(threshold, color="black", ls="--", lw=1, label="failure threshold")
-    ax.set_yscale("log")
-    ax.set_xlabel("step")
-    ax.set_ylabel("imagined uncertainty u(s_t)")
-    ax.set_title(title)
-    ax.legend(fontsize=8)
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return True
 
 
 def results_table(seeds: list[dict]) -> str:
@@ -194,13 +168,14 @@ def run_quickstart(cfg: QuickstartConfig) -> dict:
         "wall_s": time.time() - start,
     }
     (cfg.output_dir / "results.json").write_text(json.dumps(summary, indent=2))
-    first = seeds[0]
-    episodes = [EpisodeResult(**e) for e in first["episodes"]["bc"]]
-    plotted = plot_uncertainty(
-        episodes,
-        first["calibration"]["failure_threshold"],
+    plot_uncertainty_by_outcome(
+        [
+            ([EpisodeResult(**e) for e in s["episodes"]["bc"]], s["calibration"]["failure_threshold"])
+            for s in seeds
+        ],
         cfg.output_dir / "uncertainty.png",
-        f"SAFARI on Fetch pick-and-place, BC acting, seed 0 ({cfg.n_demos} demos)",
+        f"SAFARI on Fetch pick-and-place, BC acting, {cfg.n_seeds} seeds x {cfg.n_test} test starts "
+        f"({cfg.n_demos} demos)",
     )
     table = results_table(seeds)
     (cfg.output_dir / "results.md").write_text(table + "\n")
@@ -211,10 +186,7 @@ def run_quickstart(cfg: QuickstartConfig) -> dict:
         f"{paired['wins']} wins / {paired['ties']} ties / {paired['losses']} losses over {cfg.n_seeds} seeds)"
     )
     print(f"results: {cfg.output_dir / 'results.json'}")
-    if plotted:
-        print(f"plot: {cfg.output_dir / 'uncertainty.png'}")
-    else:
-        print("plot skipped: seed 0 had no successful or no failed BC episode")
+    print(f"plot: {cfg.output_dir / 'uncertainty.png'}")
     print(f"made by: {summary['command']}  ({summary['wall_s']:.0f} s)")
     logging.info("quickstart done in %.0f s", summary["wall_s"])
     return summary

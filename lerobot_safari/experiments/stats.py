@@ -1,6 +1,7 @@
 """Small statistics for paired, multi-seed comparisons."""
 
 import numpy as np
+from scipy import stats as scipy_stats
 
 
 def mean_and_se(values) -> tuple[float, float]:
@@ -10,15 +11,28 @@ def mean_and_se(values) -> tuple[float, float]:
     return float(x.mean()), se
 
 
+def t_interval(values, level: float = 0.95) -> tuple[float, float]:
+    """Student-t confidence interval of the mean (n - 1 degrees of freedom: right for a few seeds, where the
+    normal 1.96 is too narrow). A single value gives (nan, nan)."""
+    x = np.asarray(values, dtype=float)
+    if len(x) < 2:
+        return float("nan"), float("nan")
+    mean, se = mean_and_se(x)
+    half = float(scipy_stats.t.ppf(0.5 + level / 2, df=len(x) - 1)) * se
+    return mean - half, mean + half
+
+
 def paired_summary(a, b) -> dict[str, float]:
-    """a - b per seed: mean, SE, a 95% normal-approximation interval, and wins/ties/losses of a."""
+    """a - b per seed: mean, SE, a t-based 95% interval, and wins/ties/losses of a."""
     d = np.asarray(a, dtype=float) - np.asarray(b, dtype=float)
     mean, se = mean_and_se(d)
+    low, high = t_interval(d)
     return {
         "mean_diff": mean,
         "se": se,
-        "ci95_low": mean - 1.96 * se,
-        "ci95_high": mean + 1.96 * se,
+        "n": len(d),
+        "ci95_low": low,
+        "ci95_high": high,
         "wins": int(np.sum(d > 0)),
         "ties": int(np.sum(d == 0)),
         "losses": int(np.sum(d < 0)),
