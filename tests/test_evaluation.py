@@ -53,7 +53,8 @@ def test_rollout_feeds_camera_tasks_through_lerobots_observation_mapping(tmp_pat
     from lerobot_safari import SafariConfig
     from lerobot_safari.envs.configs import SafariSawyerPushVisionEnv
     from lerobot_safari.envs.experts import make_expert
-    from lerobot_safari.record.loop import DurableRecorder, collect_random_frames, record_expert_episodes
+    from lerobot_safari.record.loop import DurableRecorder, record_expert_episodes
+    from lerobot_safari.record.random_frames import collect_random_frames
     from lerobot_safari.training import make_policy_for_dataset
     from lerobot_safari.vision import train_conv_autoencoder
 

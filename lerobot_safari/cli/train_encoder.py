@@ -14,7 +14,7 @@ from lerobot.configs import parser
 from lerobot.envs.configs import EnvConfig
 
 from lerobot_safari.envs.configs import SafariSawyerPushVisionEnv
-from lerobot_safari.record.loop import collect_random_frames
+from lerobot_safari.record.random_frames import collect_random_frames
 from lerobot_safari.vision import train_conv_autoencoder
 
 

@@ -1,36 +1,44 @@
-"""The record loop: expert episodes from a SAFARI sim written to a LeRobotDataset v3.
+"""The record loop: who acts at each step — the policy, or the expert — and what is saved.
 
-Modes are policies of *how the expert acts*: `passive` executes the expert's action; `dart` (Laskey et al.
-2017) executes the expert's action plus Gaussian noise and stores the clean expert action as the label.
+One episode (`run_episode`) on a LeRobot `Robot` with a LeRobot `Teleoperator` as the expert:
 
-Durability: LeRobot v3 keeps its parquet writers open until `finalize()`, so a killed process would leave
-the files of the whole session unreadable. `DurableRecorder` therefore commits every saved episode: it
-finalizes (each episode lands in files of its own), records the committed file list in
-`meta/safari_commit.json`, and resumes the dataset for the next episode. A crash, Ctrl-C or SIGKILL loses only
-the episode in progress; if it struck while an episode was being committed, `recover_dataset` (run by
-`--resume`) rolls the dataset back to the last commit.
+    observe -> u(s_t) from the judge -> [policy acting] the actor's action; ask the gate whether the expert
+    takes over now -> [expert acting] the teleoperator's action -> send the action -> until the episode ends
+
+Every recording method is a gate (`record/gates.py`): passive and DART recording use the `zero` gate (the
+expert acts from step 0; DART executes the expert's action plus noise and stores the clean one), active
+learning the `uncertainty` gate and its controls. The actor (the policy that acts) and the judge (the SAFARI
+model that scores u) are separate arguments, so any LeRobot policy can act while SAFARI decides when to ask.
 """
 
-import json
 import logging
-import os
-import shutil
+import time
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
-from pathlib import Path
 
 import numpy as np
+import torch
+from lerobot.configs import FeatureType
 from lerobot.datasets import LeRobotDataset
 from lerobot.envs.configs import EnvConfig
-from lerobot.utils.constants import ACTION
+from lerobot.utils.constants import ACTION, OBS_STR
+from lerobot.utils.feature_utils import build_dataset_frame, hw_to_dataset_features
 from tqdm import tqdm
 
 from lerobot_safari.envs.configs import TEST_SEEDS
-from lerobot_safari.envs.factory import dataset_features, make_safari_env, observation_to_frame
+from lerobot_safari.envs.factory import dataset_features, observation_to_frame
+from lerobot_safari.record.durable import (  # noqa: F401  (re-exported: the recording API in one place)
+    EPISODE_SEED,
+    DurableRecorder,
+    recover_dataset,
+)
+from lerobot_safari.record.gates import Gate, StepContext, ZeroGate
+from lerobot_safari.record.sim_devices import SIM_ACTION_NAMES, action_dict, action_vector, make_sim_devices
 
 Expert = Callable[[np.ndarray], np.ndarray]
-EPISODE_SEED = "episode_seed"  # per-frame int64: the env seed of the episode (not a policy input)
 RECORD_MODES = ("passive", "dart")
+INTERVENTION = "intervention"  # per-frame bool (1,): the expert acted (LeRobot's DAgger rollout column)
+UNCERTAINTY = "uncertainty"  # per-frame float32 (1,): the judge's u(s_t)
 
 
 def record_features(env_cfg: EnvConfig, use_videos: bool = False) -> dict[str, dict]:
@@ -41,128 +49,217 @@ def record_features(env_cfg: EnvConfig, use_videos: bool = False) -> dict[str, d
     }
 
 
-COMMIT_FILE = "meta/safari_commit.json"
-PENDING_DIR = ".safari_pending"  # info.json and stats.json of the last commit while the next one is written
-ROLLBACK_FILES = ("meta/info.json", "meta/stats.json", "meta/tasks.parquet")
+def rollout_features(demo_features: dict[str, dict]) -> dict[str, dict]:
+    """Features of the full active episodes: the demos' features plus who acted and u at every frame."""
+    return {
+        **demo_features,
+        INTERVENTION: {"dtype": "bool", "shape": (1,), "names": None},
+        UNCERTAINTY: {"dtype": "float32", "shape": (1,), "names": None},
+    }
 
 
-def dataset_files(root: Path) -> list[str]:
-    """Parquet and video files of a dataset, relative to its root."""
-    return sorted(
-        str(p.relative_to(root))
-        for sub in ("data", "meta/episodes", "videos")
-        for p in (root / sub).rglob("*")
-        if p.is_file()
-    )
+class SimFrames:
+    """Dataset frames of a SAFARI sim robot: the raw env keys renamed by the env config's `features_map`."""
+
+    def __init__(self, env_cfg: EnvConfig, use_videos: bool = False):
+        self.features = record_features(env_cfg, use_videos)
+        self.env_cfg = env_cfg
+        self.action_names = SIM_ACTION_NAMES
+
+    def frame(self, observation: dict) -> dict[str, np.ndarray]:
+        return observation_to_frame(self.env_cfg, observation)
 
 
-def write_commit(root: Path) -> None:
-    """Atomically record the dataset's current (complete) files as the last commit."""
-    tmp = root / (COMMIT_FILE + ".tmp")
-    tmp.write_text(json.dumps({"files": dataset_files(root)}))
-    os.replace(tmp, root / COMMIT_FILE)
+class RobotFrames:
+    """Dataset frames of a LeRobot hardware robot, as lerobot-record writes them (one named float per joint
+    in observation.state, one image feature per camera)."""
+
+    def __init__(self, robot, use_videos: bool = True):
+        self.features = {
+            **hw_to_dataset_features(robot.action_features, ACTION, use_videos),
+            **hw_to_dataset_features(robot.observation_features, OBS_STR, use_videos),
+        }
+        self.action_names = tuple(self.features[ACTION]["names"])
+
+    def frame(self, observation: dict) -> dict[str, np.ndarray]:
+        return build_dataset_frame(self.features, observation, prefix=OBS_STR)
 
 
-def recover_dataset(root) -> bool:
-    """Roll a dataset back to its last commit after a crash during a commit; True if anything was undone.
-
-    Removes files written after the commit and restores info.json / stats.json; also drops the image
-    files of an episode that was never saved.
-    """
-    root = Path(root)
-    changed = False
-    if (root / "images").exists():
-        shutil.rmtree(root / "images")
-        changed = True
-    pending = root / PENDING_DIR
-    if not pending.exists():
-        return changed
-    committed = set(json.loads((root / COMMIT_FILE).read_text())["files"])
-    for rel in dataset_files(root):
-        if rel not in committed:
-            (root / rel).unlink()
-    for rel in ROLLBACK_FILES:
-        saved = pending / Path(rel).name
-        if saved.exists():
-            shutil.copyfile(saved, root / rel)
-        elif (root / rel).exists():
-            (root / rel).unlink()
-    shutil.rmtree(pending)
-    logging.warning("rolled %s back to its last committed episode", root)
-    return True
+def policy_batch(frame: dict[str, np.ndarray], input_features: dict) -> dict[str, torch.Tensor]:
+    """The policy inputs of one dataset frame as a batch of one, as LeRobot's dataset would return them:
+    vectors float32 (1, D), camera frames float32 (1, 3, H, W) in [0, 1]."""
+    batch = {}
+    for key, ft in input_features.items():
+        if key not in frame:
+            raise KeyError(f"the policy needs the input '{key}', the robot's frame has {sorted(frame)}")
+        value = torch.as_tensor(np.asarray(frame[key]))
+        if ft.type is FeatureType.VISUAL:
+            value = value.permute(2, 0, 1).float() / 255.0 if value.dtype == torch.uint8 else value.float()
+        batch[key] = value.float().unsqueeze(0)
+    return batch
 
 
-class DurableRecorder:
-    """A writable LeRobotDataset whose finished episodes are on disk, complete, as soon as they are saved."""
+@dataclass
+class Actor:
+    """A LeRobot policy that acts, with its pre- and post-processor; actions come out in robot units."""
 
-    def __init__(self, dataset: LeRobotDataset):
-        self.dataset = dataset
-        self.repo_id, self.root = dataset.repo_id, Path(dataset.root)
-        if not (self.root / COMMIT_FILE).exists():
-            write_commit(self.root)
+    policy: torch.nn.Module
+    preprocessor: Callable
+    postprocessor: Callable
 
-    @classmethod
-    def create(cls, repo_id: str, root, env_cfg: EnvConfig, use_videos: bool = False) -> "DurableRecorder":
-        dataset = LeRobotDataset.create(
-            repo_id=repo_id,
-            fps=env_cfg.fps,
-            features=record_features(env_cfg, use_videos),
-            root=root,
-            robot_type=env_cfg.type,
-            use_videos=use_videos,
-        )
-        return cls(dataset)
+    def reset(self) -> None:
+        self.policy.reset()
 
-    @classmethod
-    def resume(cls, repo_id: str, root, env_cfg: EnvConfig) -> "DurableRecorder":
-        recover_dataset(root)
-        dataset = LeRobotDataset.resume(repo_id, root=root)
-        expected = record_features(env_cfg, use_videos=False)
-        for key, spec in expected.items():
-            have = dataset.meta.features.get(key)
-            if have is None or tuple(have["shape"]) != tuple(spec["shape"]):
-                dataset.finalize()
-                raise ValueError(
-                    f"cannot resume {root}: feature '{key}' is {have} in the dataset, expected shape "
-                    f"{spec['shape']} for env type {env_cfg.type!r}"
-                )
-        return cls(dataset)
+    @torch.no_grad()
+    def action(self, frame: dict) -> np.ndarray:
+        batch = self.preprocessor(policy_batch(frame, self.policy.config.input_features))
+        return self.postprocessor(self.policy.select_action(batch)).numpy()[0]  # (A,)
+
+
+@dataclass
+class Judge:
+    """The SAFARI model that scores u(s_t) (and, with an ensemble, the members' disagreement)."""
+
+    policy: torch.nn.Module  # a calibrated SafariPolicy
+    preprocessor: Callable
+    ensemble: list = field(default_factory=list)  # SafariPolicy members sharing the preprocessor
+
+    def reset(self) -> None:
+        self.policy.reset()
+
+    @torch.no_grad()
+    def uncertainty(self, frame: dict) -> float:
+        batch = self.preprocessor(policy_batch(frame, self.policy.config.input_features))
+        return float(self.policy.imagined_uncertainty(batch)[0])
+
+    @torch.no_grad()
+    def disagreement(self, frame: dict) -> float:
+        if not self.ensemble:
+            raise ValueError("the ensemble gate needs a judge with a policy ensemble")
+        batch = self.preprocessor(policy_batch(frame, self.policy.config.input_features))
+        return float(ensemble_disagreement(self.ensemble, batch)[0])
+
+
+def ensemble_disagreement(members: list, batch: dict) -> torch.Tensor:
+    """Variance of the members' normalized BC actions, averaged over action dims, (B,)."""
+    actions = torch.stack([m.model.policy(m.policy_state(batch)) for m in members])  # (M, B, A)
+    return actions.var(dim=0, unbiased=False).mean(dim=-1)  # (B,)
+
+
+@dataclass
+class Query:
+    step: int
+    uncertainty: float
+    threshold: float
+
+
+@dataclass
+class EpisodeRecord:
+    """One recorded episode: its frames (dataset keys, plus `intervention` and `uncertainty`) and outcome."""
+
+    seed: int
+    frames: list[dict]
+    success: bool
+    query: Query | None
 
     @property
-    def num_episodes(self) -> int:
-        return self.dataset.meta.total_episodes
+    def length(self) -> int:
+        return len(self.frames)
 
-    def recorded_seeds(self) -> list[int]:
-        """Seeds of the episodes already in the dataset (read back from disk)."""
-        if self.num_episodes == 0:
-            return []
-        reader = LeRobotDataset(self.repo_id, root=self.root)
-        return sorted({int(s) for s in np.asarray(reader.hf_dataset[EPISODE_SEED]).ravel()})
+    @property
+    def expert_frames(self) -> list[dict]:
+        return [f for f in self.frames if bool(f[INTERVENTION][0])]
 
-    def add_frame(self, frame: dict) -> None:
-        self.dataset.add_frame(frame)
 
-    def discard_episode(self) -> None:
-        self.dataset.clear_episode_buffer()
+def run_episode(
+    robot,
+    teleop,
+    episodes,
+    gate: Gate,
+    frames,
+    seed: int,
+    task: str,
+    actor: Actor | None = None,
+    judge: Judge | None = None,
+    expert_noise_std: float = 0.0,
+    fps: int | None = None,
+    on_query: Callable[[Query], None] | None = None,
+) -> EpisodeRecord:
+    """Run one episode: the actor acts until the gate fires, then the teleoperator (the expert) acts from the
+    current state until the episode is over.
 
-    def save_episode(self) -> None:
-        """Save the buffered episode and commit it (finalize, record the files, reopen for the next one)."""
-        pending = self.root / PENDING_DIR
-        pending.mkdir(exist_ok=True)
-        for rel in ROLLBACK_FILES:
-            if (self.root / rel).exists():
-                shutil.copyfile(self.root / rel, pending / Path(rel).name)
-        self.dataset.save_episode()
-        self.dataset.finalize()
-        write_commit(self.root)
-        shutil.rmtree(pending)
-        self.dataset = LeRobotDataset.resume(self.repo_id, root=self.root)
+    Args:
+        robot, teleop: LeRobot `Robot` and `Teleoperator` (sim: `record.sim_devices`).
+        episodes: episode control: `start(seed)`, `over(expert_acting)`, `succeeded()`, `max_steps()`.
+        frames: `SimFrames` / `RobotFrames`: observation -> dataset frame, action names.
+        expert_noise_std: DART: the executed expert action is label + N(0, std^2), clipped to [-1, 1];
+            the stored label is the clean one.
+        fps: pace the loop (real hardware); None runs as fast as the sim allows.
+    """
+    if actor is None and not isinstance(gate, ZeroGate):
+        raise ValueError(f"the {gate.name!r} gate lets a policy act first: pass an actor")
+    if gate.needs_judge and judge is None:
+        raise ValueError(f"the {gate.name!r} gate needs a judge (a calibrated SAFARI policy)")
+    episodes.start(seed)
+    max_steps = episodes.max_steps()
+    gate.reset(np.random.default_rng([seed, 1]), max_steps)
+    noise_rng = np.random.default_rng(seed)
+    for part in (actor, judge):
+        if part is not None:
+            part.reset()
+    with_seed = EPISODE_SEED in frames.features
+    record = EpisodeRecord(seed, [], False, None)
 
-    def close(self) -> None:
-        """Drop an unfinished episode and close the files."""
-        if self.dataset.has_pending_frames():
-            self.dataset.clear_episode_buffer()
-        self.dataset.finalize()
+    def expert_action() -> np.ndarray:
+        return action_vector(teleop.get_action(), frames.action_names)
+
+    for step in range(max_steps):
+        started = time.perf_counter()
+        frame = frames.frame(robot.get_observation())
+        u = judge.uncertainty(frame) if judge is not None else float("nan")
+        if record.query is None:
+            policy_action = actor.action(frame) if actor is not None else None
+            ctx = StepContext(step, u, policy_action, expert_action)
+            if gate.needs_ensemble:
+                ctx.disagreement = judge.disagreement(frame)
+            if gate(ctx):
+                record.query = Query(step, u, gate.threshold)
+                if on_query is not None:
+                    on_query(record.query)
+        if record.query is not None:
+            label = expert_action()
+            executed = label
+            if expert_noise_std > 0:
+                noisy = label + noise_rng.normal(0.0, expert_noise_std, label.shape)
+                executed = np.clip(noisy, -1.0, 1.0).astype(np.float32)
+        else:
+            label = executed = np.asarray(policy_action, dtype=np.float32)
+        if not np.all(np.isfinite(executed)):
+            raise FloatingPointError(
+                f"refusing to send a non-finite action {executed} (step {step}, seed {seed})"
+            )
+        frame[ACTION] = label
+        frame[INTERVENTION] = np.array([record.query is not None], dtype=bool)
+        frame[UNCERTAINTY] = np.array([u], dtype=np.float32)
+        if with_seed:
+            frame[EPISODE_SEED] = np.array([seed], dtype=np.int64)
+        frame["task"] = task
+        record.frames.append(frame)
+        robot.send_action(action_dict(executed, frames.action_names))
+        if episodes.over(record.query is not None):
+            break
+        if fps is not None:
+            time.sleep(max(0.0, 1.0 / fps - (time.perf_counter() - started)))
+    record.success = episodes.succeeded()
+    return record
+
+
+def write_episode(recorder: DurableRecorder, frames: Iterable[dict], keys: Iterable[str]) -> None:
+    """Add the frames (only the recorder's features and the task) and commit them as one episode."""
+    keys = [*keys, "task"]
+    for frame in frames:
+        recorder.add_frame({k: frame[k] for k in keys})
+    recorder.save_episode()
 
 
 @dataclass
@@ -186,16 +283,6 @@ class RecordSummary:
         return float(np.mean([e.success for e in self.episodes])) if self.episodes else float("nan")
 
 
-def executed_action(expert_action: np.ndarray, mode: str, noise_std: float, rng: np.random.Generator):
-    """The action sent to the robot: the expert's (passive) or the expert's plus N(0, noise_std^2) (DART)."""
-    if mode == "passive":
-        return expert_action
-    if mode == "dart":
-        noisy = expert_action + rng.normal(0.0, noise_std, expert_action.shape)
-        return np.clip(noisy, -1.0, 1.0).astype(np.float32)
-    raise ValueError(f"mode must be one of {RECORD_MODES}, got {mode!r}")
-
-
 def record_expert_episodes(
     env_cfg: EnvConfig,
     recorder: DurableRecorder | LeRobotDataset,
@@ -207,7 +294,7 @@ def record_expert_episodes(
     dart_noise_std: float = 0.1,
     keep_failures: bool = False,
 ) -> RecordSummary:
-    """Record `num_episodes` expert episodes, one seed each, into an open recorder (or writable dataset).
+    """Record `num_episodes` expert episodes (the `zero` gate: the expert acts from step 0), one seed each.
 
     The stored action is always the clean expert action; with `mode="dart"` the executed one is noisy.
     Failed expert episodes are discarded unless `keep_failures`, and the next seed is tried. Seeds in
@@ -217,7 +304,9 @@ def record_expert_episodes(
         raise ValueError(f"mode must be one of {RECORD_MODES}, got {mode!r}")
     if isinstance(recorder, LeRobotDataset):
         recorder = DurableRecorder(recorder)
-    env = make_safari_env(env_cfg)
+    robot, teleop, episodes = make_sim_devices(env_cfg, expert)
+    frames = SimFrames(env_cfg)
+    keys = [k for k in frames.features if k in recorder.dataset.meta.features]
     summary = RecordSummary()
     seeds = iter(seeds)
     try:
@@ -228,62 +317,18 @@ def record_expert_episodes(
                     raise ValueError(
                         f"seed {seed} is reserved for testing ({TEST_SEEDS}); choose --seed outside it"
                     )
-                observation, info = env.reset(seed=seed)
-                rng = np.random.default_rng(seed)
-                expert.reset()
-                done, length = False, 0
-                while not done:
-                    label = np.asarray(expert(env.unwrapped.expert_state()), dtype=np.float32)
-                    frame = observation_to_frame(env_cfg, observation)
-                    frame[ACTION] = label
-                    frame[EPISODE_SEED] = np.array([seed], dtype=np.int64)
-                    frame["task"] = task
-                    recorder.add_frame(frame)
-                    observation, _, terminated, truncated, info = env.step(
-                        executed_action(label, mode, dart_noise_std, rng)
-                    )
-                    length += 1
-                    done = terminated or truncated
-                success = bool(info["is_success"])
-                keep = success or keep_failures
+                noise = dart_noise_std if mode == "dart" else 0.0
+                episode = run_episode(
+                    robot, teleop, episodes, ZeroGate(), frames, seed, task, expert_noise_std=noise
+                )
+                keep = episode.success or keep_failures
                 if keep:
-                    recorder.save_episode()
+                    write_episode(recorder, episode.frames, keys)
                     bar.update(1)
                 else:
-                    recorder.discard_episode()
                     logging.info("expert failed on seed %d; episode discarded", seed)
-                summary.episodes.append(RecordedEpisode(seed, success, length, keep))
+                summary.episodes.append(RecordedEpisode(seed, episode.success, episode.length, keep))
     finally:
-        env.close()
+        robot.disconnect()
+        teleop.disconnect()
     return summary
-
-
-def collect_random_frames(
-    env_cfg: EnvConfig, num_frames: int, seed: int, episode_steps: int = 50, action_std: float = 0.5
-) -> np.ndarray:
-    """Camera frames (num_frames, 3, S, S) float32 in [0, 1] from random interaction: temporally smoothed
-    Gaussian actions from fresh starts (the data the paper's frozen vision autoencoder was trained on)."""
-    env = make_safari_env(env_cfg)
-    rng = np.random.default_rng(seed)
-    frames: list[np.ndarray] = []
-    try:
-        with tqdm(total=num_frames, desc="random interaction", unit="frame") as bar:
-            while len(frames) < num_frames:
-                observation, _ = env.reset(seed=int(rng.integers(2 * TEST_SEEDS.stop, 2**31 - 1)))
-                action = np.zeros(4)
-                for _ in range(episode_steps):
-                    if "pixels" not in observation:
-                        raise ValueError(f"env type {env_cfg.type!r} has no camera ('pixels') observation")
-                    frames.append(observation["pixels"])
-                    bar.update(1)
-                    if len(frames) >= num_frames:
-                        break
-                    action = 0.7 * action + 0.3 * rng.normal(0.0, action_std * 2, 4)
-                    observation, _, terminated, truncated, _ = env.step(
-                        np.clip(action, -1, 1).astype(np.float32)
-                    )
-                    if terminated or truncated:
-                        break
-    finally:
-        env.close()
-    return np.stack(frames).transpose(0, 3, 1, 2).astype(np.float32) / 255.0

@@ -1,0 +1,163 @@
+"""Durable recording: every saved episode is complete on disk at once, and a crash rolls back cleanly.
+
+LeRobot v3 keeps its parquet writers open until `finalize()`, so a killed process would leave the files of
+the whole session unreadable. `DurableRecorder` therefore commits every saved episode: it finalizes (each
+episode lands in files of its own), records the committed file list in `meta/safari_commit.json`, and
+resumes the dataset for the next episode. A crash, Ctrl-C or SIGKILL loses only the episode in progress; if
+it struck while an episode was being committed, `recover_dataset` (run by `--resume`) rolls the dataset back
+to the last commit.
+"""
+
+import json
+import logging
+import os
+import shutil
+from pathlib import Path
+
+import numpy as np
+from lerobot.datasets import LeRobotDataset
+
+COMMIT_FILE = "meta/safari_commit.json"
+PENDING_DIR = ".safari_pending"  # info.json and stats.json of the last commit while the next one is written
+ROLLBACK_FILES = ("meta/info.json", "meta/stats.json", "meta/tasks.parquet")
+EPISODE_SEED = "episode_seed"  # per-frame int64: the env seed of the episode (not a policy input)
+
+
+def dataset_files(root: Path) -> list[str]:
+    """Parquet and video files of a dataset, relative to its root."""
+    return sorted(
+        str(p.relative_to(root))
+        for sub in ("data", "meta/episodes", "videos")
+        for p in (root / sub).rglob("*")
+        if p.is_file()
+    )
+
+
+def write_commit(root: Path) -> None:
+    """Atomically record the dataset's current (complete) files as the last commit."""
+    tmp = root / (COMMIT_FILE + ".tmp")
+    tmp.write_text(json.dumps({"files": dataset_files(root)}))
+    os.replace(tmp, root / COMMIT_FILE)
+
+
+def recover_dataset(root) -> bool:
+    """Roll a dataset back to its last commit after a crash during a commit; True if anything was undone.
+
+    Removes files written after the commit and restores info.json / stats.json; also drops the image
+    files of an episode that was never saved.
+    """
+    root = Path(root)
+    changed = False
+    if (root / "images").exists():
+        shutil.rmtree(root / "images")
+        changed = True
+    pending = root / PENDING_DIR
+    if not pending.exists():
+        return changed
+    committed = set(json.loads((root / COMMIT_FILE).read_text())["files"])
+    for rel in dataset_files(root):
+        if rel not in committed:
+            (root / rel).unlink()
+    for rel in ROLLBACK_FILES:
+        saved = pending / Path(rel).name
+        if saved.exists():
+            shutil.copyfile(saved, root / rel)
+        elif (root / rel).exists():
+            (root / rel).unlink()
+    shutil.rmtree(pending)
+    logging.warning("rolled %s back to its last committed episode", root)
+    return True
+
+
+class DurableRecorder:
+    """A writable LeRobotDataset whose finished episodes are on disk, complete, as soon as they are saved."""
+
+    def __init__(self, dataset: LeRobotDataset):
+        self.dataset = dataset
+        self.repo_id, self.root = dataset.repo_id, Path(dataset.root)
+        if not (self.root / COMMIT_FILE).exists():
+            write_commit(self.root)
+
+    @classmethod
+    def create(
+        cls,
+        repo_id: str,
+        root,
+        env_cfg=None,
+        use_videos: bool = False,
+        *,
+        features: dict | None = None,
+        fps: int | None = None,
+        robot_type: str | None = None,
+    ) -> "DurableRecorder":
+        """A new dataset at `root` with the features of a SAFARI sim (`env_cfg`) or explicit `features`."""
+        if features is None:
+            from lerobot_safari.record.loop import record_features
+
+            features = record_features(env_cfg, use_videos)
+        dataset = LeRobotDataset.create(
+            repo_id=repo_id,
+            fps=fps or env_cfg.fps,
+            features=features,
+            root=root,
+            robot_type=robot_type or env_cfg.type,
+            use_videos=use_videos,
+        )
+        return cls(dataset)
+
+    @classmethod
+    def resume(cls, repo_id: str, root, env_cfg=None, *, features: dict | None = None) -> "DurableRecorder":
+        """Reopen a dataset for appending, after rolling back an interrupted commit; its features must have
+        the shapes of `features` (default: those of the sim `env_cfg`)."""
+        recover_dataset(root)
+        dataset = LeRobotDataset.resume(repo_id, root=root)
+        if features is None:
+            from lerobot_safari.record.loop import record_features
+
+            features = record_features(env_cfg, use_videos=False)
+        for key, spec in features.items():
+            have = dataset.meta.features.get(key)
+            if have is None or tuple(have["shape"]) != tuple(spec["shape"]):
+                dataset.finalize()
+                what = f"env type {env_cfg.type!r}" if env_cfg is not None else "this recording"
+                raise ValueError(
+                    f"cannot resume {root}: feature '{key}' is {have} in the dataset, expected shape "
+                    f"{spec['shape']} for {what}"
+                )
+        return cls(dataset)
+
+    @property
+    def num_episodes(self) -> int:
+        return self.dataset.meta.total_episodes
+
+    def recorded_seeds(self) -> list[int]:
+        """Seeds of the episodes already in the dataset (read back from disk)."""
+        if self.num_episodes == 0 or EPISODE_SEED not in self.dataset.meta.features:
+            return []
+        reader = LeRobotDataset(self.repo_id, root=self.root)
+        return sorted({int(s) for s in np.asarray(reader.hf_dataset[EPISODE_SEED]).ravel()})
+
+    def add_frame(self, frame: dict) -> None:
+        self.dataset.add_frame(frame)
+
+    def discard_episode(self) -> None:
+        self.dataset.clear_episode_buffer()
+
+    def save_episode(self) -> None:
+        """Save the buffered episode and commit it (finalize, record the files, reopen for the next one)."""
+        pending = self.root / PENDING_DIR
+        pending.mkdir(exist_ok=True)
+        for rel in ROLLBACK_FILES:
+            if (self.root / rel).exists():
+                shutil.copyfile(self.root / rel, pending / Path(rel).name)
+        self.dataset.save_episode()
+        self.dataset.finalize()
+        write_commit(self.root)
+        shutil.rmtree(pending)
+        self.dataset = LeRobotDataset.resume(self.repo_id, root=self.root)
+
+    def close(self) -> None:
+        """Drop an unfinished episode and close the files."""
+        if self.dataset.has_pending_frames():
+            self.dataset.clear_episode_buffer()
+        self.dataset.finalize()
