@@ -190,3 +190,45 @@ def calibrate_policy(
     }
     logging.info("calibration: %s", summary)
     return summary
+
+
+@dataclass
+class TrainedSafari:
+    """A trained and calibrated SAFARI policy with its processors and what it was trained on."""
+
+    policy: SafariPolicy
+    preprocessor: object
+    postprocessor: object
+    train_episodes: list[int]
+    heldout_episodes: list[int]
+    calibration: dict
+
+
+def train_and_calibrate(
+    config: SafariConfig,
+    repo_id: str,
+    root,
+    train_episodes: list[int],
+    heldout_episodes: list[int],
+    steps: int,
+    batch_size: int = 64,
+    seed: int = 0,
+    progress: bool = True,
+) -> TrainedSafari:
+    """A fresh SAFARI policy trained on `train_episodes` (normalization from those episodes only) and
+    calibrated on `heldout_episodes`, which it never sees."""
+    overlap = sorted(set(train_episodes) & set(heldout_episodes))
+    if overlap:
+        raise ValueError(f"held-out episodes must not be trained on; both lists contain {overlap}")
+    if not heldout_episodes:
+        raise ValueError("calibration needs at least one held-out episode, got none")
+    meta = LeRobotDatasetMetadata(repo_id, root=root)
+    policy, pre, post = make_policy_for_dataset(config, meta, seed=seed, train_episodes=train_episodes)
+    data = load_transitions(repo_id, root, train_episodes, config, pre)
+    train_policy(policy, data, steps, batch_size, seed=seed, progress=progress)
+    calibration = calibrate_policy(
+        policy,
+        load_frames(repo_id, root, train_episodes, config, pre),
+        load_frames(repo_id, root, heldout_episodes, config, pre),
+    )
+    return TrainedSafari(policy, pre, post, list(train_episodes), list(heldout_episodes), calibration)

@@ -1,25 +1,74 @@
-"""safari-record: expert demonstrations of a SAFARI sim into a LeRobotDataset v3 (lerobot-record's flags).
+"""safari-record: demonstrations into a LeRobotDataset v3 (lerobot-record's flags) — passive, DART, or
+asked for by the robot (active learning).
 
     safari-record --env.type=safari_fetch_pick_place --dataset.repo_id=local/pp \\
         --dataset.root=outputs/datasets/pp --dataset.num_episodes=50
     safari-record ... --mode=dart --dart_noise_std=0.1      # DART: noisy execution, clean labels
     safari-record ... --resume=true --dataset.num_episodes=20   # append 20 more episodes
 
+    # Active: append 10 robot-requested demos to the demos in DIR (trains and calibrates SAFARI itself):
+    safari-record --env.type=safari_fetch_pick_place --env.perturb_steps=10 --mode=active \\
+        --dataset.repo_id=local/pp --dataset.root=DIR --dataset.num_episodes=10
+    #   --active.gate=zero|random|ensemble|oracle   the controls; --active.retrain_every=1 (the paper)
+    #   --policy.path=...    start from a trained, calibrated SAFARI policy
+    #   --resume=true        continue an interrupted active phase (seeds, counts, latest checkpoint)
+
+    # Active, on a real robot with a human expert (any LeRobot robot/teleoperator pair):
+    safari-record --mode=active --robot.type=so101_follower --robot.port=/dev/ttyACM0 \\
+        --teleop.type=so101_leader --teleop.port=/dev/ttyACM1 --policy.path=... \\
+        --dataset.repo_id=me/so101_demos --dataset.root=DIR --dataset.num_episodes=10
+
 Every finished episode is durable on disk as soon as it is saved; an interruption loses only the episode
 in progress, and `--resume=true` continues with the next unused seed.
 """
 
+import dataclasses
+import json
 import logging
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from lerobot.configs import parser
+import datasets
+from lerobot.configs import PreTrainedConfig, parser
 from lerobot.envs.configs import EnvConfig
+from lerobot.robots import RobotConfig
+from lerobot.teleoperators import TeleoperatorConfig
 
+from lerobot_safari.cli.errors import run_with_clean_errors
+from lerobot_safari.configuration_safari import SafariConfig
 from lerobot_safari.envs.configs import TEST_SEED_START, SafariFetchPickPlaceEnv
 from lerobot_safari.envs.experts import make_expert
 from lerobot_safari.envs.factory import make_safari_env
-from lerobot_safari.record.loop import RECORD_MODES, DurableRecorder, record_expert_episodes
+from lerobot_safari.record.active import ActiveConfig, ActiveSession, load_bundle_from_policy_path, run_active
+from lerobot_safari.record.loop import RECORD_MODES, DurableRecorder, SimFrames, record_expert_episodes
+
+MODES = (*RECORD_MODES, "active")
+
+
+def register_lerobot_devices() -> None:
+    """Import LeRobot's robot and teleoperator config modules (as lerobot-record does) so that
+    `--robot.type=...` / `--teleop.type=...` parse."""
+    import importlib
+
+    for module in (
+        "lerobot.robots.so_follower",
+        "lerobot.robots.koch_follower",
+        "lerobot.robots.omx_follower",
+        "lerobot.robots.bi_so_follower",
+        "lerobot.teleoperators.so_leader",
+        "lerobot.teleoperators.koch_leader",
+        "lerobot.teleoperators.omx_leader",
+        "lerobot.teleoperators.bi_so_leader",
+        "lerobot.teleoperators.keyboard",
+        "lerobot.teleoperators.gamepad",
+    ):
+        try:
+            importlib.import_module(module)
+        except ImportError as e:  # a device whose driver extra is not installed cannot be chosen
+            logging.debug("LeRobot device module %s not available: %s", module, e)
+
+
+register_lerobot_devices()
 
 
 @dataclass
@@ -48,24 +97,63 @@ class SafariRecordConfig:
     # Seed of the first episode; later episodes use the next seeds (seeds reserved for testing are refused).
     seed: int = 0
     # passive: the expert's actions are executed; dart: expert action + N(0, dart_noise_std^2) is executed
-    # and the clean expert action is stored (Laskey et al. 2017).
+    # and the clean expert action is stored (Laskey et al. 2017); active: the policy acts and the expert
+    # takes over when the gate fires (`--active.*`); --dataset.num_episodes counts robot-requested demos.
     mode: str = "passive"
     # DART noise (action units, all 4 dims, clipped to [-1, 1]). 0.1 keeps the Fetch experts' success at
     # 100% (pick-and-place) and ~90% (stack) while visibly widening the visited states.
     dart_noise_std: float = 0.1
-    # Append to an existing dataset at --dataset.root, continuing after its largest recorded seed.
+    # Append to an existing dataset at --dataset.root, continuing after its largest recorded seed (active:
+    # continue the interrupted active phase in --active.output_dir).
     resume: bool = False
+    # Active learning: the gate, retraining, held-out calibration episodes.
+    active: ActiveConfig = field(default_factory=ActiveConfig)
+    # Active learning: the SAFARI config to train (--policy.type=safari --policy.beta=...), or a trained and
+    # calibrated SAFARI policy to start from (--policy.path=...). Default: SafariConfig's defaults.
+    policy: PreTrainedConfig | None = None
+    # Real hardware (active mode): any LeRobot robot and teleoperator, e.g. --robot.type=so101_follower
+    # --teleop.type=so101_leader. Without them the sim of --env.type is the robot and its scripted expert
+    # the teleoperator.
+    robot: RobotConfig | None = None
+    teleop: TeleoperatorConfig | None = None
+    # Hardware only: control rate, episode and reset time limits, spoken alerts (LeRobot's log_say).
+    fps: int = 30
+    episode_time_s: float = 60.0
+    reset_time_s: float = 30.0
+    play_sounds: bool = True
 
     def __post_init__(self):
-        if self.mode not in RECORD_MODES:
-            raise ValueError(f"mode must be one of {RECORD_MODES}, got {self.mode!r}")
+        policy_path = parser.get_path_arg("policy")
+        if policy_path:
+            cli_overrides = parser.get_cli_overrides("policy") or []
+            self.policy = PreTrainedConfig.from_pretrained(policy_path, cli_overrides=cli_overrides)
+            self.policy.pretrained_path = Path(policy_path)
+        if self.policy is not None and not isinstance(self.policy, SafariConfig):
+            raise ValueError(
+                f"--policy must be a SAFARI policy (type 'safari'), got type {self.policy.type!r}"
+            )
+        if self.mode not in MODES:
+            raise ValueError(f"mode must be one of {MODES}, got {self.mode!r}")
+        if self.robot is not None and self.mode != "active":
+            raise ValueError(
+                f"--robot.type={self.robot.type} records on real hardware in --mode=active only; for passive "
+                "teleoperated demos use lerobot-record"
+            )
+        if self.mode == "active" and self.dataset.root is None:
+            raise ValueError("--mode=active needs --dataset.root (the demos folder to append to)")
         if self.dart_noise_std < 0:
             raise ValueError(f"dart_noise_std must be >= 0, got {self.dart_noise_std}")
         if self.dataset.num_episodes < 1:
             raise ValueError(f"dataset.num_episodes must be >= 1, got {self.dataset.num_episodes}")
 
+    @classmethod
+    def __get_path_fields__(cls) -> list[str]:
+        return ["policy"]
+
 
 def record(cfg: SafariRecordConfig) -> Path:
+    if cfg.mode == "active":
+        return record_active(cfg)
     env_cfg = cfg.env
     task = cfg.dataset.single_task or make_task_description(env_cfg)
     if cfg.resume:
@@ -100,6 +188,91 @@ def record(cfg: SafariRecordConfig) -> Path:
     return recorder.root
 
 
+def record_active(cfg: SafariRecordConfig) -> Path:
+    """The active phase in a sim (scripted expert) or on hardware (a human with a LeRobot teleoperator)."""
+    root = Path(cfg.dataset.root)
+    output_dir = Path(cfg.active.output_dir) if cfg.active.output_dir else root.parent / f"{root.name}_active"
+    config = cfg.policy if cfg.policy is not None else SafariConfig(device="cpu")
+    pretrained = load_bundle_from_policy_path(config.pretrained_path) if config.pretrained_path else None
+    hardware = cfg.robot is not None
+    if hardware:
+        from lerobot_safari.record.hardware import HardwareEpisodes, connect_devices
+        from lerobot_safari.record.loop import RobotFrames
+
+        if pretrained is None and not root.exists():
+            raise FileNotFoundError(
+                f"{root} does not exist: record initial demos with lerobot-record first (same robot)"
+            )
+        robot, teleop = connect_devices(cfg.robot, cfg.teleop)
+        frames = RobotFrames(robot, use_videos=cfg.dataset.video)
+        episodes = HardwareEpisodes(cfg.fps, cfg.episode_time_s, cfg.reset_time_s, cfg.play_sounds)
+        task = cfg.dataset.single_task or "SAFARI active demonstrations"
+        fps = cfg.fps
+    else:
+        from lerobot_safari.record.sim_devices import make_sim_devices
+
+        robot, teleop, episodes = make_sim_devices(cfg.env)
+        frames = SimFrames(cfg.env, cfg.dataset.video)
+        task = cfg.dataset.single_task or make_task_description(cfg.env)
+        fps = None
+    try:
+        if root.exists():
+            demos = DurableRecorder.resume(cfg.dataset.repo_id, root, features=frames.features)
+        else:
+            # Initial passive demos from the nominal start (the active episodes start as --env says).
+            demos = DurableRecorder.create(cfg.dataset.repo_id, root, cfg.env, cfg.dataset.video)
+            nominal = dataclasses.replace(cfg.env, perturb_steps=0)
+            seeds = range(cfg.seed, TEST_SEED_START)
+            record_expert_episodes(
+                nominal, demos, make_expert(cfg.env.type), cfg.active.initial_demos, seeds, task
+            )
+        session = ActiveSession(
+            config=config,
+            active=cfg.active,
+            demos=demos,
+            repo_id=cfg.dataset.repo_id,
+            robot=robot,
+            teleop=teleop,
+            episodes=episodes,
+            frames=frames,
+            task=task,
+            seed=cfg.seed,
+            num_demos=cfg.dataset.num_episodes,
+            output_dir=output_dir,
+            pretrained=pretrained,
+            fps=fps,
+            resume=cfg.resume,
+        )
+        try:
+            summary = run_active(session)
+        finally:
+            demos.close()
+    finally:
+        robot.disconnect()
+        teleop.disconnect()
+        if hasattr(episodes, "close"):
+            episodes.close()
+    report = {
+        "demos_added": summary.demos_added,
+        "active_episodes": summary.tries,
+        "no_query_episodes": summary.no_query,
+        "failed_takeovers": summary.failed_takeovers,
+        "expert_frames": summary.expert_frames,
+        "timings_s": summary.timings,
+        "query_steps": [e.query_step for e in summary.episodes if e.query_step is not None],
+    }
+    (output_dir / "summary.json").write_text(json.dumps(report, indent=2))
+    print(
+        f"Active ({cfg.active.gate}): {summary.demos_added} robot-requested demos added to {root} "
+        f"({demos.num_episodes} in total) over {summary.tries} episodes; {summary.no_query} never asked "
+        f"(no demo spent), {summary.failed_takeovers} takeovers the expert did not finish; "
+        f"{summary.expert_frames} expert frames. Full episodes: {output_dir / 'rollouts'}"
+    )
+    if cfg.dataset.push_to_hub:
+        demos.dataset.push_to_hub(tags=cfg.dataset.tags, private=cfg.dataset.private)
+    return root
+
+
 def make_task_description(env_cfg: EnvConfig) -> str:
     env = make_safari_env(env_cfg)
     try:
@@ -116,7 +289,8 @@ def record_cli(cfg: SafariRecordConfig) -> None:
 def main() -> None:
     logging.basicConfig(level=logging.INFO)
     logging.getLogger("lerobot.utils.import_utils").setLevel(logging.ERROR)
-    record_cli()
+    datasets.disable_progress_bars()  # one "Map" bar per committed episode otherwise
+    run_with_clean_errors("safari-record", record_cli)
 
 
 if __name__ == "__main__":

@@ -21,10 +21,10 @@ from lerobot_safari.envs.factory import make_safari_env
 SIM_ACTION_NAMES = ("dx", "dy", "dz", "gripper")
 
 
-@RobotConfig.register_subclass("safari_sim")
 @dataclass(kw_only=True)
 class SafariSimRobotConfig(RobotConfig):
-    """A SAFARI sim as a LeRobot robot."""
+    """A SAFARI sim as a LeRobot robot (built from --env.type; not a `--robot.type` choice, so that
+    `--robot.*` names real hardware only)."""
 
     env: EnvConfig = field(default_factory=SafariFetchPickPlaceEnv)
 
@@ -108,10 +108,9 @@ class SafariSimRobot(Robot):
             raise RuntimeError("SafariSimRobot is not connected: call connect() first")
 
 
-@TeleoperatorConfig.register_subclass("safari_scripted_expert")
 @dataclass(kw_only=True)
 class ScriptedExpertTeleopConfig(TeleoperatorConfig):
-    """The scripted expert of a SAFARI env type, as a LeRobot teleoperator."""
+    """The scripted expert of a SAFARI env type, as a LeRobot teleoperator (built from --env.type)."""
 
     env_type: str = "safari_fetch_pick_place"
 

@@ -1,0 +1,475 @@
+"""Active learning (paper, Sec. III.C): the robot asks for a demonstration when it is uncertain.
+
+Starting from the demos already in the dataset, until K new demonstrations exist: train SAFARI on the
+current demos (`SafariPolicy.forward`, its optimizer preset, LeRobot's dataset items with the policy's delta
+timestamps and processors: `lerobot_safari.training`), calibrate it on held-out episodes, reset to a new task
+instance, let the policy act while the gate watches; when it fires, the expert takes over from the current
+state and finishes the task. Retrain every `retrain_every` new demos.
+
+Two datasets come out:
+- the demonstrations (`--dataset.root`): expert-labelled frames only (the takeover segments), so that
+  `lerobot-train` on it trains on expert actions and nothing else;
+- the full active episodes (`<output_dir>/rollouts`): policy and expert frames, with per-frame
+  `intervention` (bool) and `uncertainty` (float32) columns, for inspection (`lerobot-dataset-viz`).
+
+Durable: every episode is committed as soon as it ends; the policy checkpoints are written atomically and
+named by the number of demos they were trained on, and `--resume=true` continues from what is on disk
+(seeds after the largest one used, the demo count, the latest checkpoint).
+"""
+
+import json
+import logging
+import math
+import os
+import shutil
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+import torch
+from tqdm import tqdm
+
+from lerobot_safari.configuration_safari import SafariConfig
+from lerobot_safari.envs.configs import TEST_SEEDS
+from lerobot_safari.modeling_safari import SafariPolicy
+from lerobot_safari.record.durable import DurableRecorder
+from lerobot_safari.record.gates import (
+    GATES,
+    EnsembleGate,
+    Gate,
+    OracleGate,
+    RandomGate,
+    UncertaintyGate,
+    ZeroGate,
+)
+from lerobot_safari.record.loop import (
+    INTERVENTION,
+    Actor,
+    EpisodeRecord,
+    Judge,
+    ensemble_disagreement,
+    rollout_features,
+    run_episode,
+    write_episode,
+)
+from lerobot_safari.training import load_frames, train_and_calibrate
+
+STATE_FILE = "active_state.json"
+ACTORS = ("bc", "hybrid")
+
+
+@dataclass
+class ActiveConfig:
+    # When the expert takes over: uncertainty (SAFARI), zero (ask at step 0: the ZERO control), random
+    # (Random On-Policy), ensemble (policy-ensemble disagreement), oracle (sim only: |a_policy - a_expert|).
+    gate: str = "uncertainty"
+    # Uncertainty gate: no query in the first `grace_steps` policy steps.
+    grace_steps: int = 0
+    # Uncertainty gate: if set (r > 1), also require u(s_t) > r * u(s_0), so that an unfamiliar start alone
+    # does not trigger a query but a drifting policy does.
+    start_relative: float | None = None
+    # Oracle gate: take over when the policy's action differs from the expert's by more than this (inf-norm,
+    # action units).
+    oracle_epsilon: float = 0.5
+    # Ensemble gate: number of SAFARI policies (BC heads) trained with different seeds.
+    ensemble_size: int = 5
+    # Who acts before the takeover: SAFARI's BC head ("bc") or its hybrid action, eq. (1) ("hybrid").
+    actor: str = "bc"
+    # Retrain after every this many new demos (1 = the paper); 0 = never retrain (keep the first policy).
+    retrain_every: int = 1
+    # Training of each SAFARI policy (gradient steps, minibatch size).
+    train_steps: int = 5000
+    batch_size: int = 64
+    # The last `n_heldout` of the initial demos are never trained on: they calibrate the thresholds.
+    n_heldout: int = 2
+    # When --dataset.root does not exist yet: record this many passive demos first.
+    initial_demos: int = 10
+    # Stop after this many active episodes even if fewer demos were collected (0: 20 x the requested demos).
+    max_tries: int = 0
+    # Checkpoints, full active episodes and the active-phase state. Default: <dataset.root>_active.
+    output_dir: Path | None = None
+
+    def __post_init__(self):
+        if self.gate not in GATES:
+            raise ValueError(f"active.gate must be one of {GATES}, got {self.gate!r}")
+        if self.actor not in ACTORS:
+            raise ValueError(f"active.actor must be one of {ACTORS}, got {self.actor!r}")
+        for name in ("grace_steps", "retrain_every", "n_heldout", "initial_demos", "max_tries"):
+            if getattr(self, name) < 0:
+                raise ValueError(f"active.{name} must be >= 0, got {getattr(self, name)}")
+        for name in ("train_steps", "batch_size", "ensemble_size", "n_heldout"):
+            if getattr(self, name) < 1:
+                raise ValueError(f"active.{name} must be >= 1, got {getattr(self, name)}")
+        if self.oracle_epsilon <= 0:
+            raise ValueError(f"active.oracle_epsilon must be > 0, got {self.oracle_epsilon}")
+        if self.start_relative is not None and self.start_relative <= 0:
+            raise ValueError(f"active.start_relative must be > 0, got {self.start_relative}")
+
+
+@dataclass
+class ActiveEpisodeLog:
+    """One active episode, as logged and stored in `episodes.jsonl`."""
+
+    try_index: int
+    seed: int
+    length: int
+    success: bool
+    query_step: int | None
+    query_u: float | None
+    threshold: float | None
+    expert_frames: int
+    demo_saved: bool
+    policy_demos: int  # demo episodes the acting policy was trained on (incl. held-out)
+    seconds: float
+
+
+@dataclass
+class ActiveSummary:
+    demos_added: int = 0
+    tries: int = 0
+    no_query: int = 0
+    failed_takeovers: int = 0
+    expert_frames: int = 0
+    trainings: int = 0
+    timings: dict = field(default_factory=lambda: {"train_s": 0.0, "episodes_s": 0.0})
+    episodes: list[ActiveEpisodeLog] = field(default_factory=list)
+
+
+class BCHeadActor(Actor):
+    """SAFARI's behaviour-cloning head f(s) alone (no planning)."""
+
+    @torch.no_grad()
+    def action(self, frame: dict) -> np.ndarray:
+        from lerobot_safari.record.loop import policy_batch
+
+        batch = self.preprocessor(policy_batch(frame, self.policy.config.input_features))
+        normalized = self.policy.model.policy(self.policy.policy_state(batch))  # (1, A)
+        return self.postprocessor(normalized).numpy()[0]
+
+
+@dataclass
+class SafariBundle:
+    """What one training round produces: the judge (and default actor) and, for the ensemble gate, members."""
+
+    policy: SafariPolicy
+    preprocessor: object
+    postprocessor: object
+    ensemble: list = field(default_factory=list)
+    ensemble_threshold: float = float("nan")
+
+
+def checkpoint_dir(output_dir: Path, n_demos: int) -> Path:
+    return output_dir / "checkpoints" / f"demos_{n_demos:04d}"
+
+
+def save_bundle(bundle: SafariBundle, folder: Path) -> None:
+    """Write the policy (and ensemble) atomically: a crash leaves either the whole folder or none."""
+    tmp = folder.with_name(folder.name + ".tmp")
+    if tmp.exists():
+        shutil.rmtree(tmp)
+    for i, member in enumerate([bundle.policy, *bundle.ensemble]):
+        sub = tmp / ("pretrained_model" if i == 0 else f"ensemble_{i - 1}")
+        member.save_pretrained(sub)
+        bundle.preprocessor.save_pretrained(sub)
+        bundle.postprocessor.save_pretrained(sub)
+    (tmp / "ensemble.json").write_text(json.dumps({"threshold": bundle.ensemble_threshold}))
+    folder.parent.mkdir(parents=True, exist_ok=True)
+    os.replace(tmp, folder)
+
+
+def load_bundle(folder: Path) -> SafariBundle:
+    from lerobot.policies.factory import make_pre_post_processors
+
+    def load(sub: Path):
+        policy = SafariPolicy.from_pretrained(sub)
+        pre, post = make_pre_post_processors(policy.config, pretrained_path=str(sub))
+        return policy, pre, post
+
+    policy, pre, post = load(folder / "pretrained_model")
+    members = sorted(folder.glob("ensemble_*"), key=lambda p: int(p.name.split("_")[1]))
+    ensemble = [load(m)[0] for m in members]
+    threshold = json.loads((folder / "ensemble.json").read_text())["threshold"] if ensemble else float("nan")
+    return SafariBundle(policy.eval(), pre, post, [m.eval() for m in ensemble], threshold)
+
+
+def load_bundle_from_policy_path(path) -> SafariBundle:
+    """A trained SAFARI policy folder (`pretrained_model`, as lerobot-train and safari-calibrate write it)
+    as the first judge and actor; it must be calibrated."""
+    from lerobot.policies.factory import make_pre_post_processors
+
+    policy = SafariPolicy.from_pretrained(path).eval()
+    policy.require_calibration("gate an active episode")
+    pre, post = make_pre_post_processors(policy.config, pretrained_path=str(path))
+    return SafariBundle(policy, pre, post)
+
+
+def train_bundle(
+    config: SafariConfig,
+    active: ActiveConfig,
+    repo_id: str,
+    root: Path,
+    train_eps: list[int],
+    heldout_eps: list[int],
+    seed: int,
+) -> SafariBundle:
+    """Train and calibrate the SAFARI judge (and, for the ensemble gate, its members) on the current demos."""
+    trained = train_and_calibrate(
+        config, repo_id, root, train_eps, heldout_eps, active.train_steps, active.batch_size, seed=seed
+    )
+    bundle = SafariBundle(trained.policy, trained.preprocessor, trained.postprocessor)
+    if active.gate == "ensemble":
+        members = [trained.policy] + [
+            train_and_calibrate(
+                config,
+                repo_id,
+                root,
+                train_eps,
+                heldout_eps,
+                active.train_steps,
+                active.batch_size,
+                seed=seed + k,
+            ).policy
+            for k in range(1, active.ensemble_size)
+        ]
+        heldout = load_frames(repo_id, root, heldout_eps, config, trained.preprocessor)
+        with torch.no_grad():
+            disagreement = ensemble_disagreement(members, heldout)
+        level = torch.quantile(disagreement.double(), config.heldout_quantile).item()
+        bundle.ensemble, bundle.ensemble_threshold = members[1:], config.u_thr * level
+    return bundle
+
+
+def make_gate(active: ActiveConfig, bundle: SafariBundle) -> Gate:
+    if active.gate == "uncertainty":
+        return UncertaintyGate(bundle.policy.query_threshold, active.grace_steps, active.start_relative)
+    if active.gate == "zero":
+        return ZeroGate()
+    if active.gate == "random":
+        return RandomGate()
+    if active.gate == "ensemble":
+        return EnsembleGate(bundle.ensemble_threshold)
+    return OracleGate(active.oracle_epsilon)
+
+
+def policies_schedule(n_initial: int, demos_added: int, retrain_every: int) -> int:
+    """Demo episodes the acting policy should have been trained on after `demos_added` new demos."""
+    if retrain_every == 0:
+        return n_initial
+    return n_initial + retrain_every * (demos_added // retrain_every)
+
+
+def default_heldout(n_initial: int, n_heldout: int) -> list[int]:
+    if n_initial <= n_heldout:
+        raise ValueError(
+            f"the dataset has {n_initial} demos; with active.n_heldout={n_heldout} none would be left to train "
+            f"on: record more initial demos (active.initial_demos) or lower active.n_heldout"
+        )
+    return list(range(n_initial - n_heldout, n_initial))
+
+
+@dataclass
+class ActiveSession:
+    """Everything the active loop needs, set up by the CLI (sim or hardware)."""
+
+    config: SafariConfig
+    active: ActiveConfig
+    demos: DurableRecorder
+    repo_id: str
+    robot: object
+    teleop: object
+    episodes: object
+    frames: object
+    task: str
+    seed: int
+    num_demos: int
+    output_dir: Path
+    pretrained: SafariBundle | None = None
+    fps: int | None = None
+    resume: bool = False
+    extra_log: dict = field(default_factory=dict)
+
+
+def read_state(output_dir: Path) -> dict | None:
+    path = output_dir / STATE_FILE
+    return json.loads(path.read_text()) if path.exists() else None
+
+
+def write_state(output_dir: Path, state: dict) -> None:
+    output_dir.mkdir(parents=True, exist_ok=True)
+    tmp = output_dir / (STATE_FILE + ".tmp")
+    tmp.write_text(json.dumps(state, indent=2))
+    os.replace(tmp, output_dir / STATE_FILE)
+
+
+def count_rollouts(rollouts: DurableRecorder) -> tuple[int, int, int]:
+    """(episodes, episodes without any expert frame, expert frames) in the full-episode dataset."""
+    if rollouts.num_episodes == 0:
+        return 0, 0, 0
+    from lerobot.datasets import LeRobotDataset
+
+    data = LeRobotDataset(rollouts.repo_id, root=rollouts.root).hf_dataset.with_format("numpy")
+    episodes = np.asarray(data["episode_index"])
+    intervened = np.asarray(data[INTERVENTION]).reshape(-1).astype(bool)
+    no_query = sum(not intervened[episodes == e].any() for e in np.unique(episodes))
+    return rollouts.num_episodes, int(no_query), int(intervened.sum())
+
+
+def run_active(session: ActiveSession) -> ActiveSummary:
+    """The active phase: until `num_demos` robot-requested demos were added (or `max_tries` episodes)."""
+    s, active = session, session.active
+    out = s.output_dir
+    state = read_state(out) if s.resume else None
+    if state is None:
+        n_initial = s.demos.num_episodes
+        state = {
+            "initial_demos": n_initial,
+            "target_demos": s.num_demos,
+            "heldout_episodes": default_heldout(n_initial, active.n_heldout),
+            "gate": active.gate,
+        }
+        if (out / "rollouts").exists():
+            raise FileExistsError(
+                f"{out} already holds an active phase: pass --resume=true to continue it, or choose another "
+                "--active.output_dir"
+            )
+        write_state(out, state)
+    elif state["gate"] != active.gate:
+        raise ValueError(
+            f"{out} holds an active phase with gate {state['gate']!r}; cannot resume it with gate {active.gate!r}"
+        )
+    n_initial, heldout = state["initial_demos"], state["heldout_episodes"]
+    target = state["target_demos"]
+    rollout_spec = rollout_features(s.frames.features)
+    if (out / "rollouts").exists():
+        rollouts = DurableRecorder.resume(f"{s.repo_id}_rollouts", out / "rollouts", features=rollout_spec)
+    else:
+        rollouts = DurableRecorder.create(
+            f"{s.repo_id}_rollouts",
+            out / "rollouts",
+            features=rollout_spec,
+            fps=s.demos.dataset.meta.fps,
+            robot_type=s.demos.dataset.meta.robot_type,
+        )
+    summary = ActiveSummary()
+    summary.demos_added = s.demos.num_episodes - n_initial
+    summary.tries, summary.no_query, summary.expert_frames = count_rollouts(rollouts)
+    used = s.demos.recorded_seeds() + rollouts.recorded_seeds()
+    next_seed = max([s.seed - 1, *used]) + 1 if used else s.seed
+    if not s.frames.features.get("episode_seed"):
+        next_seed = s.seed + rollouts.num_episodes  # hardware: the seed only numbers the episode
+    max_tries = active.max_tries or 20 * target
+    log_path = out / "episodes.jsonl"
+    bundle, bundle_demos = None, -1
+    try:
+        with tqdm(
+            total=target, initial=summary.demos_added, desc=f"active ({active.gate})", unit="demo"
+        ) as bar:
+            while summary.demos_added < target and summary.tries < max_tries:
+                want = policies_schedule(n_initial, summary.demos_added, active.retrain_every)
+                if bundle_demos != want:
+                    started = time.perf_counter()
+                    bundle = acting_bundle(s, want, n_initial, heldout)
+                    summary.timings["train_s"] += time.perf_counter() - started
+                    bundle_demos = want
+                gate = make_gate(active, bundle)
+                judge = Judge(bundle.policy, bundle.preprocessor, bundle.ensemble)
+                actor_cls = BCHeadActor if active.actor == "bc" else Actor
+                actor = actor_cls(bundle.policy, bundle.preprocessor, bundle.postprocessor)
+                started = time.perf_counter()
+                seed = next_seed if next_seed not in TEST_SEEDS else TEST_SEEDS.stop
+                next_seed = seed + 1
+                on_query = getattr(s.episodes, "alert", None)
+                record = run_episode(
+                    s.robot, s.teleop, s.episodes, gate, s.frames, seed, s.task, actor, judge, fps=s.fps,
+                    on_query=on_query,
+                )  # fmt: skip
+                log = commit_active_episode(s, rollouts, record, rollout_spec, summary, bundle_demos)
+                log.seconds = time.perf_counter() - started
+                summary.timings["episodes_s"] += log.seconds
+                summary.episodes.append(log)
+                with log_path.open("a") as f:
+                    f.write(json.dumps(asdict(log)) + "\n")
+                bar.update(int(log.demo_saved))
+                tqdm.write(format_log(log, summary, target))
+    finally:
+        rollouts.close()
+    if summary.demos_added < target:
+        logging.warning(
+            "stopped after %d active episodes with %d of %d demos (active.max_tries)",
+            summary.tries,
+            summary.demos_added,
+            target,
+        )
+    return summary
+
+
+def acting_bundle(s: ActiveSession, n_demos: int, n_initial: int, heldout: list[int]) -> SafariBundle:
+    """The policy trained on the first `n_demos` demo episodes: given (--policy.path) for the initial ones,
+    loaded from its checkpoint if it exists (resume), else trained, calibrated and checkpointed."""
+    if n_demos == n_initial and s.pretrained is not None:
+        return s.pretrained
+    folder = checkpoint_dir(s.output_dir, n_demos)
+    if (folder / "pretrained_model").exists():
+        logging.info("using the checkpoint %s", folder)
+        return load_bundle(folder)
+    train_eps = [e for e in range(n_demos) if e not in heldout]
+    bundle = train_bundle(
+        s.config, s.active, s.repo_id, s.demos.root, train_eps, heldout, seed=s.seed + n_demos
+    )
+    save_bundle(bundle, folder)
+    tqdm.write(
+        f"trained SAFARI on {len(train_eps)} demos (+{len(heldout)} held out): query threshold "
+        f"{bundle.policy.query_threshold:.4g}, checkpoint {folder}"
+    )
+    return bundle
+
+
+def commit_active_episode(
+    s: ActiveSession,
+    rollouts: DurableRecorder,
+    record: EpisodeRecord,
+    rollout_spec: dict,
+    summary: ActiveSummary,
+    policy_demos: int,
+) -> ActiveEpisodeLog:
+    """Save the full episode, then (a query whose takeover succeeded) its expert part as a new demo."""
+    write_episode(rollouts, record.frames, [k for k in rollout_spec if k in record.frames[0]])
+    expert = record.expert_frames
+    saved = record.query is not None and record.success and len(expert) > 0
+    if saved:
+        write_episode(s.demos, expert, [k for k in s.frames.features if k in expert[0]])
+    summary.tries += 1
+    summary.no_query += int(record.query is None)
+    summary.failed_takeovers += int(record.query is not None and not saved)
+    summary.expert_frames += len(expert)
+    summary.demos_added += int(saved)
+    q = record.query
+    return ActiveEpisodeLog(
+        try_index=summary.tries,
+        seed=record.seed,
+        length=record.length,
+        success=record.success,
+        query_step=q.step if q else None,
+        query_u=q.uncertainty if q and math.isfinite(q.uncertainty) else None,
+        threshold=q.threshold if q and math.isfinite(q.threshold) else None,
+        expert_frames=len(expert),
+        demo_saved=saved,
+        policy_demos=policy_demos,
+        seconds=0.0,
+    )
+
+
+def format_log(log: ActiveEpisodeLog, summary: ActiveSummary, target: int) -> str:
+    head = f"[{summary.demos_added}/{target} demos, try {log.try_index}] seed {log.seed}: "
+    if log.query_step is None:
+        outcome = "solved" if log.success else "failed"
+        return head + f"no query ({log.length} policy steps, {outcome}; no demo spent)"
+    details = []
+    if log.query_u is not None:
+        details.append(f"u {log.query_u:.4g}")
+    if log.threshold is not None:
+        details.append(f"gate threshold {log.threshold:.4g}")
+    why = f" ({', '.join(details)})" if details else ""
+    what = "demo saved" if log.demo_saved else "expert did not finish: no demo"
+    return head + f"asked at step {log.query_step}{why}; expert {log.expert_frames} frames, {what}"

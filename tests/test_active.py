@@ -1,0 +1,216 @@
+"""The active record loop: the robot asks, the expert takes over from the current state, demos are saved."""
+
+import json
+import shutil
+import signal
+import subprocess
+import time
+
+import numpy as np
+import pytest
+from lerobot.datasets import LeRobotDataset
+from lerobot.utils.constants import ACTION, OBS_STATE
+
+from lerobot_safari.envs.configs import SafariFetchPickPlaceEnv
+from lerobot_safari.envs.experts import make_expert
+from lerobot_safari.envs.factory import make_safari_env
+from lerobot_safari.record.active import ActiveConfig, ActiveSession, BCHeadActor, SafariBundle, run_active
+from lerobot_safari.record.durable import EPISODE_SEED, DurableRecorder
+from lerobot_safari.record.gates import RandomGate
+from lerobot_safari.record.loop import INTERVENTION, UNCERTAINTY, Judge, SimFrames, run_episode
+from lerobot_safari.record.sim_devices import make_sim_devices
+from tests.conftest import REPO_ID
+from tests.test_cli import BIN, ENV, run
+
+
+def test_expert_takes_over_from_the_state_the_policy_left(trained):
+    policy, pre, post = trained["policy"], trained["pre"], trained["post"]
+    env_cfg = SafariFetchPickPlaceEnv(perturb_steps=10)
+    robot, teleop, episodes = make_sim_devices(env_cfg)
+    frames = SimFrames(env_cfg)
+    expert = make_expert(env_cfg.type)
+    seen_query_steps = set()
+    for seed in (21, 22, 23):
+        record = run_episode(
+            robot, teleop, episodes, RandomGate(), frames, seed, "t", BCHeadActor(policy, pre, post), Judge(policy, pre)
+        )  # fmt: skip
+        acted = np.array([bool(f[INTERVENTION][0]) for f in record.frames])
+        if record.query is None:
+            assert not acted.any()
+            continue
+        seen_query_steps.add(record.query.step)
+        # Policy frames first, then the takeover, never back: the expert finishes the episode.
+        assert not acted[: record.query.step].any() and acted[record.query.step :].all()
+        states = np.stack([f[OBS_STATE] for f in record.frames])
+        actions = np.stack([f[ACTION] for f in record.frames])
+        np.testing.assert_allclose(np.stack([expert(s) for s in states[acted]]), actions[acted], atol=1e-6)
+        assert all(np.isfinite(f[UNCERTAINTY][0]) and f[EPISODE_SEED][0] == seed for f in record.frames)
+        # Replaying the executed actions from the seed reproduces every stored state: the expert continued
+        # from where the policy was, with no reset at the takeover.
+        env = make_safari_env(env_cfg)
+        obs, _ = env.reset(seed=seed)
+        for t in range(len(actions) - 1):
+            np.testing.assert_allclose(obs["agent_pos"], states[t], atol=1e-5)
+            obs, *_ = env.step(actions[t])
+        env.close()
+    assert len(seen_query_steps) >= 2
+    robot.disconnect()
+
+
+@pytest.mark.parametrize("gate", ["ensemble", "oracle", "zero"])
+def test_active_phase_in_process_with_each_control_gate(trained, demo_root, tmp_path, gate):
+    root = tmp_path / "demos"
+    shutil.copytree(demo_root, root)
+    env_cfg = SafariFetchPickPlaceEnv(perturb_steps=10)
+    robot, teleop, episodes = make_sim_devices(env_cfg)
+    active = ActiveConfig(gate=gate, train_steps=300, ensemble_size=2, retrain_every=0, max_tries=6)
+    bundle = SafariBundle(trained["policy"], trained["pre"], trained["post"])
+    if gate == "ensemble":
+        bundle = None  # trained by the loop itself, with its members
+    demos = DurableRecorder.resume(REPO_ID, root, env_cfg)
+    session = ActiveSession(
+        config=trained["policy"].config,
+        active=active,
+        demos=demos,
+        repo_id=REPO_ID,
+        robot=robot,
+        teleop=teleop,
+        episodes=episodes,
+        frames=SimFrames(env_cfg),
+        task="t",
+        seed=300,
+        num_demos=2,
+        output_dir=tmp_path / "active",
+        pretrained=bundle,
+    )
+    summary = run_active(session)
+    demos.close()
+    robot.disconnect()
+    logs = [json.loads(line) for line in (tmp_path / "active" / "episodes.jsonl").read_text().splitlines()]
+    assert len(logs) == summary.tries <= 6 and sum(e["demo_saved"] for e in logs) == summary.demos_added
+    assert demos.num_episodes == 12 + summary.demos_added
+    assert summary.no_query == sum(e["query_step"] is None for e in logs)
+    if gate == "zero":  # full demos from the perturbed starts: every expert completion is a demo
+        assert all(e["query_step"] == 0 for e in logs) and summary.demos_added == 2
+    if gate == "oracle":  # the 12-demo BC policy errs by more than 0.5 somewhere in most episodes
+        assert summary.demos_added == 2 and all(e["query_step"] is not None for e in logs if e["demo_saved"])
+    if gate == "ensemble":
+        folder = tmp_path / "active" / "checkpoints" / "demos_0012"
+        assert len(sorted(folder.glob("ensemble_*"))) == 1
+        threshold = json.loads((folder / "ensemble.json").read_text())["threshold"]
+        assert np.isfinite(threshold) and threshold > 0
+
+
+def test_ensemble_disagreement_is_zero_for_identical_members_only(trained):
+    import copy
+
+    import torch
+
+    from lerobot_safari.record.loop import ensemble_disagreement
+
+    policy = trained["policy"]
+    batch = {OBS_STATE: trained["train_states"][:8]}
+    same = ensemble_disagreement([policy, copy.deepcopy(policy)], batch)
+    torch.testing.assert_close(same, torch.zeros(8), rtol=0, atol=0)
+    other = copy.deepcopy(policy)
+    with torch.no_grad():
+        other.model.policy.net[-1].bias.add_(1.0)
+    torch.testing.assert_close(ensemble_disagreement([policy, other], batch), torch.full((8,), 0.25))
+
+
+def count_episodes(root) -> int:
+    commit = root / "meta" / "safari_commit.json"
+    if not commit.exists():
+        return 0
+    return sum(f.startswith("meta/episodes/") for f in json.loads(commit.read_text())["files"])
+
+
+ACTIVE_ARGS = [
+    "--env.type=safari_fetch_pick_place",
+    "--env.perturb_steps=10",
+    "--mode=active",
+    "--dataset.repo_id=local/active",
+    "--active.initial_demos=5",
+    "--active.n_heldout=1",
+    "--active.train_steps=200",
+    "--dataset.num_episodes=3",
+]
+
+
+@pytest.mark.slow
+def test_safari_record_active_end_to_end_survives_sigkill_and_resumes(tmp_path):
+    root, out = tmp_path / "demos", tmp_path / "demos_active"
+    args = [*ACTIVE_ARGS, f"--dataset.root={root}"]
+    proc = subprocess.Popen(
+        [str(BIN / "safari-record"), *args], env=ENV, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL
+    )
+    deadline = time.time() + 300
+    while count_episodes(root) < 6 and time.time() < deadline and proc.poll() is None:
+        time.sleep(0.02)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    assert proc.returncode == -signal.SIGKILL
+    killed_at = count_episodes(root)
+    assert killed_at >= 6  # the 5 initial demos and at least one robot-requested demo were committed
+
+    done = run("safari-record", *args, "--resume=true", cwd=tmp_path)
+    assert "robot-requested demos added" in done.stdout
+    demos = LeRobotDataset("local/active", root=root)
+    assert demos.meta.total_episodes == 5 + 3  # the active phase's target, despite the kill
+    rollouts = LeRobotDataset("local/active_rollouts", root=out / "rollouts")
+    data = rollouts.hf_dataset.with_format("numpy")
+    episode = np.asarray(data["episode_index"])
+    seeds = np.asarray(data[EPISODE_SEED]).ravel()
+    per_episode = [int(seeds[episode == e][0]) for e in range(rollouts.meta.total_episodes)]
+    assert per_episode == sorted(set(per_episode))  # seeds continue after the kill, none reused
+    intervention = np.asarray(data[INTERVENTION]).ravel().astype(bool)
+    assert np.asarray(data[UNCERTAINTY]).dtype == np.float32 and intervention.any() and not intervention.all()
+    # Demos hold expert frames only: each new demo is the takeover part of a rollout episode of the same seed.
+    expert = make_expert("safari_fetch_pick_place")
+    demo_data = demos.hf_dataset.with_format("numpy")
+    demo_episode, demo_seed = (
+        np.asarray(demo_data["episode_index"]),
+        np.asarray(demo_data[EPISODE_SEED]).ravel(),
+    )
+    demo_states, demo_actions = np.stack(demo_data[OBS_STATE]), np.stack(demo_data[ACTION])
+    for e in range(5, 8):
+        rows = demo_episode == e
+        seed = int(demo_seed[rows][0])
+        assert seed in per_episode
+        took_over = (seeds == seed) & intervention
+        np.testing.assert_array_equal(np.stack(data[OBS_STATE])[took_over], demo_states[rows])
+        np.testing.assert_allclose(
+            np.stack([expert(s) for s in demo_states[rows]]), demo_actions[rows], atol=1e-6
+        )
+    summary = json.loads((out / "summary.json").read_text())
+    logs = (out / "episodes.jsonl").read_text().splitlines()
+    assert summary["active_episodes"] == rollouts.meta.total_episodes
+    assert len(logs) >= rollouts.meta.total_episodes - 1  # at most the killed episode's line is missing
+    assert sorted((out / "checkpoints").glob("*.tmp")) == []  # a checkpoint killed mid-write was redone
+
+
+@pytest.mark.slow
+def test_hardware_path_parses_lerobot_devices_and_fails_clearly_without_them(tmp_path):
+    (tmp_path / "hw").mkdir()  # the user's demos folder (from lerobot-record)
+    proc = subprocess.run(
+        [
+            str(BIN / "safari-record"),
+            "--mode=active",
+            "--robot.type=so101_follower",
+            "--robot.port=/dev/safari-no-such-port",
+            "--teleop.type=so101_leader",
+            "--teleop.port=/dev/safari-no-such-leader",
+            "--dataset.repo_id=local/hw",
+            f"--dataset.root={tmp_path / 'hw'}",
+            "--play_sounds=false",
+        ],
+        env=ENV,
+        capture_output=True,
+        text=True,
+        cwd=tmp_path,
+    )
+    assert proc.returncode != 0
+    last = proc.stderr.strip().splitlines()[-1]
+    assert last.startswith("safari-record: error: could not connect the teleoperator")
+    assert "on port '/dev/safari-no-such-leader'" in last and "Traceback" not in proc.stderr
+    assert list((tmp_path / "hw").iterdir()) == []  # nothing written
