@@ -4,6 +4,8 @@ Di Palo & Johns, "SAFARI: Safe and Active Robot Imitation Learning with Imaginat
 module works on normalized tensors; normalization lives in `processor_safari.py`.
 """
 
+import hashlib
+import json
 from pathlib import Path
 
 import torch
@@ -26,6 +28,7 @@ from lerobot_safari.planner import PlannerSettings, plan_familiar_actions, shift
 from lerobot_safari.vision import ENCODER_WEIGHTS, SafariConvAutoencoder
 
 OBS_STATE_IS_PAD = f"{OBS_STATE}_is_pad"
+WEIGHTS_DIGEST = "model.safetensors.sha256.json"  # written next to the weights by save_pretrained
 
 
 class SafariPolicy(PreTrainedPolicy):
@@ -39,6 +42,12 @@ class SafariPolicy(PreTrainedPolicy):
     name = "safari"
 
     def __init__(self, config: SafariConfig, dataset_stats: dict | None = None, **kwargs):
+        if not isinstance(config, SafariConfig):
+            kind = getattr(config, "type", type(config).__name__)
+            raise TypeError(
+                f"SafariPolicy needs a SafariConfig (policy type 'safari'), got a config of policy type {kind!r}: "
+                "this checkpoint belongs to another policy (load it with that policy's class)"
+            )
         super().__init__(config)
         config.validate_features()
         self.config = config
@@ -51,6 +60,54 @@ class SafariPolicy(PreTrainedPolicy):
             # True once trained encoder weights are in: loaded from the path now, or from a checkpoint later.
             self.register_buffer("vision_ready", torch.tensor(self.vision.ready))
         self.reset()
+
+    def _save_pretrained(self, save_directory: Path, state_dict: dict[str, Tensor] | None = None) -> None:
+        """LeRobot's folder (config.json, model.safetensors) plus the SHA-256 of the weights file, so that a
+        file changed after saving is refused when loaded."""
+        super()._save_pretrained(save_directory, state_dict)
+        weights = Path(save_directory) / "model.safetensors"
+        (Path(save_directory) / WEIGHTS_DIGEST).write_text(json.dumps({"sha256": file_sha256(weights)}))
+
+    @classmethod
+    def _load_as_safetensor(cls, model, model_file: str, map_location: str, strict: bool):
+        """Load weights from safetensors only (never pickle), strictly: a missing, extra, truncated or
+        non-finite tensor is a clear error instead of a policy with silently random or corrupt weights."""
+        from safetensors import SafetensorError
+        from safetensors.torch import load_file
+
+        digest = Path(model_file).with_name(WEIGHTS_DIGEST)
+        if digest.is_file() and json.loads(digest.read_text())["sha256"] != file_sha256(Path(model_file)):
+            raise ValueError(
+                f"{model_file} was changed after it was saved (its SHA-256 differs from {digest.name}): "
+                "refusing weights that may be truncated or tampered with"
+            )
+        try:
+            state = load_file(model_file, device="cpu")
+        except (SafetensorError, OSError, ValueError) as e:
+            raise ValueError(
+                f"{model_file} is not a readable safetensors file (truncated or corrupt?): {e}"
+            ) from e
+        expected = model.state_dict()
+        missing = sorted(set(expected) - set(state))
+        unexpected = sorted(set(state) - set(expected))
+        if missing or unexpected:
+            raise ValueError(
+                f"{model_file} does not match this SAFARI config: missing tensors {missing[:5]}, unexpected "
+                f"{unexpected[:5]} (was it saved by another policy or with other network sizes?)"
+            )
+        for key, value in state.items():
+            if tuple(value.shape) != tuple(expected[key].shape):
+                raise ValueError(
+                    f"{model_file}: tensor '{key}' has shape {tuple(value.shape)}, the config expects "
+                    f"{tuple(expected[key].shape)} (network sizes in config.json do not match the weights)"
+                )
+            calibration = key in ("err_train", "heldout_u_quantiles")  # NaN there means "not calibrated"
+            if value.is_floating_point() and not calibration and not torch.isfinite(value).all():
+                raise ValueError(
+                    f"{model_file}: tensor '{key}' holds NaN or inf (a corrupt or tampered file)"
+                )
+        model.load_state_dict(state, strict=True)
+        return model  # from_pretrained moves it to config.device
 
     def get_optim_params(self) -> dict:
         return [p for p in self.parameters() if p.requires_grad]  # the vision encoder stays frozen
@@ -262,6 +319,14 @@ def planner_settings(config: SafariConfig) -> PlannerSettings:
         objective=config.planner_objective,
         imagination_horizon=config.imagination_horizon,
     )
+
+
+def file_sha256(path: Path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
 
 
 def check_finite(tensor: Tensor, key: str) -> None:

@@ -114,11 +114,57 @@ def stack_items(dataset: LeRobotDataset, keys: list[str]) -> dict[str, Tensor]:
     return {key: torch.stack([item[key] for item in items]) for key in keys}
 
 
+def check_dataset_matches(config: SafariConfig, meta: LeRobotDatasetMetadata) -> None:
+    """The dataset must carry every policy input and the action with the shapes the policy was built for."""
+    have = dataset_to_policy_features(meta.features)  # as lerobot-train maps them (images channel-first)
+    for key, ft in {**config.input_features, **config.output_features}.items():
+        if key not in have:
+            raise ValueError(
+                f"dataset {meta.repo_id} ({meta.root}) lacks the feature '{key}' that the policy needs; it has "
+                f"{sorted(have)}"
+            )
+        if tuple(have[key].shape) != tuple(ft.shape):
+            raise ValueError(
+                f"feature '{key}' has shape {tuple(have[key].shape)} in dataset {meta.repo_id}, the policy "
+                f"expects {tuple(ft.shape)}: this dataset is not the one the policy was built for"
+            )
+
+
+def normalizer_stats(preprocessor) -> dict:
+    """The statistics of the normalizer step of a preprocessor pipeline (numpy arrays)."""
+    from lerobot.processor import NormalizerProcessorStep
+
+    for step in preprocessor.steps:
+        if isinstance(step, NormalizerProcessorStep):
+            return {k: {n: np.asarray(v) for n, v in d.items()} for k, d in (step.stats or {}).items()}
+    raise ValueError("the preprocessor has no normalizer step (normalizer_processor)")
+
+
+def check_same_dataset(
+    preprocessor, meta: LeRobotDatasetMetadata, train_episodes: list[int], key: str
+) -> None:
+    """Calibration must use the dataset the policy was trained on: the policy's normalization statistics of
+    `key` must equal the dataset's (all episodes, as lerobot-train computes them, or the training episodes,
+    as our in-process training does)."""
+    mean = normalizer_stats(preprocessor).get(key, {}).get("mean")
+    if mean is None:
+        return
+    candidates = [np.asarray(meta.stats[key]["mean"])]
+    if train_episodes:
+        candidates.append(episodes_stats(meta, train_episodes, [key])[key]["mean"])
+    if not any(c.shape == mean.shape and np.allclose(c, mean, rtol=1e-4, atol=1e-6) for c in candidates):
+        raise ValueError(
+            f"dataset {meta.repo_id} ({meta.root}) is not the dataset this policy was trained on: its '{key}' "
+            "statistics differ from the policy's normalization; calibrate on the training dataset"
+        )
+
+
 def load_transitions(
     repo_id: str, root, episodes: list[int], config: SafariConfig, preprocessor
 ) -> TransitionData:
     """Every frame of `episodes` as a training item (s_t, s_{t+1}, a_t), normalized by `preprocessor`."""
     meta = LeRobotDatasetMetadata(repo_id, root=root)
+    check_dataset_matches(config, meta)
     delta_timestamps = resolve_delta_timestamps(config, meta)
     dataset = LeRobotDataset(repo_id, root=root, episodes=episodes, delta_timestamps=delta_timestamps)
     input_keys = list(config.input_features)
@@ -130,6 +176,7 @@ def load_frames(
     repo_id: str, root, episodes: list[int], config: SafariConfig, preprocessor
 ) -> dict[str, Tensor]:
     """The policy inputs of every frame of `episodes`, normalized: e.g. observation.state (n, D)."""
+    check_dataset_matches(config, LeRobotDatasetMetadata(repo_id, root=root))
     dataset = LeRobotDataset(repo_id, root=root, episodes=episodes)
     keys = list(config.input_features)
     batch = preprocessor(stack_items(dataset, keys))

@@ -274,3 +274,26 @@ def test_record_train_eval_on_each_new_env_type(tmp_path, env_type):
     info = json.loads((out / "eval_info.json").read_text())
     assert info["overall"]["n_episodes"] == 2
     assert len(list((out / "videos").rglob("*.mp4"))) == 2
+
+
+def run_fails(*args: str, cwd: Path) -> str:
+    """Run a CLI that must fail; return its last stderr line (the one-line reason)."""
+    proc = subprocess.run([str(BIN / args[0]), *args[1:]], cwd=cwd, env=ENV, capture_output=True, text=True)
+    assert proc.returncode != 0, f"{args} should have failed:\n{proc.stdout[-2000:]}"
+    return proc.stderr.strip().splitlines()[-1]
+
+
+@pytest.mark.slow
+def test_cli_misuse_is_a_one_line_reason(tmp_path):
+    line = run_fails("safari-record", "--env.type=no_such_env", "--dataset.root=x", cwd=tmp_path)
+    assert "no_such_env" in line
+    line = run_fails("safari-record", "--seed=1000", f"--dataset.root={tmp_path / 'd'}", cwd=tmp_path)
+    assert line.startswith("safari-record: error: seed 1000 is reserved for testing")
+    line = run_fails(
+        "safari-record", "--resume=true", f"--dataset.root={tmp_path / 'missing'}", cwd=tmp_path
+    )
+    assert line.startswith("safari-record: error: --resume=true needs an existing --dataset.root")
+    line = run_fails("safari-calibrate", f"--policy_path={tmp_path / 'nope'}", cwd=tmp_path)
+    assert line.startswith("safari-calibrate: error:") and "nope" in line
+    line = run_fails("safari-record", "--mode=active", "--dataset.repo_id=local/a", cwd=tmp_path)
+    assert line == "safari-record: error: --mode=active needs --dataset.root (the demos folder to append to)"

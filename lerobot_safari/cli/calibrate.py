@@ -15,12 +15,15 @@ from pathlib import Path
 
 from lerobot.configs import parser
 from lerobot.configs.train import TrainPipelineConfig
+from lerobot.datasets import LeRobotDatasetMetadata
 from lerobot.datasets.factory import make_train_eval_datasets
 from lerobot.policies.factory import make_pre_post_processors
+from lerobot.utils.constants import OBS_STATE
 
+from lerobot_safari.cli.errors import run_with_clean_errors
 from lerobot_safari.hub import push_policy_to_hub, write_policy_folder
 from lerobot_safari.modeling_safari import SafariPolicy
-from lerobot_safari.training import calibrate_policy, load_frames
+from lerobot_safari.training import calibrate_policy, check_dataset_matches, check_same_dataset, load_frames
 
 
 @dataclass
@@ -76,8 +79,13 @@ def calibrate(cfg: CalibrateConfig) -> dict:
     overlap = sorted(set(train_eps) & set(heldout_eps))
     if overlap:
         raise ValueError(f"held-out episodes must not be trained on; both lists contain {overlap}")
+    if not (path / "config.json").is_file():
+        raise FileNotFoundError(f"--policy_path={path} is not a policy folder (no config.json in it)")
     policy = SafariPolicy.from_pretrained(path)
     pre, post = make_pre_post_processors(policy.config, pretrained_path=str(path))
+    meta = LeRobotDatasetMetadata(repo_id, root=root)
+    check_dataset_matches(policy.config, meta)
+    check_same_dataset(pre, meta, train_eps, OBS_STATE)
     summary = calibrate_policy(
         policy,
         load_frames(repo_id, root, train_eps, policy.config, pre),
@@ -103,7 +111,7 @@ def calibrate_cli(cfg: CalibrateConfig) -> None:
 def main() -> None:
     logging.basicConfig(level=logging.INFO)
     logging.getLogger("lerobot.utils.import_utils").setLevel(logging.ERROR)
-    calibrate_cli()
+    run_with_clean_errors("safari-calibrate", calibrate_cli)
 
 
 if __name__ == "__main__":

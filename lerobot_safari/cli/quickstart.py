@@ -8,6 +8,7 @@ import logging
 
 from lerobot.configs import parser
 
+from lerobot_safari.cli.errors import run_with_clean_errors
 from lerobot_safari.experiments.quickstart import QuickstartConfig, run_quickstart
 
 
@@ -19,7 +20,7 @@ def quickstart_cli(cfg: QuickstartConfig) -> None:
 def main() -> None:
     logging.basicConfig(level=logging.WARNING)
     logging.getLogger("lerobot.utils.import_utils").setLevel(logging.ERROR)  # torchcodec fallback notice
-    quickstart_cli()
+    run_with_clean_errors("safari-quickstart", quickstart_cli)
 
 
 if __name__ == "__main__":

@@ -13,6 +13,7 @@ import torch
 from lerobot.configs import parser
 from lerobot.envs.configs import EnvConfig
 
+from lerobot_safari.cli.errors import run_with_clean_errors
 from lerobot_safari.envs.configs import SafariSawyerPushVisionEnv
 from lerobot_safari.record.random_frames import collect_random_frames
 from lerobot_safari.vision import train_conv_autoencoder
@@ -61,7 +62,7 @@ def train_encoder_cli(cfg: TrainEncoderConfig) -> None:
 
 def main() -> None:
     logging.basicConfig(level=logging.INFO)
-    train_encoder_cli()
+    run_with_clean_errors("safari-train-encoder", train_encoder_cli)
 
 
 if __name__ == "__main__":
