@@ -289,9 +289,7 @@ def test_cli_misuse_is_a_one_line_reason(tmp_path):
     assert "no_such_env" in line
     line = run_fails("safari-record", "--seed=1000", f"--dataset.root={tmp_path / 'd'}", cwd=tmp_path)
     assert line.startswith("safari-record: error: seed 1000 is reserved for testing")
-    line = run_fails(
-        "safari-record", "--resume=true", f"--dataset.root={tmp_path / 'missing'}", cwd=tmp_path
-    )
+    line = run_fails("safari-record", "--resume=true", f"--dataset.root={tmp_path / 'missing'}", cwd=tmp_path)
     assert line.startswith("safari-record: error: --resume=true needs an existing --dataset.root")
     line = run_fails("safari-calibrate", f"--policy_path={tmp_path / 'nope'}", cwd=tmp_path)
     assert line.startswith("safari-calibrate: error:") and "nope" in line
