@@ -1,5 +1,6 @@
 """Configuration of the SAFARI policy: every hyperparameter of the method lives here."""
 
+import math
 from dataclasses import dataclass, field
 
 from lerobot.configs import FeatureType, NormalizationMode, PreTrainedConfig
@@ -88,6 +89,10 @@ class SafariConfig(PreTrainedConfig):
 
     def __post_init__(self):
         super().__post_init__()
+        for name in ("beta", "dae_noise_std", "heldout_quantile", "u_thr", "failure_factor", "planner_init_std",
+                     "planner_min_std", "planner_action_clip", "optimizer_lr"):  # fmt: skip
+            if not math.isfinite(getattr(self, name)):
+                raise ValueError(f"{name} must be a finite number, got {getattr(self, name)}")
         if self.n_obs_steps != 1:
             raise ValueError(
                 f"n_obs_steps must be 1 (SAFARI acts on the current state), got {self.n_obs_steps}"

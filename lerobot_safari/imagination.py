@@ -46,7 +46,8 @@ def imagined_uncertainty(
 ) -> Tensor:
     """u(s_t): the denoising error averaged over s_t and the T states imagined under the policy.
 
-    T = 0 gives e(s_t) alone. Every leading dimension is a batch dimension (one pass for all of them).
+    T = 0 gives e(s_t) alone. Every leading dimension is a batch dimension (one pass for all of them). Never
+    NaN: an overflow gives inf (the safe side of every threshold).
 
     Args:
         state: (..., state_dim) normalized states.
@@ -56,4 +57,7 @@ def imagined_uncertainty(
         (...,) the imagined uncertainty of each state.
     """
     states = imagine_policy_rollout(policy, dynamics, state, horizon)  # (T + 1, ..., state_dim)
-    return denoising_error(dae, states).mean(dim=0)  # (...,)
+    u = denoising_error(dae, states).mean(dim=0)  # (...,)
+    # A state so far out that the networks overflow is maximally unfamiliar: NaN would silently pass every
+    # threshold test (NaN > thr is False), inf fails safe (it queries the expert and predicts failure).
+    return torch.nan_to_num(u, nan=float("inf"))

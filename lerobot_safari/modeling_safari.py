@@ -115,13 +115,11 @@ class SafariPolicy(PreTrainedPolicy):
     def policy_state(self, batch: dict[str, Tensor]) -> Tensor:
         """SAFARI's state s from a (normalized) batch: observation.state, preceded by the standardized code
         of the camera frame when the policy has a camera. Leading dimensions are kept: (..., state_dim)."""
-        state = batch[OBS_STATE]
-        check_finite(state, OBS_STATE)
+        state = checked_input(batch, OBS_STATE, self.config.input_features[OBS_STATE].shape)
         if self.vision is None:
             return state
         key = self.config.image_key
-        frames = batch[key]  # (..., 3, S, S) in [0, 1]
-        check_finite(frames, key)
+        frames = checked_input(batch, key, self.config.input_features[key].shape)  # (..., 3, S, S) in [0, 1]
         if not bool(self.vision_ready):
             raise RuntimeError(
                 f"the vision encoder was never loaded: {self.config.vision_encoder_path!r} did not exist when "
@@ -165,8 +163,10 @@ class SafariPolicy(PreTrainedPolicy):
     @torch.no_grad()
     def imagined_uncertainty(self, batch: dict[str, Tensor] | Tensor, horizon: int | None = None) -> Tensor:
         """u(s) for normalized states (a tensor (..., state_dim) of SAFARI states, or a batch dict), (...,)."""
-        state = self.policy_state(batch) if isinstance(batch, dict) else batch
-        check_finite(state, OBS_STATE)
+        if isinstance(batch, dict):
+            state = self.policy_state(batch)
+        else:
+            state = checked_input({"SAFARI state": batch}, "SAFARI state", (self.config.state_dim,))
         horizon = self.config.imagination_horizon if horizon is None else horizon
         m = self.model
         return imagined_uncertainty(m.policy, m.dynamics, m.dae, state, horizon)
@@ -263,7 +263,7 @@ class SafariPolicy(PreTrainedPolicy):
         )  # (B,)
         if not torch.isfinite(action).all():
             raise FloatingPointError(
-                "SAFARI produced a non-finite action from a finite state: the checkpoint weights are corrupt"
+                "SAFARI produced a non-finite action from a finite state (an observation far outside the training range, or corrupt weights); refusing to act"
             )
         return action, plan, uncertainty
 
@@ -327,6 +327,25 @@ def file_sha256(path: Path) -> str:
         for block in iter(lambda: f.read(1 << 20), b""):
             h.update(block)
     return h.hexdigest()
+
+
+def checked_input(batch: dict[str, Tensor], key: str, shape: tuple[int, ...]) -> Tensor:
+    """batch[key] as a float tensor of shape (B, ..., *shape) with finite values, else a ValueError that
+    names the key and what was expected."""
+    expected = f"(B, {', '.join(map(str, shape))})"
+    if not isinstance(batch, dict) or key not in batch:
+        have = sorted(batch) if isinstance(batch, dict) else type(batch).__name__
+        raise ValueError(f"SAFARI needs '{key}' of shape {expected} in the batch; got {have}")
+    value = batch[key]
+    if not isinstance(value, Tensor) or not value.is_floating_point():
+        what = value.dtype if isinstance(value, Tensor) else type(value).__name__
+        raise ValueError(f"'{key}' must be a floating-point tensor of shape {expected}, got {what}")
+    if value.dim() < len(shape) + 1 or tuple(value.shape[-len(shape) :]) != tuple(shape):
+        raise ValueError(f"'{key}' must have shape {expected}, got {tuple(value.shape)}")
+    if value.shape[0] == 0:
+        raise ValueError(f"'{key}' is an empty batch (shape {tuple(value.shape)}); need B >= 1")
+    check_finite(value, key)
+    return value.float()
 
 
 def check_finite(tensor: Tensor, key: str) -> None:
