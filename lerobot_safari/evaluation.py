@@ -39,16 +39,20 @@ def rollout_policy(
     seeds: list[int],
     stop_on_failure: bool = False,
     progress: bool = True,
+    env_wrapper=None,
 ) -> list[EpisodeResult]:
     """Run one episode per seed, all envs in lock-step and the policy batched over them.
 
     Args:
         stop_on_failure: end an episode (as a failure) at the first step where a failure is predicted.
             Needs a calibrated policy.
+        env_wrapper: optional callable env -> wrapped env (e.g. `envs.faults.FaultInjection`).
     """
     if stop_on_failure:
         policy.require_calibration("stop on predicted failures")
     envs = [make_safari_env(env_cfg) for _ in seeds]
+    if env_wrapper is not None:
+        envs = [env_wrapper(env) for env in envs]
     observations = [env.reset(seed=seed)[0] for env, seed in zip(envs, seeds, strict=True)]
     results = [EpisodeResult(seed, False, 0, None, False) for seed in seeds]
     active = np.ones(len(seeds), dtype=bool)

@@ -199,10 +199,8 @@ def record_active(cfg: SafariRecordConfig) -> Path:
         from lerobot_safari.record.hardware import HardwareEpisodes, connect_devices
         from lerobot_safari.record.loop import RobotFrames
 
-        if pretrained is None and not root.exists():
-            raise FileNotFoundError(
-                f"{root} does not exist: record initial demos with lerobot-record first (same robot)"
-            )
+        if not root.exists():
+            raise FileNotFoundError(f"{root} does not exist: record initial demos with lerobot-record first")
         robot, teleop = connect_devices(cfg.robot, cfg.teleop)
         frames = RobotFrames(robot, use_videos=cfg.dataset.video)
         episodes = HardwareEpisodes(cfg.fps, cfg.episode_time_s, cfg.reset_time_s, cfg.play_sounds)
@@ -216,16 +214,23 @@ def record_active(cfg: SafariRecordConfig) -> Path:
         task = cfg.dataset.single_task or make_task_description(cfg.env)
         fps = None
     try:
+        # Initial passive demos (nominal starts; the active episodes start as --env says) when DIR is new.
+        # Their number is recorded first, so that a run killed while recording them completes them on resume.
+        marker = output_dir / "initial_demos.json"
         if root.exists():
             demos = DurableRecorder.resume(cfg.dataset.repo_id, root, features=frames.features)
         else:
-            # Initial passive demos from the nominal start (the active episodes start as --env says).
+            output_dir.mkdir(parents=True, exist_ok=True)
+            marker.write_text(json.dumps({"initial_demos": cfg.active.initial_demos}))
             demos = DurableRecorder.create(cfg.dataset.repo_id, root, cfg.env, cfg.dataset.video)
+        missing = (
+            json.loads(marker.read_text())["initial_demos"] - demos.num_episodes if marker.exists() else 0
+        )
+        if missing > 0 and not (output_dir / "active_state.json").exists():
             nominal = dataclasses.replace(cfg.env, perturb_steps=0)
-            seeds = range(cfg.seed, TEST_SEED_START)
-            record_expert_episodes(
-                nominal, demos, make_expert(cfg.env.type), cfg.active.initial_demos, seeds, task
-            )
+            used = demos.recorded_seeds()
+            seeds = range(max([cfg.seed - 1, *used]) + 1, TEST_SEED_START)
+            record_expert_episodes(nominal, demos, make_expert(cfg.env.type), missing, seeds, task)
         session = ActiveSession(
             config=config,
             active=cfg.active,

@@ -33,10 +33,13 @@ def dataset_files(root: Path) -> list[str]:
     )
 
 
-def write_commit(root: Path) -> None:
-    """Atomically record the dataset's current (complete) files as the last commit."""
+PENDING_TARGET = "target.json"  # in PENDING_DIR: the episode count the commit in progress will reach
+
+
+def write_commit(root: Path, total_episodes: int | None = None) -> None:
+    """Atomically record the dataset's current (complete) files, and their episode count, as the last commit."""
     tmp = root / (COMMIT_FILE + ".tmp")
-    tmp.write_text(json.dumps({"files": dataset_files(root)}))
+    tmp.write_text(json.dumps({"files": dataset_files(root), "total_episodes": total_episodes}))
     os.replace(tmp, root / COMMIT_FILE)
 
 
@@ -54,7 +57,15 @@ def recover_dataset(root) -> bool:
     pending = root / PENDING_DIR
     if not pending.exists():
         return changed
-    committed = set(json.loads((root / COMMIT_FILE).read_text())["files"])
+    commit = json.loads((root / COMMIT_FILE).read_text())
+    target = pending / PENDING_TARGET
+    if not target.exists():
+        shutil.rmtree(pending)  # killed while preparing the commit: nothing of the episode was written yet
+        return True
+    if commit.get("total_episodes") == json.loads(target.read_text())["total_episodes"]:
+        shutil.rmtree(pending)  # killed after the commit was written: the episode is complete, keep it
+        return True
+    committed = set(commit["files"])
     for rel in dataset_files(root):
         if rel not in committed:
             (root / rel).unlink()
@@ -76,7 +87,7 @@ class DurableRecorder:
         self.dataset = dataset
         self.repo_id, self.root = dataset.repo_id, Path(dataset.root)
         if not (self.root / COMMIT_FILE).exists():
-            write_commit(self.root)
+            write_commit(self.root, self.num_episodes)
 
     @classmethod
     def create(
@@ -146,13 +157,21 @@ class DurableRecorder:
     def save_episode(self) -> None:
         """Save the buffered episode and commit it (finalize, record the files, reopen for the next one)."""
         pending = self.root / PENDING_DIR
-        pending.mkdir(exist_ok=True)
+        if pending.exists():
+            shutil.rmtree(pending)
+        pending.mkdir()
         for rel in ROLLBACK_FILES:
             if (self.root / rel).exists():
                 shutil.copyfile(self.root / rel, pending / Path(rel).name)
+        target = self.num_episodes + 1
+        tmp = pending / (
+            PENDING_TARGET + ".tmp"
+        )  # written last and atomically: the rollback copy is complete
+        tmp.write_text(json.dumps({"total_episodes": target}))
+        os.replace(tmp, pending / PENDING_TARGET)
         self.dataset.save_episode()
         self.dataset.finalize()
-        write_commit(self.root)
+        write_commit(self.root, target)
         shutil.rmtree(pending)
         self.dataset = LeRobotDataset.resume(self.repo_id, root=self.root)
 

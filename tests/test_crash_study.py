@@ -1,0 +1,65 @@
+"""SIGKILL at random moments (passive, DART, active incl. training): no finished episode is lost, no file
+blocks loading, and the resumed runs continue the seeds and counts. `scripts/crash_study.py` runs the same
+study with 20 kills per mode."""
+
+import pytest
+
+from lerobot_safari.experiments.crash_study import CrashStudyConfig, run_crash_study
+
+
+@pytest.mark.slow
+def test_random_sigkills_lose_no_finished_episode(tmp_path):
+    cfg = CrashStudyConfig(
+        kills=3,
+        max_delay_s=6.0,
+        max_delay_active_s=14.0,
+        active_demos=3,
+        active_train_steps=200,
+        work_dir=tmp_path / "work",
+        output=tmp_path / "crash.json",
+        seed=1,
+    )
+    results = run_crash_study(cfg)
+    for mode, r in results["modes"].items():
+        assert r["finished_episodes_lost"] == 0, mode
+        assert r["failed_kills"] == [], (mode, r["failed_kills"])
+        assert r["final_run_returncode"] == 0, (mode, r["final_run_error"])
+        assert r["final"]["readable"] and r["final"]["seeds_unique"]
+        if mode == "active":
+            assert r["final"]["episodes"] == 5 + 3  # initial demos + the active phase's target
+        else:
+            assert r["final"]["episodes"] >= max(k["committed_before"] for k in r["kills"]) + 2
+
+
+@pytest.mark.slow
+def test_full_disk_during_recording_is_a_clear_error_and_keeps_earlier_episodes(tmp_path):
+    import subprocess
+
+    from lerobot.datasets import LeRobotDataset
+
+    from lerobot_safari.experiments.crash_study import committed_episodes
+    from lerobot_safari.record.durable import recover_dataset
+    from tests.test_cli import BIN, ENV
+
+    disk = tmp_path / "disk"
+    disk.mkdir()
+    # A 1.5 MB filesystem of its own (root is needed to mount; this machine kind runs tests as root).
+    subprocess.run(["mount", "-t", "tmpfs", "-o", "size=1500k", "tmpfs", str(disk)], check=True)
+    try:
+        root = disk / "demos"
+        proc = subprocess.run(
+            [str(BIN / "safari-record"), "--dataset.repo_id=local/full", f"--dataset.root={root}",
+             "--dataset.num_episodes=10000"],
+            env=ENV, capture_output=True, text=True,
+        )  # fmt: skip
+        assert proc.returncode == 1, proc.stderr[-3000:]
+        last = proc.stderr.strip().splitlines()[-1]
+        assert last.startswith("safari-record: error: the disk is full"), last
+        committed = committed_episodes(root)
+        assert committed >= 3
+        recover_dataset(root)
+        dataset = LeRobotDataset("local/full", root=root)
+        assert dataset.meta.total_episodes == committed  # every episode committed before the full disk
+        assert len(dataset) == dataset.meta.total_frames and dataset[len(dataset) - 1] is not None
+    finally:
+        subprocess.run(["umount", str(disk)], check=True)
