@@ -10,6 +10,7 @@ from lerobot.utils.constants import ACTION, OBS_STATE
 PLANNERS = ("cem", "random_shooting")
 PLANNER_OBJECTIVES = ("final", "trajectory")
 THRESHOLD_REFERENCES = ("err_train", "heldout_quantile")
+SAFE_ACTIONS = ("zero", "hold")
 
 
 @PreTrainedConfig.register_subclass("safari")
@@ -81,6 +82,11 @@ class SafariConfig(PreTrainedConfig):
     heldout_quantile: float = 0.9
     u_thr: float = 1.5
     failure_factor: float = 3.0
+    # Once a failure is predicted, output the safe action for the rest of the episode (until reset()):
+    # "zero" = the zero action (delta actions, as in the SAFARI sims), "hold" = the current position
+    # (absolute joint-position actions, as LeRobot's arms: action = observation.state, same dims).
+    stop_on_failure: bool = False
+    safe_action: str = "zero"
 
     # Training presets.
     optimizer_lr: float = 1e-3
@@ -141,6 +147,8 @@ class SafariConfig(PreTrainedConfig):
                 f"vision_latent_dim and vision_channels must be >= 1, got {self.vision_latent_dim}, "
                 f"{self.vision_channels}"
             )
+        if self.safe_action not in SAFE_ACTIONS:
+            raise ValueError(f"safe_action must be one of {SAFE_ACTIONS}, got {self.safe_action!r}")
         if self.u_thr <= 0 or self.failure_factor <= 0:
             raise ValueError(f"u_thr and failure_factor must be > 0, got {self.u_thr}, {self.failure_factor}")
 

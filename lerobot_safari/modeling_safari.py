@@ -6,6 +6,7 @@ module works on normalized tensors; normalization lives in `processor_safari.py`
 
 import hashlib
 import json
+import logging
 from pathlib import Path
 
 import torch
@@ -56,6 +57,18 @@ class SafariPolicy(PreTrainedPolicy):
         # Calibration (lerobot_safari.calibration), saved with the weights. NaN = not calibrated.
         self.register_buffer("err_train", torch.tensor(float("nan")))
         self.register_buffer("heldout_u_quantiles", torch.full((N_QUANTILE_LEVELS,), float("nan")))
+        # Raw -> normalized maps (norm = (raw - shift) / scale) of the action and state, from the dataset
+        # statistics the policy is built with: the safe action of a stop is defined in raw units.
+        a, d = config.action_dim, config.input_features[OBS_STATE].shape[0]
+        for name, size in (("action_shift", a), ("action_scale", a), ("state_shift", d), ("state_scale", d)):
+            self.register_buffer(name, torch.full((size,), float("nan")))
+        if dataset_stats is not None:
+            self.set_normalization(dataset_stats)
+        if config.safe_action == "hold" and a > d:
+            raise ValueError(
+                f"safe_action='hold' sends the current position as the action: it needs action_dim <= the "
+                f"'{OBS_STATE}' dim, got {a} > {d} (use safe_action='zero' for delta actions)"
+            )
         if self.vision is not None:
             # True once trained encoder weights are in: loaded from the path now, or from a checkpoint later.
             self.register_buffer("vision_ready", torch.tensor(self.vision.ready))
@@ -129,8 +142,33 @@ class SafariPolicy(PreTrainedPolicy):
             code = self.vision.encode(frames)  # (..., latent_dim)
         return torch.cat([code, state], dim=-1)
 
+    @torch.no_grad()
+    def set_normalization(self, dataset_stats: dict) -> None:
+        """Store the affine raw -> normalized maps of the action and state (LeRobot's normalizer formulas)."""
+        for key, prefix in ((ACTION, "action"), (OBS_STATE, "state")):
+            ft = self.config.output_features.get(key) or self.config.input_features.get(key)
+            mode = self.config.normalization_mapping.get(ft.type.value)
+            shift, scale = affine_normalization(
+                dataset_stats.get(key, {}), mode, getattr(self, f"{prefix}_shift")
+            )
+            getattr(self, f"{prefix}_shift").copy_(shift)
+            getattr(self, f"{prefix}_scale").copy_(scale)
+
+    def safe_action(self, state: Tensor) -> Tensor:
+        """The normalized action of a stop, (B, action_dim): raw zero, or the current position (hold)."""
+        if not (torch.isfinite(self.action_shift).all() and torch.isfinite(self.action_scale).all()):
+            raise RuntimeError(
+                "stop_on_failure needs the dataset statistics the policy was trained with; this policy was built "
+                "without them (build it with dataset_stats=..., as lerobot-train and make_policy_for_dataset do)"
+            )
+        if self.config.safe_action == "zero":
+            return ((0.0 - self.action_shift) / self.action_scale).expand(state.shape[0], -1)
+        raw_position = state[:, -self.state_shift.shape[0] :] * self.state_scale + self.state_shift  # (B, D)
+        return (raw_position[:, : self.action_shift.shape[0]] - self.action_shift) / self.action_scale
+
     def reset(self):
         """Clear the planner's warm start and the per-episode uncertainty and failure state."""
+        self._steps = 0
         self._plan: Tensor | None = None
         self.last_uncertainty: Tensor | None = None
         self._failure_predicted: Tensor | None = None
@@ -236,12 +274,31 @@ class SafariPolicy(PreTrainedPolicy):
         action, plan, uncertainty = self._act(batch)
         self._plan = shift_plan(plan) if plan is not None else None
         self.last_uncertainty = uncertainty  # (B,)
+        if self.config.stop_on_failure:
+            self.require_calibration("stop on predicted failures")
         if self.is_calibrated:
             failed = self.predicts_failure(uncertainty)
-            if self._failure_predicted is None or self._failure_predicted.shape != failed.shape:
-                self._failure_predicted = failed
-            else:
-                self._failure_predicted = self._failure_predicted | failed
+            before = self._failure_predicted
+            if before is None or before.shape != failed.shape:
+                before = torch.zeros_like(failed)
+            self._failure_predicted = before | failed
+            newly = self._failure_predicted & ~before
+            if self.config.stop_on_failure and bool(newly.any()):
+                logging.warning(
+                    "SAFARI stopped episode(s) %s of the batch at step %d: failure predicted (u %s > %.4g); "
+                    "sending the safe action (%s) until reset",
+                    newly.nonzero().flatten().tolist(),
+                    self._steps,
+                    [round(float(v), 3) for v in uncertainty[newly]],
+                    self.failure_threshold,
+                    self.config.safe_action,
+                )
+            if self.config.stop_on_failure and bool(self._failure_predicted.any()):
+                state = self.policy_state(batch)
+                state = state[:, -1] if state.dim() == 3 else state
+                stopped = self._failure_predicted[:, None]  # (B, 1)
+                action = torch.where(stopped, self.safe_action(state), action)  # (B, action_dim)
+        self._steps += 1
         return action
 
     def _act(self, batch: dict[str, Tensor]) -> tuple[Tensor, Tensor | None, Tensor]:
@@ -319,6 +376,26 @@ def planner_settings(config: SafariConfig) -> PlannerSettings:
         objective=config.planner_objective,
         imagination_horizon=config.imagination_horizon,
     )
+
+
+def affine_normalization(stats: dict, mode, like: Tensor) -> tuple[Tensor, Tensor]:
+    """(shift, scale) with normalized = (raw - shift) / scale, as LeRobot's NormalizerProcessorStep computes
+    for MEAN_STD, MIN_MAX and IDENTITY (eps 1e-8); NaN where the statistics are missing."""
+    nan = torch.full_like(like, float("nan"))
+
+    def get(name):
+        return torch.as_tensor(stats[name], dtype=like.dtype).flatten() if name in stats else nan
+
+    name = getattr(mode, "value", mode)
+    if name == "MEAN_STD":
+        return get("mean"), get("std") + 1e-8
+    if name == "MIN_MAX":
+        low, high = get("min"), get("max")
+        half = (high - low) / 2
+        return (high + low) / 2, torch.where(half == 0, torch.full_like(half, 1e-8), half)
+    if name == "IDENTITY":
+        return torch.zeros_like(like), torch.ones_like(like)
+    return nan, nan
 
 
 def file_sha256(path: Path) -> str:

@@ -70,13 +70,13 @@ def make_policy_for_dataset(
     """A fresh SafariPolicy and its processors, with features from the dataset and normalization statistics
     from `train_episodes` (default: every episode, as lerobot-train does)."""
     config.input_features, config.output_features = policy_features_from_meta(meta)
-    torch.manual_seed(seed)
-    policy = SafariPolicy(config)
     keys = [*config.input_features, ACTION]
     if train_episodes is None:
         stats = {k: meta.stats[k] for k in keys}
     else:
         stats = episodes_stats(meta, train_episodes, keys)
+    torch.manual_seed(seed)
+    policy = SafariPolicy(config, dataset_stats=stats)
     preprocessor, postprocessor = make_safari_pre_post_processors(config, dataset_stats=stats)
     return policy, preprocessor, postprocessor
 

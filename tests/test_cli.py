@@ -96,6 +96,31 @@ def test_lerobot_eval_runs_safari_on_the_safari_env(pipeline):
 
 
 @pytest.mark.slow
+def test_lerobot_eval_with_stop_on_failure_holds_and_reports_the_stops(pipeline):
+    out = pipeline["tmp"] / "eval_stop"
+    proc = run(
+        "lerobot-eval",
+        f"--policy.path={pipeline['model']}",
+        "--env.type=safari_fetch_pick_place",
+        "--env.perturb_steps=5",
+        "--eval.n_episodes=2",
+        "--eval.batch_size=2",
+        "--policy.device=cpu",
+        "--policy.beta=0",
+        "--policy.stop_on_failure=true",
+        "--policy.failure_factor=0.000001",  # every state predicts failure: both episodes stop at step 0
+        f"--output_dir={out}",
+        cwd=pipeline["tmp"],
+    )
+    stops = [line for line in (proc.stdout + proc.stderr).splitlines() if "SAFARI stopped episode(s)" in line]
+    assert len(stops) == 1 and "[0, 1] of the batch at step 0" in stops[0]
+    info = json.loads((out / "eval_info.json").read_text())
+    assert (
+        info["overall"]["n_episodes"] == 2 and info["overall"]["pc_success"] == 0.0
+    )  # held still: no success
+
+
+@pytest.mark.slow
 def test_discover_packages_path_route(pipeline):
     out = pipeline["tmp"] / "train_flag"
     run(

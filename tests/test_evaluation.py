@@ -76,3 +76,49 @@ def test_rollout_feeds_camera_tasks_through_lerobots_observation_mapping(tmp_pat
     assert all(r.length >= 1 and all(u >= 0 for u in r.uncertainty) for r in results)
     # Different camera frames give different states, hence different uncertainty.
     assert results[0].uncertainty[0] != results[1].uncertainty[0]
+
+
+def test_stop_on_failure_holds_still_with_the_zero_action(trained):
+    import copy
+
+    import numpy as np
+
+    policy = copy.deepcopy(trained["policy"])
+    policy.config = copy.deepcopy(policy.config)
+    policy.config.beta, policy.config.stop_on_failure = 0.0, True
+    policy.config.failure_factor = 1e-9  # every state "predicts failure": the stop engages at step 0
+    env_cfg = SafariFetchPickPlaceEnv(perturb_steps=5)
+    from lerobot_safari.envs.factory import make_safari_env
+    from lerobot_safari.record.loop import Actor, SimFrames
+
+    env = make_safari_env(env_cfg)
+    obs, _ = env.reset(seed=TEST_SEED_START)
+    actor, frames = Actor(policy, trained["pre"], trained["post"]), SimFrames(env_cfg)
+    actor.reset()
+    grips = []
+    for _ in range(8):
+        action = actor.action(frames.frame(obs))
+        np.testing.assert_allclose(action, 0.0, atol=1e-5)  # raw zero: no displacement, gripper neutral
+        obs, *_ = env.step(action)
+        grips.append(obs["agent_pos"][:3])
+    assert np.ptp(np.stack(grips), axis=0).max() < 0.005  # the gripper holds still
+    env.close()
+
+
+def test_hold_safe_action_sends_the_current_position():
+    import torch
+    from lerobot.utils.constants import ACTION, OBS_STATE
+
+    from lerobot_safari import SafariPolicy
+    from tests.helpers import state_config
+
+    cfg = state_config(6, 6, safe_action="hold", stop_on_failure=True)
+    stats = {
+        OBS_STATE: {"mean": torch.arange(6.0), "std": torch.full((6,), 2.0)},
+        ACTION: {"mean": torch.full((6,), 1.0), "std": torch.full((6,), 4.0)},
+    }
+    policy = SafariPolicy(cfg, dataset_stats=stats)
+    raw = torch.tensor([[3.0, -1.0, 0.5, 2.0, 7.0, 1.0]])
+    normalized_state = (raw - stats[OBS_STATE]["mean"]) / (stats[OBS_STATE]["std"] + 1e-8)
+    safe = policy.safe_action(normalized_state)
+    torch.testing.assert_close(safe * (4.0 + 1e-8) + 1.0, raw)  # unnormalized: exactly the current position
