@@ -188,6 +188,21 @@ def test_safari_record_active_end_to_end_survives_sigkill_and_resumes(tmp_path):
     assert len(logs) >= rollouts.meta.total_episodes - 1  # at most the killed episode's line is missing
     assert sorted((out / "checkpoints").glob("*.tmp")) == []  # a checkpoint killed mid-write was redone
 
+    # Start from a trained, calibrated policy (--policy.path) with a CLI override of its config.
+    from lerobot_safari import SafariPolicy
+
+    model = sorted((out / "checkpoints").glob("demos_*"))[-1] / "pretrained_model"
+    threshold = SafariPolicy.from_pretrained(model).query_threshold  # u_thr 1.5 x held-out q90
+    run(
+        "safari-record", *args, f"--policy.path={model}", "--policy.u_thr=0.75", "--active.retrain_every=0",
+        "--dataset.num_episodes=1", f"--active.output_dir={tmp_path / 'from_path'}", "--active.max_tries=5",
+        cwd=tmp_path,
+    )  # fmt: skip
+    logs = [json.loads(line) for line in (tmp_path / "from_path" / "episodes.jsonl").read_text().splitlines()]
+    asked = [e for e in logs if e["threshold"] is not None]
+    assert asked and all(abs(e["threshold"] - threshold / 2) < 1e-6 * threshold for e in asked)
+    assert not (tmp_path / "from_path" / "checkpoints").exists()  # never retrained
+
 
 @pytest.mark.slow
 def test_hardware_path_parses_lerobot_devices_and_fails_clearly_without_them(tmp_path):

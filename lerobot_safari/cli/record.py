@@ -193,7 +193,9 @@ def record_active(cfg: SafariRecordConfig) -> Path:
     root = Path(cfg.dataset.root)
     output_dir = Path(cfg.active.output_dir) if cfg.active.output_dir else root.parent / f"{root.name}_active"
     config = cfg.policy if cfg.policy is not None else SafariConfig(device="cpu")
-    pretrained = load_bundle_from_policy_path(config.pretrained_path) if config.pretrained_path else None
+    pretrained = (
+        load_bundle_from_policy_path(config.pretrained_path, config) if config.pretrained_path else None
+    )
     hardware = cfg.robot is not None
     if hardware:
         from lerobot_safari.record.hardware import HardwareEpisodes, connect_devices

@@ -18,7 +18,7 @@ from lerobot.datasets import LeRobotDatasetMetadata
 from tqdm import tqdm
 
 from lerobot_safari.configuration_safari import SafariConfig
-from lerobot_safari.envs.configs import TEST_SEED_START, SafariFetchPickPlaceEnv
+from lerobot_safari.envs.configs import TEST_SEED_COUNT, TEST_SEED_START, SafariFetchPickPlaceEnv
 from lerobot_safari.envs.experts import make_expert
 from lerobot_safari.evaluation import EpisodeResult, failure_prediction_scores, rollout_policy
 from lerobot_safari.experiments.plots import plot_uncertainty_by_outcome
@@ -54,6 +54,11 @@ class QuickstartConfig:
         for name in ("n_demos", "n_heldout", "n_seeds", "n_test", "train_steps", "batch_size"):
             if getattr(self, name) < 1:
                 raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
+        if self.n_seeds * self.n_test > TEST_SEED_COUNT:
+            raise ValueError(
+                f"n_seeds x n_test = {self.n_seeds * self.n_test} test starts exceed the {TEST_SEED_COUNT} reserved "
+                "test seeds (each training seed has its own test set)"
+            )
 
 
 def record_quickstart_demos(cfg: QuickstartConfig, root: Path) -> None:
@@ -139,10 +144,12 @@ def run_quickstart(cfg: QuickstartConfig) -> dict:
     cfg.output_dir.mkdir(parents=True, exist_ok=True)
     root = cfg.output_dir / "dataset"
     record_quickstart_demos(cfg, root)
-    test_seeds = list(range(TEST_SEED_START, TEST_SEED_START + cfg.n_test))
     seeds = []
     for k in tqdm(range(cfg.n_seeds), desc="seeds", unit="seed"):
+        # Each training seed has its own test starts (hybrid and BC share them: the comparison is paired).
+        test_seeds = list(range(TEST_SEED_START + k * cfg.n_test, TEST_SEED_START + (k + 1) * cfg.n_test))
         result = run_seed(cfg, root, k, test_seeds)
+        result["test_seeds"] = [test_seeds[0], test_seeds[-1]]
         result["beta"] = cfg.policy.beta
         seeds.append(result)
     paired = paired_summary(

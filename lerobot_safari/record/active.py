@@ -193,12 +193,13 @@ def load_bundle(folder: Path) -> SafariBundle:
     return SafariBundle(policy.eval(), pre, post, [m.eval() for m in ensemble], threshold)
 
 
-def load_bundle_from_policy_path(path) -> SafariBundle:
+def load_bundle_from_policy_path(path, config: SafariConfig | None = None) -> SafariBundle:
     """A trained SAFARI policy folder (`pretrained_model`, as lerobot-train and safari-calibrate write it)
-    as the first judge and actor; it must be calibrated."""
+    as the first judge and actor, with `config` (its config.json plus --policy.* overrides); it must be
+    calibrated."""
     from lerobot.policies.factory import make_pre_post_processors
 
-    policy = SafariPolicy.from_pretrained(path).eval()
+    policy = SafariPolicy.from_pretrained(path, config=config).eval()
     policy.require_calibration("gate an active episode")
     pre, post = make_pre_post_processors(policy.config, pretrained_path=str(path))
     return SafariBundle(policy, pre, post)
