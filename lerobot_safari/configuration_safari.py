@@ -7,7 +7,8 @@ from lerobot.configs import FeatureType, NormalizationMode, PreTrainedConfig
 from lerobot.optim import AdamConfig
 from lerobot.utils.constants import ACTION, OBS_STATE
 
-PLANNERS = ("cem", "random_shooting")
+PLANNERS = ("cem", "random_shooting", "gradient")
+PLANNER_MODES = ("paper", "residual")
 PLANNER_OBJECTIVES = ("final", "trajectory")
 THRESHOLD_REFERENCES = ("err_train", "heldout_quantile")
 SAFE_ACTIONS = ("zero", "hold")
@@ -76,6 +77,11 @@ class SafariConfig(PreTrainedConfig):
     planner_action_clip: float = 2.0
     # "final": u of the final planned state (the paper); "trajectory": mean DAE error over the planned states.
     planner_objective: str = "final"
+    # "paper": plan whole action sequences a_p and roll the dynamics on a_p alone (eq. 1 read literally);
+    # "residual": plan residuals delta, imagined actions f(s_k) + beta * delta_k (what the robot will do).
+    planner_mode: str = "paper"
+    # planner="gradient": Adam step size on the plan (normalized action units); planner_iterations steps.
+    planner_lr: float = 0.1
 
     # Gating and stop.
     threshold_reference: str = "heldout_quantile"
@@ -121,6 +127,10 @@ class SafariConfig(PreTrainedConfig):
             raise ValueError(
                 f"planner_objective must be one of {PLANNER_OBJECTIVES}, got {self.planner_objective!r}"
             )
+        if self.planner_mode not in PLANNER_MODES:
+            raise ValueError(f"planner_mode must be one of {PLANNER_MODES}, got {self.planner_mode!r}")
+        if not self.planner_lr > 0:
+            raise ValueError(f"planner_lr must be > 0, got {self.planner_lr}")
         if self.plan_horizon < 1:
             raise ValueError(f"plan_horizon must be >= 1, got {self.plan_horizon}")
         if self.planner_samples < 2:

@@ -25,7 +25,7 @@ from lerobot_safari.calibration import (
 from lerobot_safari.configuration_safari import SafariConfig
 from lerobot_safari.imagination import imagined_uncertainty
 from lerobot_safari.networks import SafariDenoisingAutoencoder, SafariDynamicsNet, SafariPolicyNet
-from lerobot_safari.planner import PlannerSettings, plan_familiar_actions, shift_plan
+from lerobot_safari.planner import plan_familiar_actions, shift_plan
 from lerobot_safari.vision import ENCODER_WEIGHTS, SafariConvAutoencoder
 
 OBS_STATE_IS_PAD = f"{OBS_STATE}_is_pad"
@@ -311,9 +311,7 @@ class SafariPolicy(PreTrainedPolicy):
         plan = None
         if self.config.beta > 0:
             warm = self._plan if self._plan is not None and self._plan.shape[0] == state.shape[0] else None
-            plan = plan_familiar_actions(
-                m.policy, m.dynamics, m.dae, state, warm, planner_settings(self.config)
-            )  # (B, H, action_dim)
+            plan = plan_familiar_actions(m.policy, m.dynamics, m.dae, state, warm, self.config)  # (B, H, A)
             action = action + self.config.beta * plan[:, 0]
         uncertainty = imagined_uncertainty(
             m.policy, m.dynamics, m.dae, state, self.config.imagination_horizon
@@ -361,21 +359,6 @@ class SafariModel(nn.Module):
             "dae_loss": dae_loss,
             "loss": loss,
         }
-
-
-def planner_settings(config: SafariConfig) -> PlannerSettings:
-    return PlannerSettings(
-        method=config.planner,
-        horizon=config.plan_horizon,
-        samples=config.planner_samples,
-        iterations=config.planner_iterations,
-        elites=config.planner_elites,
-        init_std=config.planner_init_std,
-        min_std=config.planner_min_std,
-        action_clip=config.planner_action_clip,
-        objective=config.planner_objective,
-        imagination_horizon=config.imagination_horizon,
-    )
 
 
 def affine_normalization(stats: dict, mode, like: Tensor) -> tuple[Tensor, Tensor]:

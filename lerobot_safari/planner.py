@@ -1,28 +1,21 @@
-"""The MPC planner of eq. (1): action sequences through the learned dynamics that minimize uncertainty."""
+"""The MPC planner of eq. (1): action sequences through the learned dynamics that minimize uncertainty.
 
-from dataclasses import dataclass
+Every setting is read from `SafariConfig` under its own name (`planner`, `plan_horizon`, `planner_mode`, ...).
+
+Two readings of what is planned (`planner_mode`):
+- "paper" (literal eq. 1): candidates are whole action sequences a_p; the dynamics is rolled out on a_p alone
+  (s_{k+1} = s_k + d(s_k, a_k)) although the robot executes f(s_t) + beta * a_p0, so the states judged are not
+  the states the robot will visit;
+- "residual" (consistent): candidates are residuals delta; the imagined actions are those the hybrid policy
+  would take, a_k = f(s_k) + beta * delta_k, and the robot executes f(s_t) + beta * delta_0.
+"""
 
 import torch
 from torch import Tensor
 
+from lerobot_safari.configuration_safari import SafariConfig
 from lerobot_safari.imagination import denoising_error, imagined_uncertainty
 from lerobot_safari.networks import SafariDenoisingAutoencoder, SafariDynamicsNet, SafariPolicyNet
-
-
-@dataclass
-class PlannerSettings:
-    """The planner's share of `SafariConfig` (see its docstring for each field)."""
-
-    method: str  # "cem" | "random_shooting"
-    horizon: int
-    samples: int
-    iterations: int
-    elites: int
-    init_std: float
-    min_std: float
-    action_clip: float
-    objective: str  # "final" | "trajectory"
-    imagination_horizon: int
 
 
 def plan_cost(
@@ -30,30 +23,33 @@ def plan_cost(
     dynamics: SafariDynamicsNet,
     dae: SafariDenoisingAutoencoder,
     state: Tensor,
-    actions: Tensor,
-    settings: PlannerSettings,
+    candidates: Tensor,
+    config: SafariConfig,
 ) -> Tensor:
-    """Uncertainty of candidate action sequences, all candidates and batch elements in one pass.
+    """Uncertainty of candidate sequences, all candidates and batch elements in one pass.
 
     "final" (eq. 1): u(s_hat_{t+H+1}), the imagined uncertainty of the last planned state.
     "trajectory": the mean denoising error over the H planned states.
 
     Args:
         state: (B, state_dim) normalized current states.
-        actions: (N, B, H, action_dim) normalized candidate sequences.
+        candidates: (N, B, H, action_dim) normalized action sequences ("paper") or residuals ("residual").
 
     Returns:
         (N, B) the cost of each candidate.
     """
-    s = state.unsqueeze(0).expand(actions.shape[0], -1, -1)  # (N, B, state_dim)
+    s = state.unsqueeze(0).expand(candidates.shape[0], -1, -1)  # (N, B, state_dim)
     errors = []
-    for k in range(actions.shape[2]):
-        s = dynamics.step(s, actions[:, :, k])  # (N, B, state_dim)
-        if settings.objective == "trajectory":
+    for k in range(candidates.shape[2]):
+        action = candidates[:, :, k]  # (N, B, action_dim)
+        if config.planner_mode == "residual":
+            action = policy(s) + config.beta * action  # what the hybrid policy would do there
+        s = dynamics.step(s, action)  # (N, B, state_dim)
+        if config.planner_objective == "trajectory":
             errors.append(denoising_error(dae, s))  # (N, B)
-    if settings.objective == "trajectory":
+    if config.planner_objective == "trajectory":
         return torch.stack(errors).mean(dim=0)  # (N, B)
-    return imagined_uncertainty(policy, dynamics, dae, s, settings.imagination_horizon)  # (N, B)
+    return imagined_uncertainty(policy, dynamics, dae, s, config.imagination_horizon)  # (N, B)
 
 
 @torch.no_grad()
@@ -63,43 +59,87 @@ def plan_familiar_actions(
     dae: SafariDenoisingAutoencoder,
     state: Tensor,
     warm_start: Tensor | None,
-    settings: PlannerSettings,
+    config: SafariConfig,
 ) -> Tensor:
-    """a_p = argmin_a u(planned states): CEM or random shooting over the learned dynamics, batched.
+    """a_p (or delta) = argmin u(planned states): CEM, random shooting or gradient descent, batched.
 
     Args:
         state: (B, state_dim) normalized current states.
-        warm_start: (B, H, action_dim) mean of the sampling distribution (the previous plan shifted by one
-            step), or None to start from zero (the normalized mean action).
+        warm_start: (B, H, action_dim) the previous plan shifted by one step, or None to start from zero.
 
     Returns:
-        (B, H, action_dim) the best plan found for each batch element; execute its first action only.
+        (B, H, action_dim) the best plan found for each batch element; execute its first element only.
     """
-    batch, action_dim = state.shape[0], policy.net[-1].out_features
-    shape = (batch, settings.horizon, action_dim)
+    batch, action_dim = state.shape[0], config.action_dim
+    shape = (batch, config.plan_horizon, action_dim)
     mean = torch.zeros(shape, device=state.device, dtype=state.dtype) if warm_start is None else warm_start
-    std = torch.full(shape, settings.init_std, device=state.device, dtype=state.dtype)
-    iterations = settings.iterations if settings.method == "cem" else 1
+    if config.planner == "gradient":
+        return gradient_plan(policy, dynamics, dae, state, mean, config)
+    std = torch.full(shape, config.planner_init_std, device=state.device, dtype=state.dtype)
+    iterations = config.planner_iterations if config.planner == "cem" else 1
     best_actions, best_cost = mean.clone(), torch.full((batch,), float("inf"), device=state.device)
+    rows = torch.arange(batch, device=state.device)
     for _ in range(iterations):
         # Sample. Candidate 0 is the current mean itself, so a warm start is never lost.
-        noise = torch.randn((settings.samples, *shape), device=state.device, dtype=state.dtype)
+        noise = torch.randn((config.planner_samples, *shape), device=state.device, dtype=state.dtype)
         noise[0] = 0.0
-        actions = (mean + std * noise).clamp(-settings.action_clip, settings.action_clip)  # (N, B, H, A)
+        clip = config.planner_action_clip
+        candidates = (mean + std * noise).clamp(-clip, clip)  # (N, B, H, A)
         # Score.
-        cost = plan_cost(policy, dynamics, dae, state, actions, settings)  # (N, B)
+        cost = plan_cost(policy, dynamics, dae, state, candidates, config)  # (N, B)
         cost = torch.nan_to_num(cost, nan=float("inf"))
         # Select: keep the best sequence seen so far for each batch element.
         it_cost, it_idx = cost.min(dim=0)  # (B,)
-        it_best = actions[it_idx, torch.arange(batch, device=state.device)]  # (B, H, A)
+        it_best = candidates[it_idx, rows]  # (B, H, A)
         improved = it_cost < best_cost
         best_actions[improved], best_cost[improved] = it_best[improved], it_cost[improved]
         # Refit (CEM): move the sampling distribution to the elites.
-        elite_idx = cost.topk(settings.elites, dim=0, largest=False).indices  # (K, B)
-        elites = actions.gather(0, elite_idx[..., None, None].expand(-1, -1, *shape[1:]))  # (K, B, H, A)
+        elite_idx = cost.topk(config.planner_elites, dim=0, largest=False).indices  # (K, B)
+        elites = candidates.gather(0, elite_idx[..., None, None].expand(-1, -1, *shape[1:]))  # (K, B, H, A)
         mean = elites.mean(dim=0)
-        std = elites.std(dim=0, unbiased=False).clamp_min(settings.min_std) if settings.elites > 1 else std
+        if config.planner_elites > 1:
+            std = elites.std(dim=0, unbiased=False).clamp_min(config.planner_min_std)
     return best_actions
+
+
+def gradient_plan(
+    policy: SafariPolicyNet,
+    dynamics: SafariDynamicsNet,
+    dae: SafariDenoisingAutoencoder,
+    state: Tensor,
+    init: Tensor,
+    config: SafariConfig,
+) -> Tensor:
+    """Gradient descent on the plan through the differentiable dynamics and DAE (`planner_iterations` Adam
+    steps of size `planner_lr` from the warm start plus N(0, planner_min_std^2), clamped to
+    +-planner_action_clip); keeps the best plan seen per element.
+
+    Args:
+        init: (B, H, action_dim) the starting plan (warm start or zeros).
+
+    Returns:
+        (B, H, action_dim).
+    """
+    clip = config.planner_action_clip
+    # A little noise (planner_min_std) so that no ReLU of the networks starts exactly at its kink (zero grad).
+    plan = (init + config.planner_min_std * torch.randn_like(init)).clamp(-clip, clip).requires_grad_(True)
+    best, best_cost = plan.detach().clone(), torch.full(init.shape[:1], float("inf"), device=init.device)
+    optimizer = torch.optim.Adam([plan], lr=config.planner_lr)
+    with torch.enable_grad():
+        for step in range(config.planner_iterations + 1):
+            cost = plan_cost(policy, dynamics, dae, state, plan[None], config)[0]  # (B,)
+            cost_now = torch.nan_to_num(cost.detach(), nan=float("inf"))
+            improved = cost_now < best_cost
+            best[improved], best_cost[improved] = plan.detach()[improved], cost_now[improved]
+            if step == config.planner_iterations:
+                break
+            # Elements are independent: one backward pass for the whole batch, into the plan only (the
+            # networks' parameters get no gradient).
+            (plan.grad,) = torch.autograd.grad(cost.sum(), [plan])
+            optimizer.step()
+            with torch.no_grad():
+                plan.clamp_(-clip, clip)
+    return best
 
 
 def shift_plan(plan: Tensor) -> Tensor:

@@ -15,7 +15,6 @@ from lerobot.configs import FeatureType, PolicyFeature
 from lerobot.utils.constants import ACTION, OBS_STATE
 
 from lerobot_safari import SafariConfig, SafariPolicy
-from lerobot_safari.modeling_safari import planner_settings
 from lerobot_safari.planner import plan_cost
 
 
@@ -59,7 +58,7 @@ def main() -> None:
             rows[name] = median_ms(lambda p=policy: p.select_action(batch), args.repeats)
         policy = make_policy()
         rows["imagined_uncertainty T=5"] = median_ms(lambda: policy.imagined_uncertainty(batch), args.repeats)
-        m, settings = policy.model, planner_settings(policy.config)
+        m, settings = policy.model, policy.config
         candidates = torch.randn(settings.samples, 1, settings.horizon, 4)
         state = batch[OBS_STATE]
         batched = median_ms(lambda: plan_cost(m.policy, m.dynamics, m.dae, state, candidates, settings), 100)

@@ -1,16 +1,18 @@
 import pytest
 import torch
 
-from lerobot_safari.modeling_safari import planner_settings
 from lerobot_safari.planner import plan_cost, plan_familiar_actions, shift_plan
 from tests.helpers import known_answer_policy
 
 
-@pytest.mark.parametrize("planner", ["cem", "random_shooting"])
+@pytest.mark.parametrize("planner", ["cem", "random_shooting", "gradient"])
 @pytest.mark.parametrize("objective", ["final", "trajectory"])
 def test_planner_moves_toward_the_familiar_state(planner, objective):
-    policy = known_answer_policy(dim=2, planner=planner, planner_objective=objective, planner_samples=256)
-    m, settings = policy.model, planner_settings(policy.config)
+    extra = {"planner_iterations": 30, "planner_action_clip": 4.0} if planner == "gradient" else {}
+    policy = known_answer_policy(
+        dim=2, planner=planner, planner_objective=objective, planner_samples=256, **extra
+    )
+    m, settings = policy.model, policy.config
     state = torch.tensor([[3.0, -2.0], [-1.5, 1.0]])  # (B=2, 2); the familiar state is the origin
     plan = plan_familiar_actions(m.policy, m.dynamics, m.dae, state, None, settings)  # (B, H, 2)
     zero = torch.zeros_like(plan)
@@ -42,9 +44,52 @@ def test_warm_start_is_the_shifted_plan_and_is_kept():
     policy = known_answer_policy(
         dim=2, planner_samples=2, planner_elites=2, planner_iterations=1, planner_init_std=1e-6
     )
-    m, settings = policy.model, planner_settings(policy.config)
+    m, settings = policy.model, policy.config
     state = torch.tensor([[1.0, 1.0]])
-    warm = torch.full((1, settings.horizon, 2), -0.2)
+    warm = torch.full((1, settings.plan_horizon, 2), -0.2)
     # Near-zero sampling spread: the result is the warm start itself (candidate 0), not a fresh start.
     out = plan_familiar_actions(m.policy, m.dynamics, m.dae, state, warm, settings)
     torch.testing.assert_close(out, warm, rtol=0, atol=1e-4)
+
+
+def test_residual_mode_scores_the_states_the_hybrid_robot_visits(trained):
+    import copy
+
+    from lerobot_safari.imagination import denoising_error
+
+    policy = trained["policy"]
+    cfg = copy.deepcopy(policy.config)
+    cfg.planner_mode, cfg.planner_objective, cfg.beta = "residual", "trajectory", 0.3
+    m = policy.model
+    state = trained["train_states"][:3]  # (B, D)
+    deltas = torch.randn(4, 3, cfg.plan_horizon, cfg.action_dim)  # (N, B, H, A)
+    cost = plan_cost(m.policy, m.dynamics, m.dae, state, deltas, cfg)  # (N, B)
+    # By hand: the hybrid action at each imagined state, f(s_k) + beta * delta_k, through the dynamics.
+    s, errors = state.expand(4, -1, -1), []
+    for k in range(cfg.plan_horizon):
+        s = m.dynamics.step(s, m.policy(s) + cfg.beta * deltas[:, :, k])
+        errors.append(denoising_error(m.dae, s))
+    torch.testing.assert_close(cost, torch.stack(errors).mean(0))
+    cfg.planner_mode = "paper"  # the literal reading rolls the dynamics on the candidates alone
+    assert not torch.allclose(plan_cost(m.policy, m.dynamics, m.dae, state, deltas, cfg), cost)
+
+
+@pytest.mark.parametrize("planner", ["cem", "gradient"])
+def test_residual_planner_moves_toward_the_familiar_state(planner):
+    policy = known_answer_policy(
+        dim=2, planner=planner, planner_mode="residual", planner_objective="trajectory", beta=0.5,
+        planner_samples=256, planner_iterations=30 if planner == "gradient" else 3,
+    )  # fmt: skip
+    state = torch.tensor([[1.0, -0.5], [-0.6, 0.8]])
+    m = policy.model
+    plan = plan_familiar_actions(m.policy, m.dynamics, m.dae, state, None, policy.config)
+    cost = plan_cost(m.policy, m.dynamics, m.dae, state, plan[None], policy.config)[0]
+    cost_zero = plan_cost(m.policy, m.dynamics, m.dae, state, torch.zeros_like(plan)[None], policy.config)[0]
+    assert torch.all(cost < 0.5 * cost_zero)
+    assert torch.all((plan[:, 0] * -state).sum(-1) > 0)  # the executed residual points toward the origin
+
+
+def test_gradient_planner_leaves_the_networks_without_gradients():
+    policy = known_answer_policy(dim=2, planner="gradient", beta=0.5)
+    policy.select_action({"observation.state": torch.tensor([[1.0, 1.0]])})
+    assert all(p.grad is None for p in policy.parameters())
