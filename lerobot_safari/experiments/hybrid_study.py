@@ -1,0 +1,170 @@
+"""Hybrid acting vs BC: which planner variant, if any, makes the robot better? (issue: test-time SAFARI)
+
+Per experiment seed: its own demos (nominal starts) and held-out demos, one SAFARI training, then BC
+(beta = 0) and every planner variant acting with the *same networks* on the seed's own starts (perturbed),
+paired. Per variant: success, paired difference to BC, and the realized uncertainty of the states the robot
+actually visited (a planner that works must lower it). `--phase=tune` uses starts outside the reserved test
+range (seeds 2000+) to choose; `--phase=test` reports on test seeds (1000-1999), each seed its own set.
+Resumable per seed.
+"""
+
+import copy
+import dataclasses
+import json
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+from tqdm import tqdm
+
+from lerobot_safari.configuration_safari import SafariConfig
+from lerobot_safari.envs.configs import TEST_SEED_COUNT, TEST_SEED_START, SafariFetchPickPlaceEnv
+from lerobot_safari.envs.experts import make_expert
+from lerobot_safari.evaluation import rollout_policy
+from lerobot_safari.experiments.stats import mean_and_se, paired_summary
+from lerobot_safari.record.durable import DurableRecorder
+from lerobot_safari.record.loop import record_expert_episodes
+from lerobot_safari.training import train_and_calibrate
+
+TRUST = {"planner_init_std": 0.1, "planner_min_std": 0.02, "planner_action_clip": 0.3}
+VARIANTS = {
+    "paper_final_b0.2": {"planner_mode": "paper", "planner_objective": "final", "beta": 0.2},
+    "paper_traj_b0.1": {"planner_mode": "paper", "planner_objective": "trajectory", "beta": 0.1},
+    "residual_final_b0.2": {"planner_mode": "residual", "planner_objective": "final", "beta": 0.2},
+    "residual_traj_b0.2": {"planner_mode": "residual", "planner_objective": "trajectory", "beta": 0.2},
+    "residual_traj_b0.05_trust": {"planner_mode": "residual", "planner_objective": "trajectory", "beta": 0.05, **TRUST},
+    "residual_traj_b0.1_trust": {"planner_mode": "residual", "planner_objective": "trajectory", "beta": 0.1, **TRUST},
+    "residual_traj_b0.2_trust": {"planner_mode": "residual", "planner_objective": "trajectory", "beta": 0.2, **TRUST},
+    "residual_traj_b0.5_trust": {"planner_mode": "residual", "planner_objective": "trajectory", "beta": 0.5, **TRUST},
+    "residual_final_b0.2_trust": {"planner_mode": "residual", "planner_objective": "final", "beta": 0.2, **TRUST},
+    "gradient_residual_traj_b0.2_trust": {
+        "planner": "gradient", "planner_mode": "residual", "planner_objective": "trajectory", "beta": 0.2,
+        "planner_iterations": 5, "planner_lr": 0.05, **TRUST,
+    },
+}  # fmt: skip
+TUNING_SEED_START = TEST_SEED_START + TEST_SEED_COUNT  # 2000: starts outside the reserved test range
+
+
+@dataclass
+class HybridStudyConfig:
+    env: SafariFetchPickPlaceEnv = field(default_factory=lambda: SafariFetchPickPlaceEnv(perturb_steps=10))
+    policy: SafariConfig = field(default_factory=lambda: SafariConfig(device="cpu"))
+    phase: str = "tune"  # tune: starts 2000+; test: the reserved test starts 1000-1999
+    variants: list[str] = field(default_factory=lambda: list(VARIANTS))
+    n_seeds: int = 5
+    first_seed: int = 0
+    n_demos: int = 20
+    n_heldout: int = 4
+    n_test: int = 50
+    train_steps: int = 5000
+    output_dir: Path = Path("docs/results/hybrid")
+    work_dir: Path = Path("outputs/hybrid_study")
+
+    def __post_init__(self):
+        if self.phase not in ("tune", "test"):
+            raise ValueError(f"phase must be 'tune' or 'test', got {self.phase!r}")
+        unknown = sorted(set(self.variants) - set(VARIANTS))
+        if unknown:
+            raise ValueError(f"variants {unknown} are unknown; choose from {sorted(VARIANTS)}")
+
+
+def starts(cfg: HybridStudyConfig, k: int) -> list[int]:
+    base = TUNING_SEED_START if cfg.phase == "tune" else TEST_SEED_START
+    first = base + k * cfg.n_test
+    if cfg.phase == "test" and first + cfg.n_test > TEST_SEED_START + TEST_SEED_COUNT:
+        raise ValueError(f"seed {k}: its test starts run past the reserved test range")
+    return list(range(first, first + cfg.n_test))
+
+
+def with_config(policy, **overrides):
+    """A copy of the policy acting with another config (the method is an argument, the original untouched)."""
+    clone = copy.deepcopy(policy)
+    clone.config = dataclasses.replace(policy.config, **overrides)
+    return clone
+
+
+def run_seed(cfg: HybridStudyConfig, k: int) -> dict:
+    root = cfg.work_dir / cfg.phase / f"seed{k}"
+    if root.exists():
+        import shutil
+
+        shutil.rmtree(root)
+    nominal = dataclasses.replace(cfg.env, perturb_steps=0)
+    per_seed = cfg.n_demos + cfg.n_heldout
+    recorder = DurableRecorder.create("local/hybrid", root, nominal)
+    try:
+        record_expert_episodes(
+            nominal, recorder, make_expert(nominal.type), per_seed, range(k * 100 + 10_000, 2**31 - 1), "t"
+        )
+    finally:
+        recorder.close()
+    started = time.perf_counter()
+    trained = train_and_calibrate(
+        copy.deepcopy(cfg.policy), "local/hybrid", root, list(range(cfg.n_demos)),
+        list(range(cfg.n_demos, per_seed)), cfg.train_steps, seed=k, progress=False,
+    )  # fmt: skip
+    train_s = time.perf_counter() - started
+    seeds = starts(cfg, k)
+    methods = {"bc": {"beta": 0.0}, **{v: VARIANTS[v] for v in cfg.variants}}
+    out = {"seed": k, "starts": [seeds[0], seeds[-1]], "train_s": train_s, "methods": {}}
+    for name, overrides in methods.items():
+        policy = with_config(trained.policy, **overrides)
+        started = time.perf_counter()
+        results = rollout_policy(
+            policy, trained.preprocessor, trained.postprocessor, cfg.env, seeds, progress=False
+        )
+        out["methods"][name] = {
+            "success": float(np.mean([r.success for r in results])),
+            "realized_u_median": float(np.median([np.mean(r.uncertainty) for r in results])),
+            "mean_length_success": float(np.mean([r.length for r in results if r.success]))
+            if any(r.success for r in results)
+            else float("nan"),
+            "eval_s": time.perf_counter() - started,
+        }
+    return out
+
+
+def run_hybrid_study(cfg: HybridStudyConfig) -> dict:
+    out_dir = cfg.output_dir / cfg.phase
+    out_dir.mkdir(parents=True, exist_ok=True)
+    seeds = []
+    for k in tqdm(range(cfg.first_seed, cfg.first_seed + cfg.n_seeds), desc=f"hybrid study ({cfg.phase})"):
+        path = out_dir / f"seed{k}.json"
+        if path.exists():
+            seeds.append(json.loads(path.read_text()))
+            continue
+        result = run_seed(cfg, k)
+        path.write_text(json.dumps(result, indent=2))
+        seeds.append(result)
+    names = [n for n in seeds[0]["methods"] if all(n in s["methods"] for s in seeds)]
+    lines = [
+        "| method | success (mean ± SE) | − BC, points (95% t-CI) | wins / ties / losses | realized u (median of "
+        "episode means) |",
+        "|---|---|---|---|---|",
+    ]
+    summary = {}
+    bc = [100 * s["methods"]["bc"]["success"] for s in seeds]
+    for name in names:
+        values = [100 * s["methods"][name]["success"] for s in seeds]
+        mean, se = mean_and_se(values)
+        u = float(np.median([s["methods"][name]["realized_u_median"] for s in seeds]))
+        paired = paired_summary(values, bc)
+        summary[name] = {"success_mean": mean, "success_se": se, "minus_bc": paired, "realized_u": u}
+        diff = (
+            "—"
+            if name == "bc"
+            else f"{paired['mean_diff']:+.1f} ({paired['ci95_low']:+.1f} .. {paired['ci95_high']:+.1f})"
+        )
+        record = "—" if name == "bc" else f"{paired['wins']} / {paired['ties']} / {paired['losses']}"
+        lines.append(f"| {name} | {mean:.1f} ± {se:.1f} % | {diff} | {record} | {u:.3g} |")
+    command = " ".join(["python scripts/hybrid_study.py", *sys.argv[1:]])
+    md = (
+        "\n".join(lines)
+        + f"\n\n{len(seeds)} seeds x {cfg.n_test} starts ({cfg.phase}). Made by: `{command}`\n"
+    )
+    (out_dir / "results.md").write_text(md)
+    (out_dir / "summary.json").write_text(json.dumps({"command": command, "methods": summary}, indent=2))
+    print(md)
+    return summary
