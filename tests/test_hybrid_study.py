@@ -1,0 +1,12 @@
+def test_hybrid_study_smoke(tmp_path):
+    from lerobot_safari.experiments.hybrid_study import HybridStudyConfig, run_hybrid_study
+
+    cfg = HybridStudyConfig(
+        n_seeds=2, n_demos=3, n_heldout=1, n_test=3, train_steps=40, variants=["residual_traj_b0.1_trust"],
+        output_dir=tmp_path / "out", work_dir=tmp_path / "work",
+    )  # fmt: skip
+    summary = run_hybrid_study(cfg)
+    assert set(summary) == {"bc", "residual_traj_b0.1_trust"}
+    assert (
+        summary["bc"]["minus_bc"]["mean_diff"] == 0.0 and (tmp_path / "out" / "tune" / "results.md").exists()
+    )
