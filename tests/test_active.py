@@ -14,7 +14,7 @@ from lerobot.utils.constants import ACTION, OBS_STATE
 from lerobot_safari.envs.configs import SafariFetchPickPlaceEnv
 from lerobot_safari.envs.experts import make_expert
 from lerobot_safari.envs.factory import make_safari_env
-from lerobot_safari.record.active import ActiveConfig, ActiveSession, BCHeadActor, SafariBundle, run_active
+from lerobot_safari.record.active import ActiveConfig, BCHeadActor, SafariBundle, run_sim_active
 from lerobot_safari.record.durable import EPISODE_SEED, DurableRecorder
 from lerobot_safari.record.gates import RandomGate
 from lerobot_safari.record.loop import INTERVENTION, UNCERTAINTY, Judge, SimFrames, run_episode
@@ -62,30 +62,16 @@ def test_active_phase_in_process_with_each_control_gate(trained, demo_root, tmp_
     root = tmp_path / "demos"
     shutil.copytree(demo_root, root)
     env_cfg = SafariFetchPickPlaceEnv(perturb_steps=10)
-    robot, teleop, episodes = make_sim_devices(env_cfg)
     active = ActiveConfig(gate=gate, train_steps=300, ensemble_size=2, retrain_every=0, max_tries=6)
     bundle = SafariBundle(trained["policy"], trained["pre"], trained["post"])
     if gate == "ensemble":
         bundle = None  # trained by the loop itself, with its members
-    demos = DurableRecorder.resume(REPO_ID, root, env_cfg)
-    session = ActiveSession(
-        config=trained["policy"].config,
-        active=active,
-        demos=demos,
-        repo_id=REPO_ID,
-        robot=robot,
-        teleop=teleop,
-        episodes=episodes,
-        frames=SimFrames(env_cfg),
-        task="t",
-        seed=300,
-        num_demos=2,
-        output_dir=tmp_path / "active",
-        pretrained=bundle,
+    config = trained["policy"].config
+    summary = run_sim_active(
+        config, active, env_cfg, REPO_ID, root, tmp_path / "active", 2, 300, pretrained=bundle
     )
-    summary = run_active(session)
+    demos = DurableRecorder.resume(REPO_ID, root, env_cfg)
     demos.close()
-    robot.disconnect()
     logs = [json.loads(line) for line in (tmp_path / "active" / "episodes.jsonl").read_text().splitlines()]
     assert len(logs) == summary.tries <= 6 and sum(e["demo_saved"] for e in logs) == summary.demos_added
     assert demos.num_episodes == 12 + summary.demos_added

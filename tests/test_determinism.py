@@ -37,35 +37,16 @@ def test_expert_recording_is_byte_identical(tmp_path, mode):
 
 
 def run_small_active(trained_cfg, demo_root: Path, out: Path):
-    from lerobot_safari.record.active import ActiveConfig, ActiveSession, run_active
-    from lerobot_safari.record.loop import SimFrames
-    from lerobot_safari.record.sim_devices import make_sim_devices
+    from lerobot_safari.record.active import ActiveConfig, run_sim_active
     from tests.conftest import REPO_ID
 
     root = out / "demos"
     shutil.copytree(demo_root, root)
     env_cfg = SafariFetchPickPlaceEnv(perturb_steps=10)
-    robot, teleop, episodes = make_sim_devices(env_cfg)
-    demos = DurableRecorder.resume(REPO_ID, root, env_cfg)
-    session = ActiveSession(
-        config=trained_cfg,
-        active=ActiveConfig(train_steps=200, retrain_every=1, max_tries=4),
-        demos=demos,
-        repo_id=REPO_ID,
-        robot=robot,
-        teleop=teleop,
-        episodes=episodes,
-        frames=SimFrames(env_cfg),
-        task="t",
-        seed=700,
-        num_demos=2,
-        output_dir=out / "active",
+    active = ActiveConfig(train_steps=200, retrain_every=1, max_tries=4)
+    summary = run_sim_active(
+        trained_cfg, active, env_cfg, REPO_ID, root, out / "active", num_demos=2, seed=700
     )
-    try:
-        summary = run_active(session)
-    finally:
-        demos.close()
-        robot.disconnect()
     logs = [
         {k: v for k, v in json.loads(line).items() if k != "seconds"}
         for line in (out / "active" / "episodes.jsonl").read_text().splitlines()

@@ -54,4 +54,3 @@ def test_fault_study_smoke(tmp_path):
     assert len(seeds[0]["episodes"]) == 4 * 3 and (tmp_path / "out" / "results.md").exists()
     stops = seeds[0]["stops"]["failure_threshold"]
     assert 0 <= stops["false_stops"] <= 1 or np.isnan(stops["false_stops"])
-

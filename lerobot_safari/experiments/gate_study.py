@@ -22,10 +22,9 @@ from lerobot.envs.configs import EnvConfig
 from lerobot_safari.configuration_safari import SafariConfig
 from lerobot_safari.envs.configs import TEST_SEED_START, SafariFetchPickPlaceEnv
 from lerobot_safari.envs.experts import make_expert
-from lerobot_safari.record.active import ActiveConfig, ActiveSession, run_active
+from lerobot_safari.record.active import ActiveConfig, run_sim_active
 from lerobot_safari.record.durable import DurableRecorder
-from lerobot_safari.record.loop import SimFrames, record_expert_episodes
-from lerobot_safari.record.sim_devices import make_sim_devices
+from lerobot_safari.record.loop import record_expert_episodes
 
 # (name, ActiveConfig overrides): the gate settings compared.
 GATE_SETTINGS = {
@@ -121,28 +120,17 @@ def run_gate(cfg: GateStudyConfig, name: str, initial_root: Path) -> dict:
         train_steps=cfg.train_steps,
         n_heldout=cfg.n_heldout,
     )
-    robot, teleop, episodes = make_sim_devices(cfg.env)
-    demos = DurableRecorder.resume("local/gate_study", root, cfg.env)
-    session = ActiveSession(
-        config=copy.deepcopy(cfg.policy),
-        active=active,
-        demos=demos,
-        repo_id="local/gate_study",
-        robot=robot,
-        teleop=teleop,
-        episodes=episodes,
-        frames=SimFrames(cfg.env),
-        task="t",
-        seed=cfg.seed,
-        num_demos=cfg.active_demos,
-        output_dir=work / "active",
-    )
     started = time.perf_counter()
-    try:
-        summary = run_active(session)
-    finally:
-        demos.close()
-        robot.disconnect()
+    summary = run_sim_active(
+        copy.deepcopy(cfg.policy),
+        active,
+        cfg.env,
+        "local/gate_study",
+        root,
+        work / "active",
+        cfg.active_demos,
+        cfg.seed,
+    )
     wall = time.perf_counter() - started
     steps = np.array([e.query_step for e in summary.episodes if e.query_step is not None], dtype=float)
     lengths = [e.length for e in summary.episodes]

@@ -474,3 +474,35 @@ def format_log(log: ActiveEpisodeLog, summary: ActiveSummary, target: int) -> st
     why = f" ({', '.join(details)})" if details else ""
     what = "demo saved" if log.demo_saved else "expert did not finish: no demo"
     return head + f"asked at step {log.query_step}{why}; expert {log.expert_frames} frames, {what}"
+
+
+def run_sim_active(
+    config: SafariConfig,
+    active: ActiveConfig,
+    env_cfg,
+    repo_id: str,
+    root: Path,
+    output_dir: Path,
+    num_demos: int,
+    seed: int = 0,
+    task: str = "t",
+    pretrained: SafariBundle | None = None,
+) -> ActiveSummary:
+    """The active phase in a sim on the demos already at `root` (the in-process form of
+    `safari-record --mode=active`, for experiments and tests): sim robot, scripted expert, durable datasets."""
+    from lerobot_safari.record.loop import SimFrames
+    from lerobot_safari.record.sim_devices import make_sim_devices
+
+    robot, teleop, episodes = make_sim_devices(env_cfg)
+    demos = DurableRecorder.resume(repo_id, root, env_cfg)
+    session = ActiveSession(
+        config=config, active=active, demos=demos, repo_id=repo_id, robot=robot, teleop=teleop,
+        episodes=episodes, frames=SimFrames(env_cfg), task=task, seed=seed, num_demos=num_demos,
+        output_dir=output_dir, pretrained=pretrained,
+    )  # fmt: skip
+    try:
+        return run_active(session)
+    finally:
+        demos.close()
+        robot.disconnect()
+        teleop.disconnect()
