@@ -25,9 +25,14 @@ class EpisodeResult:
     failure_step: int | None
     stopped: bool
     uncertainty: list[float] = field(default_factory=list)
+    # SAFARI states s_t (normalized) of every step, kept only with `rollout_policy(record_states=True)`.
+    states: list[list[float]] | None = None
 
     def to_dict(self) -> dict:
-        return asdict(self)
+        out = asdict(self)
+        if out["states"] is None:
+            out.pop("states")
+        return out
 
 
 @torch.no_grad()
@@ -40,6 +45,7 @@ def rollout_policy(
     stop_on_failure: bool = False,
     progress: bool = True,
     env_wrapper=None,
+    record_states: bool = False,
 ) -> list[EpisodeResult]:
     """Run one episode per seed, all envs in lock-step and the policy batched over them.
 
@@ -47,6 +53,8 @@ def rollout_policy(
         stop_on_failure: end an episode (as a failure) at the first step where a failure is predicted.
             Needs a calibrated policy.
         env_wrapper: optional callable env -> wrapped env (e.g. `envs.faults.FaultInjection`).
+        record_states: keep the normalized SAFARI state of every step (to recompute u offline, e.g. for
+            other imagination horizons).
     """
     if stop_on_failure:
         policy.require_calibration("stop on predicted failures")
@@ -54,7 +62,9 @@ def rollout_policy(
     if env_wrapper is not None:
         envs = [env_wrapper(env) for env in envs]
     observations = [env.reset(seed=seed)[0] for env, seed in zip(envs, seeds, strict=True)]
-    results = [EpisodeResult(seed, False, 0, None, False) for seed in seeds]
+    results = [
+        EpisodeResult(seed, False, 0, None, False, states=[] if record_states else None) for seed in seeds
+    ]
     active = np.ones(len(seeds), dtype=bool)
     max_steps = envs[0].get_wrapper_attr("_max_episode_steps")  # what lerobot-eval reads
     policy.reset()
@@ -66,10 +76,13 @@ def rollout_policy(
             batch = preprocessor(preprocess_observation(raw))
             action = postprocessor(policy.select_action(batch)).numpy()  # (B, A)
             uncertainty = policy.last_uncertainty.cpu().numpy()  # (B,)
+            states = policy.policy_state(batch).cpu().numpy() if record_states else None  # (B, state_dim)
             failed = policy.failure_predicted.cpu().numpy() if policy.is_calibrated else np.zeros_like(active)
             for i in np.flatnonzero(active):
                 result = results[i]
                 result.uncertainty.append(float(uncertainty[i]))
+                if record_states:
+                    result.states.append(states[i].tolist())
                 if failed[i] and result.failure_step is None:
                     result.failure_step = step
                 if stop_on_failure and failed[i]:

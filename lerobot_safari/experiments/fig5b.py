@@ -1,0 +1,163 @@
+"""Fig. 5B: failure prediction against the number of imagined steps T (paper, Sec. IV.C).
+
+Per experiment seed: its own demos and held-out demos, one SAFARI training, one BC rollout on the seed's own
+test starts (perturbed) keeping the visited states. For every T the failure threshold is recalibrated
+(failure_factor x the held-out q90 of u computed with that T) and u is recomputed on the same visited states:
+a failure is predicted at the first step with u above the threshold. Reported per T: precision, recall and
+F1 of "predicted" against "failed", the mean step at which failures are predicted, and AUROC of episode-max u.
+"""
+
+import copy
+import dataclasses
+import json
+import sys
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import torch
+from tqdm import tqdm
+
+from lerobot_safari.calibration import heldout_quantiles, interpolate_quantile
+from lerobot_safari.configuration_safari import SafariConfig
+from lerobot_safari.envs.configs import TEST_SEED_START, SafariFetchPickPlaceEnv
+from lerobot_safari.envs.experts import make_expert
+from lerobot_safari.evaluation import rollout_policy
+from lerobot_safari.experiments.stats import auroc, mean_and_se, t_interval
+from lerobot_safari.record.durable import DurableRecorder
+from lerobot_safari.record.loop import record_expert_episodes
+from lerobot_safari.training import load_frames, train_and_calibrate
+
+
+@dataclass
+class Fig5BConfig:
+    env: SafariFetchPickPlaceEnv = field(default_factory=lambda: SafariFetchPickPlaceEnv(perturb_steps=10))
+    policy: SafariConfig = field(default_factory=lambda: SafariConfig(device="cpu", beta=0.0))
+    horizons: list[int] = field(default_factory=lambda: [0, 1, 2, 5, 10])
+    n_seeds: int = 5
+    n_demos: int = 20
+    n_heldout: int = 4
+    n_test: int = 50
+    train_steps: int = 5000
+    output_dir: Path = Path("docs/results/fig5b")
+    work_dir: Path = Path("outputs/fig5b")
+
+
+def prediction_scores(first_steps: list[int | None], failed: list[bool]) -> dict:
+    predicted = np.array([s is not None for s in first_steps])
+    failed = np.array(failed)
+    tp = float(np.sum(predicted & failed))
+    steps = [s for s, f in zip(first_steps, failed, strict=True) if s is not None and f]
+    return {
+        "precision": tp / predicted.sum() if predicted.any() else float("nan"),
+        "recall": tp / failed.sum() if failed.any() else float("nan"),
+        "f1": 2 * tp / (predicted.sum() + failed.sum())
+        if (predicted.any() or failed.any())
+        else float("nan"),
+        "mean_step_to_predict": float(np.mean(steps)) if steps else float("nan"),
+        "always_fail_f1": 2 * failed.mean() / (1 + failed.mean()) if failed.any() else float("nan"),
+    }
+
+
+def run_seed(cfg: Fig5BConfig, k: int) -> dict:
+    root = cfg.work_dir / f"seed{k}"
+    if root.exists():
+        import shutil
+
+        shutil.rmtree(root)
+    nominal = dataclasses.replace(cfg.env, perturb_steps=0)
+    per_seed = cfg.n_demos + cfg.n_heldout
+    recorder = DurableRecorder.create("local/fig5b", root, nominal)
+    try:
+        record_expert_episodes(
+            nominal, recorder, make_expert(nominal.type), per_seed, range(k * 100 + 20_000, 2**31 - 1), "t"
+        )
+    finally:
+        recorder.close()
+    trained = train_and_calibrate(
+        copy.deepcopy(cfg.policy), "local/fig5b", root, list(range(cfg.n_demos)),
+        list(range(cfg.n_demos, per_seed)), cfg.train_steps, seed=k, progress=False,
+    )  # fmt: skip
+    policy, pre = trained.policy, trained.preprocessor
+    starts = list(range(TEST_SEED_START + k * cfg.n_test, TEST_SEED_START + (k + 1) * cfg.n_test))
+    results = rollout_policy(
+        policy, pre, trained.postprocessor, cfg.env, starts, progress=False, record_states=True
+    )
+    heldout = load_frames("local/fig5b", root, trained.heldout_episodes, policy.config, pre)
+    failed = [not r.success for r in results]
+    per_t = {}
+    for horizon in cfg.horizons:
+        u_heldout = policy.imagined_uncertainty(heldout, horizon=horizon)
+        reference = interpolate_quantile(heldout_quantiles(u_heldout), policy.config.heldout_quantile)
+        threshold = float(policy.config.failure_factor * reference)
+        first, max_u = [], []
+        for r in results:
+            u = policy.imagined_uncertainty(torch.tensor(r.states), horizon=horizon).numpy()  # (steps,)
+            over = np.flatnonzero(u > threshold)
+            first.append(int(over[0]) if len(over) else None)
+            max_u.append(float(u.max()))
+        per_t[str(horizon)] = {
+            "threshold": threshold,
+            **prediction_scores(first, failed),
+            "auroc_max_u": auroc(max_u, failed),
+        }
+    return {"seed": k, "starts": [starts[0], starts[-1]], "failure_rate": float(np.mean(failed)), "T": per_t}
+
+
+def plot(seeds: list[dict], horizons: list[int], path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    f1 = np.array([[s["T"][str(t)]["f1"] for t in horizons] for s in seeds])
+    steps = np.array([[s["T"][str(t)]["mean_step_to_predict"] for t in horizons] for s in seeds])
+    fig, ax = plt.subplots(figsize=(5.5, 3.5))
+    ax.errorbar(horizons, np.nanmean(f1, 0), yerr=np.nanstd(f1, 0), color="tab:blue", marker="o", label="F1")
+    ax.set_xlabel("imagined steps T")
+    ax.set_ylabel("F1 of failure prediction", color="tab:blue")
+    ax.set_ylim(0, 1)
+    twin = ax.twinx()
+    twin.errorbar(horizons, np.nanmean(steps, 0), yerr=np.nanstd(steps, 0), color="tab:red", marker="s")
+    twin.set_ylabel("mean step at which failures are predicted", color="tab:red")
+    ax.set_title(f"Fig. 5B: failure prediction vs T ({len(seeds)} seeds)", fontsize=9)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def run_fig5b(cfg: Fig5BConfig) -> list[dict]:
+    cfg.output_dir.mkdir(parents=True, exist_ok=True)
+    seeds = []
+    for k in tqdm(range(cfg.n_seeds), desc="Fig. 5B seeds"):
+        path = cfg.output_dir / f"seed{k}.json"
+        if path.exists():
+            seeds.append(json.loads(path.read_text()))
+            continue
+        result = run_seed(cfg, k)
+        path.write_text(json.dumps(result, indent=2))
+        seeds.append(result)
+    lines = [
+        "| T | precision | recall | F1 (95% t-CI) | always-fail F1 | mean step to predict | AUROC max-u |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for t in cfg.horizons:
+        rows = [s["T"][str(t)] for s in seeds]
+        f1 = [r["f1"] for r in rows]
+        mean_f1, _ = mean_and_se(f1)
+        low, high = t_interval(f1)
+        lines.append(
+            f"| {t} | {np.nanmean([r['precision'] for r in rows]):.2f} | {np.nanmean([r['recall'] for r in rows]):.2f}"
+            f" | {mean_f1:.2f} ({low:.2f}..{high:.2f}) | {np.nanmean([r['always_fail_f1'] for r in rows]):.2f}"
+            f" | {np.nanmean([r['mean_step_to_predict'] for r in rows]):.1f}"
+            f" | {np.nanmean([r['auroc_max_u'] for r in rows]):.2f} |"
+        )
+    command = " ".join(["python scripts/fig5b.py", *sys.argv[1:]])
+    md = (
+        "\n".join(lines)
+        + f"\n\n{len(seeds)} seeds x {cfg.n_test} own test starts, BC acting. Made by: `{command}`\n"
+    )
+    (cfg.output_dir / "results.md").write_text(md)
+    plot(seeds, cfg.horizons, cfg.output_dir / "fig5b.png")
+    print(md)
+    return seeds
