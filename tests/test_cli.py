@@ -320,3 +320,31 @@ def test_cli_misuse_is_a_one_line_reason(tmp_path):
     assert line.startswith("safari-calibrate: error:") and "nope" in line
     line = run_fails("safari-record", "--mode=active", "--dataset.repo_id=local/a", cwd=tmp_path)
     assert line == "safari-record: error: --mode=active needs --dataset.root (the demos folder to append to)"
+
+
+@pytest.mark.slow
+def test_ctrl_c_stops_recording_cleanly_and_keeps_the_episodes(tmp_path):
+    import signal
+    import time
+
+    from lerobot.datasets import LeRobotDataset
+
+    root = tmp_path / "interrupted"
+    proc = subprocess.Popen(
+        [str(BIN / "safari-record"), "--dataset.repo_id=local/int", f"--dataset.root={root}",
+         "--dataset.num_episodes=500"],
+        env=ENV, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
+    )  # fmt: skip
+    deadline = time.time() + 180
+    while committed_episodes(root) < 3 and time.time() < deadline and proc.poll() is None:
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130, err[-2000:]
+    assert (
+        err.strip().splitlines()[-1].startswith("safari-record: stopped; every committed episode is on disk")
+    )
+    dataset = LeRobotDataset(
+        "local/int", root=root
+    )  # loads as is: the interrupted episode was dropped cleanly
+    assert dataset.meta.total_episodes >= 3 and len(dataset) == dataset.meta.total_frames
