@@ -22,7 +22,9 @@ def run_with_clean_errors(prog: str, command: Callable[[], None]) -> None:
     try:
         command()
     except KeyboardInterrupt:  # Ctrl-C, or Esc next to a robot
-        print(f"{prog}: stopped; every committed episode is on disk (--resume=true continues)", file=sys.stderr)
+        print(
+            f"{prog}: stopped; every committed episode is on disk (--resume=true continues)", file=sys.stderr
+        )
         sys.exit(130)
     except Exception as e:
         if os.environ.get("SAFARI_TRACEBACK") == "1":

@@ -21,13 +21,10 @@ from tqdm import tqdm
 
 from lerobot_safari.configuration_safari import SafariConfig
 from lerobot_safari.envs.configs import TEST_SEED_START, SafariFetchPickPlaceEnv
-from lerobot_safari.envs.experts import make_expert
 from lerobot_safari.envs.faults import FAULTS, FaultInjection
 from lerobot_safari.evaluation import rollout_policy
+from lerobot_safari.experiments.seeds import seed_policy
 from lerobot_safari.experiments.stats import mean_and_se, t_interval
-from lerobot_safari.record.durable import DurableRecorder
-from lerobot_safari.record.loop import record_expert_episodes
-from lerobot_safari.training import train_and_calibrate
 
 VALIDATION_SEED_START = 900  # validation starts: outside the demo seeds and outside the test range
 
@@ -88,22 +85,9 @@ def stop_stats(episodes: list[dict], threshold: float) -> dict:
 
 
 def run_seed(cfg: FaultStudyConfig, k: int) -> dict:
-    root = cfg.work_dir / f"seed{k}" / "demos"
-    if root.exists():
-        import shutil
-
-        shutil.rmtree(root)
-    per_seed = cfg.n_demos + cfg.n_heldout
-    recorder = DurableRecorder.create("local/faults", root, cfg.env)
-    try:
-        record_expert_episodes(
-            cfg.env, recorder, make_expert(cfg.env.type), per_seed, range(k * 100, TEST_SEED_START), "t"
-        )
-    finally:
-        recorder.close()
-    trained = train_and_calibrate(
-        cfg.policy, "local/faults", root, list(range(cfg.n_demos)), list(range(cfg.n_demos, per_seed)),
-        cfg.train_steps, seed=k, progress=False,
+    trained = seed_policy(
+        cfg.env, cfg.policy, cfg.work_dir / f"seed{k}" / "demos", "local/faults", cfg.n_demos, cfg.n_heldout,
+        range(k * 100, TEST_SEED_START), cfg.train_steps, seed=k,
     )  # fmt: skip
     policy, pre, post = trained.policy, trained.preprocessor, trained.postprocessor
     validation = rollout_policy(

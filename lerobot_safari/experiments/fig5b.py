@@ -7,7 +7,6 @@ a failure is predicted at the first step with u above the threshold. Reported pe
 F1 of "predicted" against "failed", the mean step at which failures are predicted, and AUROC of episode-max u.
 """
 
-import copy
 import dataclasses
 import json
 import sys
@@ -21,12 +20,10 @@ from tqdm import tqdm
 from lerobot_safari.calibration import heldout_quantiles, interpolate_quantile
 from lerobot_safari.configuration_safari import SafariConfig
 from lerobot_safari.envs.configs import TEST_SEED_START, SafariFetchPickPlaceEnv
-from lerobot_safari.envs.experts import make_expert
 from lerobot_safari.evaluation import rollout_policy
+from lerobot_safari.experiments.seeds import seed_policy
 from lerobot_safari.experiments.stats import auroc, mean_and_se, t_interval
-from lerobot_safari.record.durable import DurableRecorder
-from lerobot_safari.record.loop import record_expert_episodes
-from lerobot_safari.training import load_frames, train_and_calibrate
+from lerobot_safari.training import load_frames
 
 
 @dataclass
@@ -61,22 +58,10 @@ def prediction_scores(first_steps: list[int | None], failed: list[bool]) -> dict
 
 def run_seed(cfg: Fig5BConfig, k: int) -> dict:
     root = cfg.work_dir / f"seed{k}"
-    if root.exists():
-        import shutil
-
-        shutil.rmtree(root)
     nominal = dataclasses.replace(cfg.env, perturb_steps=0)
-    per_seed = cfg.n_demos + cfg.n_heldout
-    recorder = DurableRecorder.create("local/fig5b", root, nominal)
-    try:
-        record_expert_episodes(
-            nominal, recorder, make_expert(nominal.type), per_seed, range(k * 100 + 20_000, 2**31 - 1), "t"
-        )
-    finally:
-        recorder.close()
-    trained = train_and_calibrate(
-        copy.deepcopy(cfg.policy), "local/fig5b", root, list(range(cfg.n_demos)),
-        list(range(cfg.n_demos, per_seed)), cfg.train_steps, seed=k, progress=False,
+    trained = seed_policy(
+        nominal, cfg.policy, root, "local/fig5b", cfg.n_demos, cfg.n_heldout, range(k * 100 + 20_000, 2**31 - 1),
+        cfg.train_steps, seed=k,
     )  # fmt: skip
     policy, pre = trained.policy, trained.preprocessor
     starts = list(range(TEST_SEED_START + k * cfg.n_test, TEST_SEED_START + (k + 1) * cfg.n_test))

@@ -21,12 +21,9 @@ from tqdm import tqdm
 
 from lerobot_safari.configuration_safari import SafariConfig
 from lerobot_safari.envs.configs import TEST_SEED_COUNT, TEST_SEED_START, SafariFetchPickPlaceEnv
-from lerobot_safari.envs.experts import make_expert
 from lerobot_safari.evaluation import rollout_policy
+from lerobot_safari.experiments.seeds import seed_policy
 from lerobot_safari.experiments.stats import mean_and_se, paired_summary
-from lerobot_safari.record.durable import DurableRecorder
-from lerobot_safari.record.loop import record_expert_episodes
-from lerobot_safari.training import train_and_calibrate
 
 TRUST = {"planner_init_std": 0.1, "planner_min_std": 0.02, "planner_action_clip": 0.3}
 VARIANTS = {
@@ -86,24 +83,11 @@ def with_config(policy, **overrides):
 
 
 def run_seed(cfg: HybridStudyConfig, k: int) -> dict:
-    root = cfg.work_dir / cfg.phase / f"seed{k}"
-    if root.exists():
-        import shutil
-
-        shutil.rmtree(root)
     nominal = dataclasses.replace(cfg.env, perturb_steps=0)
-    per_seed = cfg.n_demos + cfg.n_heldout
-    recorder = DurableRecorder.create("local/hybrid", root, nominal)
-    try:
-        record_expert_episodes(
-            nominal, recorder, make_expert(nominal.type), per_seed, range(k * 100 + 10_000, 2**31 - 1), "t"
-        )
-    finally:
-        recorder.close()
     started = time.perf_counter()
-    trained = train_and_calibrate(
-        copy.deepcopy(cfg.policy), "local/hybrid", root, list(range(cfg.n_demos)),
-        list(range(cfg.n_demos, per_seed)), cfg.train_steps, seed=k, progress=False,
+    trained = seed_policy(
+        nominal, cfg.policy, cfg.work_dir / cfg.phase / f"seed{k}", "local/hybrid", cfg.n_demos, cfg.n_heldout,
+        range(k * 100 + 10_000, 2**31 - 1), cfg.train_steps, seed=k,
     )  # fmt: skip
     train_s = time.perf_counter() - started
     seeds = starts(cfg, k)
