@@ -17,6 +17,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+from lerobot.envs.configs import EnvConfig
 from tqdm import tqdm
 
 from lerobot_safari.configuration_safari import SafariConfig
@@ -46,7 +47,8 @@ TUNING_SEED_START = TEST_SEED_START + TEST_SEED_COUNT  # 2000: starts outside th
 
 @dataclass
 class HybridStudyConfig:
-    env: SafariFetchPickPlaceEnv = field(default_factory=lambda: SafariFetchPickPlaceEnv(perturb_steps=10))
+    # Any SAFARI task (Table III: --env.type=safari_fetch_stack / safari_sawyer_nut_peg with its own n_demos).
+    env: EnvConfig = field(default_factory=lambda: SafariFetchPickPlaceEnv(perturb_steps=10))
     policy: SafariConfig = field(default_factory=lambda: SafariConfig(device="cpu"))
     phase: str = "tune"  # tune: starts 2000+; test: the reserved test starts 1000-1999
     variants: list[str] = field(default_factory=lambda: list(VARIANTS))
@@ -86,7 +88,7 @@ def run_seed(cfg: HybridStudyConfig, k: int) -> dict:
     nominal = dataclasses.replace(cfg.env, perturb_steps=0)
     started = time.perf_counter()
     trained = seed_policy(
-        nominal, cfg.policy, cfg.work_dir / cfg.phase / f"seed{k}", "local/hybrid", cfg.n_demos, cfg.n_heldout,
+        nominal, cfg.policy, cfg.work_dir / cfg.env.type / cfg.phase / f"seed{k}", "local/hybrid", cfg.n_demos, cfg.n_heldout,
         range(k * 100 + 10_000, 2**31 - 1), cfg.train_steps, seed=k,
     )  # fmt: skip
     train_s = time.perf_counter() - started
@@ -111,7 +113,7 @@ def run_seed(cfg: HybridStudyConfig, k: int) -> dict:
 
 
 def run_hybrid_study(cfg: HybridStudyConfig) -> dict:
-    out_dir = cfg.output_dir / cfg.phase
+    out_dir = cfg.output_dir / cfg.env.type / cfg.phase
     out_dir.mkdir(parents=True, exist_ok=True)
     seeds = []
     for k in tqdm(range(cfg.first_seed, cfg.first_seed + cfg.n_seeds), desc=f"hybrid study ({cfg.phase})"):
