@@ -65,23 +65,30 @@ class SafariConfig(PreTrainedConfig):
     imagination_horizon: int = 5
 
     # Planner. Eq. (1): a_t = f(s_t) + beta * a_p0, a_p minimizing the uncertainty of the planned states.
+    # Defaults follow our measurement (docs/results/hybrid/): a consistent residual plan scored on the whole
+    # planned trajectory inside a trust region; the paper's literal planner (final-state objective, plan rolled
+    # out alone, wide sampling) lost to BC there (-11.2 points on tuning starts). `paper_planner=true` restores it.
     beta: float = 0.2
     planner: str = "cem"
     plan_horizon: int = 5
     planner_samples: int = 128
     planner_iterations: int = 3
     planner_elites: int = 16
-    planner_init_std: float = 1.0
-    planner_min_std: float = 0.05
-    # Planned actions are clamped to +-planner_action_clip (normalized action units, i.e. standard deviations).
-    planner_action_clip: float = 2.0
-    # "final": u of the final planned state (the paper); "trajectory": mean DAE error over the planned states.
-    planner_objective: str = "final"
+    # Trust region: sampling std at the start and its floor, and planned values clamped to +-planner_action_clip
+    # (normalized action units, i.e. standard deviations). Paper-like: 1.0, 0.05, 2.0.
+    planner_init_std: float = 0.1
+    planner_min_std: float = 0.02
+    planner_action_clip: float = 0.3
+    # "final": u of the final planned state (eq. 1); "trajectory": mean DAE error over the planned states.
+    planner_objective: str = "trajectory"
     # "paper": plan whole action sequences a_p and roll the dynamics on a_p alone (eq. 1 read literally);
     # "residual": plan residuals delta, imagined actions f(s_k) + beta * delta_k (what the robot will do).
-    planner_mode: str = "paper"
+    planner_mode: str = "residual"
     # planner="gradient": Adam step size on the plan (normalized action units); planner_iterations steps.
     planner_lr: float = 0.1
+    # One flag for the paper's planner: sets planner_mode="paper", planner_objective="final" and the wide
+    # sampling (init std 1.0, min std 0.05, clip 2.0), overriding those five fields.
+    paper_planner: bool = False
 
     # Gating and stop.
     threshold_reference: str = "heldout_quantile"
@@ -101,6 +108,9 @@ class SafariConfig(PreTrainedConfig):
 
     def __post_init__(self):
         super().__post_init__()
+        if self.paper_planner:
+            self.planner_mode, self.planner_objective = "paper", "final"
+            self.planner_init_std, self.planner_min_std, self.planner_action_clip = 1.0, 0.05, 2.0
         for name in ("beta", "dae_noise_std", "heldout_quantile", "u_thr", "failure_factor", "planner_init_std",
                      "planner_min_std", "planner_action_clip", "optimizer_lr"):  # fmt: skip
             if not math.isfinite(getattr(self, name)):

@@ -16,11 +16,19 @@ def state_config(state_dim: int = 28, action_dim: int = 4, **kwargs) -> SafariCo
     )
 
 
+# The paper's wide planner (unit sampling std, clip 2): the known-answer tests need room to reach the origin.
+WIDE_PLANNER = {
+    "planner_mode": "paper", "planner_objective": "final", "planner_init_std": 1.0, "planner_min_std": 0.05,
+    "planner_action_clip": 2.0,
+}  # fmt: skip
+
+
 @torch.no_grad()
 def known_answer_policy(dim: int = 2, **kwargs) -> SafariPolicy:
     """f(s) = 0, d(s, a) = a (so s' = s + a) and g(s) = 0 (so e(s) = |s|^2): the most familiar state is
-    the origin, and a plan that minimizes uncertainty must move there."""
-    cfg = state_config(dim, dim, dynamics_hidden_dims=[2 * dim, 2 * dim], **kwargs)
+    the origin, and a plan that minimizes uncertainty must move there. Planner settings: the paper's wide
+    ones unless overridden."""
+    cfg = state_config(dim, dim, dynamics_hidden_dims=[2 * dim, 2 * dim], **{**WIDE_PLANNER, **kwargs})
     policy = SafariPolicy(cfg)
     for p in policy.model.policy.net[-1].parameters():
         p.zero_()

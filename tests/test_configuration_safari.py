@@ -17,6 +17,15 @@ def test_plugin_discovery_registers_policy_and_env():
     assert EnvConfig.get_choice_class("safari_fetch_pick_place") is SafariFetchPickPlaceEnv
 
 
+def test_measured_planner_defaults_and_the_paper_planner_one_flag_away():
+    cfg = SafariConfig()
+    assert (cfg.planner_mode, cfg.planner_objective, cfg.beta) == ("residual", "trajectory", 0.2)
+    assert (cfg.planner_init_std, cfg.planner_min_std, cfg.planner_action_clip) == (0.1, 0.02, 0.3)
+    paper = SafariConfig(paper_planner=True)
+    assert (paper.planner_mode, paper.planner_objective, paper.beta) == ("paper", "final", 0.2)
+    assert (paper.planner_init_std, paper.planner_min_std, paper.planner_action_clip) == (1.0, 0.05, 2.0)
+
+
 def test_paper_defaults():
     cfg = SafariConfig()
     assert cfg.dae_noise_std == 0.1

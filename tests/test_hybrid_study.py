@@ -8,5 +8,6 @@ def test_hybrid_study_smoke(tmp_path):
     summary = run_hybrid_study(cfg)
     assert set(summary) == {"bc", "residual_traj_b0.1_trust"}
     assert (
-        summary["bc"]["minus_bc"]["mean_diff"] == 0.0 and (tmp_path / "out" / "safari_fetch_pick_place" / "tune" / "results.md").exists()
+        summary["bc"]["minus_bc"]["mean_diff"] == 0.0
+        and (tmp_path / "out" / "safari_fetch_pick_place" / "tune" / "results.md").exists()
     )

@@ -27,19 +27,20 @@ from lerobot_safari.experiments.seeds import seed_policy
 from lerobot_safari.experiments.stats import mean_and_se, paired_summary
 
 TRUST = {"planner_init_std": 0.1, "planner_min_std": 0.02, "planner_action_clip": 0.3}
+WIDE = {"planner_init_std": 1.0, "planner_min_std": 0.05, "planner_action_clip": 2.0}  # the paper's sampling
+RESIDUAL_TRAJ = {"planner_mode": "residual", "planner_objective": "trajectory"}
 VARIANTS = {
-    "paper_final_b0.2": {"planner_mode": "paper", "planner_objective": "final", "beta": 0.2},
-    "paper_traj_b0.1": {"planner_mode": "paper", "planner_objective": "trajectory", "beta": 0.1},
-    "residual_final_b0.2": {"planner_mode": "residual", "planner_objective": "final", "beta": 0.2},
-    "residual_traj_b0.2": {"planner_mode": "residual", "planner_objective": "trajectory", "beta": 0.2},
-    "residual_traj_b0.05_trust": {"planner_mode": "residual", "planner_objective": "trajectory", "beta": 0.05, **TRUST},
-    "residual_traj_b0.1_trust": {"planner_mode": "residual", "planner_objective": "trajectory", "beta": 0.1, **TRUST},
-    "residual_traj_b0.2_trust": {"planner_mode": "residual", "planner_objective": "trajectory", "beta": 0.2, **TRUST},
-    "residual_traj_b0.5_trust": {"planner_mode": "residual", "planner_objective": "trajectory", "beta": 0.5, **TRUST},
+    "paper_final_b0.2": {"planner_mode": "paper", "planner_objective": "final", "beta": 0.2, **WIDE},
+    "paper_traj_b0.1": {"planner_mode": "paper", "planner_objective": "trajectory", "beta": 0.1, **WIDE},
+    "residual_final_b0.2": {"planner_mode": "residual", "planner_objective": "final", "beta": 0.2, **WIDE},
+    "residual_traj_b0.2": {**RESIDUAL_TRAJ, "beta": 0.2, **WIDE},
+    "residual_traj_b0.05_trust": {**RESIDUAL_TRAJ, "beta": 0.05, **TRUST},
+    "residual_traj_b0.1_trust": {**RESIDUAL_TRAJ, "beta": 0.1, **TRUST},
+    "residual_traj_b0.2_trust": {**RESIDUAL_TRAJ, "beta": 0.2, **TRUST},
+    "residual_traj_b0.5_trust": {**RESIDUAL_TRAJ, "beta": 0.5, **TRUST},
     "residual_final_b0.2_trust": {"planner_mode": "residual", "planner_objective": "final", "beta": 0.2, **TRUST},
     "gradient_residual_traj_b0.2_trust": {
-        "planner": "gradient", "planner_mode": "residual", "planner_objective": "trajectory", "beta": 0.2,
-        "planner_iterations": 5, "planner_lr": 0.05, **TRUST,
+        "planner": "gradient", **RESIDUAL_TRAJ, "beta": 0.2, "planner_iterations": 5, "planner_lr": 0.05, **TRUST,
     },
 }  # fmt: skip
 TUNING_SEED_START = TEST_SEED_START + TEST_SEED_COUNT  # 2000: starts outside the reserved test range
