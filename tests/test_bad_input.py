@@ -155,7 +155,8 @@ def test_active_loop_actor_and_judge_are_safe_or_refuse(trained, frame, bc_head)
         u = judge.uncertainty(frame)
         action = actor.action(frame)
     except (ValueError, KeyError, FloatingPointError) as e:
-        assert_clear(e) if not isinstance(e, KeyError) else None
+        if not isinstance(e, KeyError):  # a frame without the key: policy_batch's KeyError names it
+            assert_clear(e)
         assert OBS_STATE in str(e)
         return
     assert not math.isnan(u) and u >= 0
