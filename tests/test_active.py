@@ -15,7 +15,7 @@ from lerobot_safari.envs.configs import SafariFetchPickPlaceEnv
 from lerobot_safari.envs.experts import make_expert
 from lerobot_safari.envs.factory import make_safari_env
 from lerobot_safari.record.active import ActiveConfig, BCHeadActor, SafariBundle, run_sim_active
-from lerobot_safari.record.durable import EPISODE_SEED, DurableRecorder
+from lerobot_safari.record.durable import EPISODE_SEED, DurableRecorder, committed_episodes
 from lerobot_safari.record.gates import RandomGate
 from lerobot_safari.record.loop import INTERVENTION, UNCERTAINTY, Judge, SimFrames, run_episode
 from lerobot_safari.record.sim_devices import make_sim_devices
@@ -104,13 +104,6 @@ def test_ensemble_disagreement_is_zero_for_identical_members_only(trained):
     torch.testing.assert_close(ensemble_disagreement([policy, other], batch), torch.full((8,), 0.25))
 
 
-def count_episodes(root) -> int:
-    commit = root / "meta" / "safari_commit.json"
-    if not commit.exists():
-        return 0
-    return sum(f.startswith("meta/episodes/") for f in json.loads(commit.read_text())["files"])
-
-
 ACTIVE_ARGS = [
     "--env.type=safari_fetch_pick_place",
     "--env.perturb_steps=10",
@@ -131,12 +124,12 @@ def test_safari_record_active_end_to_end_survives_sigkill_and_resumes(tmp_path):
         [str(BIN / "safari-record"), *args], env=ENV, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL
     )
     deadline = time.time() + 300
-    while count_episodes(root) < 6 and time.time() < deadline and proc.poll() is None:
+    while committed_episodes(root) < 6 and time.time() < deadline and proc.poll() is None:
         time.sleep(0.02)
     proc.send_signal(signal.SIGKILL)
     proc.wait()
     assert proc.returncode == -signal.SIGKILL
-    killed_at = count_episodes(root)
+    killed_at = committed_episodes(root)
     assert killed_at >= 6  # the 5 initial demos and at least one robot-requested demo were committed
 
     done = run("safari-record", *args, "--resume=true", cwd=tmp_path)

@@ -9,6 +9,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from lerobot_safari.record.durable import committed_episodes
+
 BIN = Path(sys.executable).parent
 ENV = {**os.environ, "MUJOCO_GL": "egl", "HF_HUB_OFFLINE": "1"}
 
@@ -159,13 +161,6 @@ def test_safari_quickstart_smoke(tmp_path):
     assert "| BC (beta=0) |" in proc.stdout and "hybrid - BC" in proc.stdout
     assert (out / "policy_seed0" / "model.safetensors").is_file()
     assert (out / "uncertainty.png").stat().st_size > 0
-
-
-def committed_episodes(root: Path) -> int:
-    commit = root / "meta" / "safari_commit.json"
-    if not commit.exists():
-        return 0
-    return sum(f.startswith("meta/episodes/") for f in json.loads(commit.read_text())["files"])
 
 
 @pytest.mark.slow

@@ -37,8 +37,7 @@ def test_full_disk_during_recording_is_a_clear_error_and_keeps_earlier_episodes(
 
     from lerobot.datasets import LeRobotDataset
 
-    from lerobot_safari.experiments.crash_study import committed_episodes
-    from lerobot_safari.record.durable import recover_dataset
+    from lerobot_safari.record.durable import committed_episodes, recover_dataset
     from tests.test_cli import BIN, ENV
 
     disk = tmp_path / "disk"

@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 from tqdm import trange
 
-from lerobot_safari.record.durable import COMMIT_FILE, EPISODE_SEED, recover_dataset
+from lerobot_safari.record.durable import COMMIT_FILE, EPISODE_SEED, committed_episodes, recover_dataset
 
 
 @dataclass
@@ -35,13 +35,6 @@ class CrashStudyConfig:
     work_dir: Path = Path("outputs/crash_study")
     output: Path = Path("docs/results/crash/results.json")
     seed: int = 0
-
-
-def committed_episodes(root: Path) -> int:
-    commit = root / COMMIT_FILE
-    if not commit.exists():
-        return 0
-    return sum(f.startswith("meta/episodes/") for f in json.loads(commit.read_text())["files"])
 
 
 def command(mode: str, root: Path, cfg: CrashStudyConfig, resume: bool) -> list[str]:

@@ -33,7 +33,7 @@ from tqdm import tqdm
 from lerobot_safari.configuration_safari import SafariConfig
 from lerobot_safari.envs.configs import TEST_SEEDS
 from lerobot_safari.modeling_safari import SafariPolicy
-from lerobot_safari.record.durable import DurableRecorder
+from lerobot_safari.record.durable import EPISODE_SEED, DurableRecorder
 from lerobot_safari.record.gates import (
     GATES,
     EnsembleGate,
@@ -131,7 +131,6 @@ class ActiveSummary:
     no_query: int = 0
     failed_takeovers: int = 0
     expert_frames: int = 0
-    trainings: int = 0
     timings: dict = field(default_factory=lambda: {"train_s": 0.0, "episodes_s": 0.0})
     episodes: list[ActiveEpisodeLog] = field(default_factory=list)
 
@@ -357,7 +356,7 @@ def run_active(session: ActiveSession) -> ActiveSummary:
     summary.tries, summary.no_query, summary.expert_frames = count_rollouts(rollouts)
     used = s.demos.recorded_seeds() + rollouts.recorded_seeds()
     next_seed = max([s.seed - 1, *used]) + 1 if used else s.seed
-    if not s.frames.features.get("episode_seed"):
+    if EPISODE_SEED not in s.frames.features:
         next_seed = s.seed + rollouts.num_episodes  # hardware: the seed only numbers the episode
     max_tries = active.max_tries or 20 * target
     log_path = out / "episodes.jsonl"

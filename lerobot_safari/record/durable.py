@@ -43,6 +43,14 @@ def write_commit(root: Path, total_episodes: int | None = None) -> None:
     os.replace(tmp, root / COMMIT_FILE)
 
 
+def committed_episodes(root) -> int:
+    """Episodes in a dataset's last commit (0 before the first), read without opening the dataset."""
+    commit = Path(root) / COMMIT_FILE
+    if not commit.exists():
+        return 0
+    return sum(f.startswith("meta/episodes/") for f in json.loads(commit.read_text())["files"])
+
+
 def recover_dataset(root) -> bool:
     """Roll a dataset back to its last commit after a crash during a commit; True if anything was undone.
 
