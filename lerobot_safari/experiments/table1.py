@@ -110,7 +110,7 @@ class ExperimentConfig:
                 "need 0 < n_heldout < initial_demos <= n_demos, got "
                 f"n_heldout={self.n_heldout}, initial_demos={self.initial_demos}, n_demos={self.n_demos}"
             )
-        for g in self.gammas:
+        for g in self.gammas if self.experiment == "fig5a" else []:
             if not 0 <= g < 1 or self.n_demos - round(g * self.n_demos) <= self.n_heldout:
                 raise ValueError(
                     f"gamma {g} must be in [0, 1) and leave more than n_heldout={self.n_heldout} of the "
@@ -133,7 +133,7 @@ class ExperimentConfig:
         return Path("docs/results") / sub / self.env.type
 
 
-def test_seeds(cfg: ExperimentConfig, k: int) -> list[int]:
+def own_test_seeds(cfg: ExperimentConfig, k: int) -> list[int]:
     """Experiment seed k's own test starts: a disjoint block of the reserved range (tuning: far outside it)."""
     start = TEST_SEED_START + k * cfg.n_test
     if cfg.tune:
@@ -230,11 +230,12 @@ def run_method(cfg: ExperimentConfig, k: int, method: str, initial: Path, n_init
             failed_takeovers=summary.failed_takeovers,
             query_steps=steps,
         )
+    out["demos"] = LeRobotDatasetMetadata(REPO_ID, root=root).total_episodes
     started = time.perf_counter()
     policy, pre, post = train_final(cfg, root, seed=1000 * k + 7)
     timings["final_train_s"] = time.perf_counter() - started
     started = time.perf_counter()
-    results = rollout_policy(policy, pre, post, cfg.env, test_seeds(cfg, k), progress=False)
+    results = rollout_policy(policy, pre, post, cfg.env, own_test_seeds(cfg, k), progress=False)
     timings["test_s"] = time.perf_counter() - started
     out.update(
         solved=int(sum(r.success for r in results)),
@@ -293,7 +294,7 @@ def run_seed(cfg: ExperimentConfig, k: int) -> dict:
         methods[name] = result
     return {
         "seed": k,
-        "test_seeds": [test_seeds(cfg, k)[0], test_seeds(cfg, k)[-1]],
+        "test_seeds": [own_test_seeds(cfg, k)[0], own_test_seeds(cfg, k)[-1]],
         "demo_seed_start": base,
         "methods": methods,
         "initial_record_s": initial_record_s + previous.get("initial_record_s", 0.0),

@@ -1,0 +1,89 @@
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from lerobot_safari.envs.configs import TEST_SEEDS
+from lerobot_safari.experiments.table1 import ExperimentConfig, seed_runs, own_test_seeds, win_share
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def test_each_experiment_seed_has_its_own_test_set_and_tuning_stays_outside():
+    cfg = ExperimentConfig(n_seeds=20, n_test=50)
+    sets = [set(own_test_seeds(cfg, k)) for k in range(20)]
+    assert all(len(s) == 50 and s <= set(TEST_SEEDS) for s in sets)
+    assert len(set().union(*sets)) == 20 * 50  # pairwise disjoint
+    tune = ExperimentConfig(n_seeds=20, n_test=50, tune=True)
+    assert not set(own_test_seeds(tune, 0)) & set(TEST_SEEDS)
+
+
+def test_fig5a_runs_sweep_gamma_with_pl_at_zero():
+    cfg = ExperimentConfig(experiment="fig5a", n_demos=20, n_heldout=1, gammas=[0.0, 0.5, 0.9])
+    runs = seed_runs(cfg)
+    assert [(m, n) for _, m, n in runs] == [("pl", 20), ("al", 10), ("al", 2)]
+
+
+def test_table1_counts_strict_wins_only():
+    assert win_share([5, 3, 4, 2], [4, 3, 5, 1]) == 50.0
+
+
+@pytest.mark.parametrize(
+    "overrides, message",
+    [
+        ({"methods": ["pl", "bogus"]}, "methods ['bogus'] are unknown"),
+        ({"n_heldout": 10, "initial_demos": 10}, "need 0 < n_heldout < initial_demos"),
+        ({"experiment": "fig5a", "gammas": [0.95], "n_demos": 20}, "gamma 0.95"),
+        ({"n_seeds": 21, "n_test": 50}, "exceed the 1000 reserved test seeds"),
+    ],
+)
+def test_bad_experiment_settings_name_the_field(overrides, message):
+    with pytest.raises(ValueError, match=message.replace("[", r"\[").replace("]", r"\]")):
+        ExperimentConfig(**overrides)
+
+
+def run_cli(*args: str) -> subprocess.CompletedProcess:
+    env = {**os.environ, "MUJOCO_GL": "egl", "HF_HUB_OFFLINE": "1", "OMP_NUM_THREADS": "1"}
+    exe = Path(sys.executable).with_name("safari-experiment")
+    return subprocess.run([str(exe), *args], cwd=REPO, env=env, capture_output=True, text=True, timeout=900)
+
+
+def test_safari_experiment_quick_table1_from_the_config_file_and_resume(tmp_path):
+    out, work = tmp_path / "out", tmp_path / "work"
+    args = (
+        "--config_path=configs/table1_pick_place.yaml", "--quick=true", "--methods=[pl,zero,al]",
+        f"--output_dir={out}", f"--work_dir={work}",
+    )  # fmt: skip
+    proc = run_cli(*args)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    seed = json.loads((out / "seed_000.json").read_text())
+    methods = seed["methods"]
+    assert set(methods) == {"pl", "zero", "al"}
+    # Equal demo count per method, tested on the seed's own starts, and every result traceable.
+    assert {m["demos"] for m in methods.values()} == {5}
+    assert all(m["n_test"] == 4 and len(m["test_successes"]) == 4 for m in methods.values())
+    assert seed["test_seeds"] == [1000, 1003]
+    assert methods["zero"]["query_steps"] == [0, 0]  # ZERO asks at step 0 of every active episode
+    assert methods["al"]["expert_frames_spent"] >= methods["al"]["expert_frames"]
+    assert "safari-experiment --config_path=configs/table1_pick_place.yaml" in seed["command"]
+    summary = json.loads((out / "summary.json").read_text())
+    assert set(summary["al_vs"]) == {"pl", "zero"}
+    assert (out / "results.md").read_text().count("| al |") == 1 and (out / "fig5c.png").stat().st_size > 0
+    # Resumable: a second run finds the seed done and runs nothing.
+    before = (out / "seed_000.json").stat().st_mtime_ns
+    again = run_cli(*args)
+    assert again.returncode == 0 and (out / "seed_000.json").stat().st_mtime_ns == before
+    # A method added later runs alone and joins the seed's file.
+    more = run_cli(*args[:2], "--methods=[pl,zero,al,random]", *args[3:])
+    assert more.returncode == 0, more.stderr[-3000:]
+    seed2 = json.loads((out / "seed_000.json").read_text())
+    assert set(seed2["methods"]) == {"pl", "zero", "al", "random"} and seed2["methods"]["pl"] == methods["pl"]
+
+
+def test_safari_experiment_bad_method_is_one_clear_line(tmp_path):
+    proc = run_cli("--quick=true", "--methods=[pl,nope]", f"--output_dir={tmp_path}")
+    assert proc.returncode != 0
+    assert "methods ['nope'] are unknown" in proc.stderr and "Traceback" not in proc.stderr
