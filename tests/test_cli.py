@@ -149,14 +149,19 @@ def test_safari_quickstart_smoke(tmp_path):
         "safari-quickstart",
         f"--output_dir={out}",
         "--n_seeds=2",
-        "--n_demos=3",
+        "--n_demos=5",
         "--n_heldout=1",
         "--n_test=4",
         "--train_steps=100",
+        "--active_train_steps=100",
+        "--active_retrain_every=1",
         cwd=tmp_path,
     )
     results = json.loads((out / "results.json").read_text())
     assert len(results["seeds"]) == 2
+    # The active round: pl, zero and al on the same test starts, and where the robot asked.
+    assert set(results["active_round"]["al_vs"]) == {"pl", "zero"}
+    assert "Active round" in proc.stdout and (out / "active_round" / "query_steps.png").stat().st_size > 0
     assert all(len(s["episodes"]["hybrid"]) == 4 and len(s["episodes"]["bc"]) == 4 for s in results["seeds"])
     assert "| BC (beta=0) |" in proc.stdout and "hybrid - BC" in proc.stdout
     assert (out / "policy_seed0" / "model.safetensors").is_file()

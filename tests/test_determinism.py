@@ -72,7 +72,13 @@ def test_quickstart_metrics_are_identical(tmp_path):
     results = []
     for run in ("a", "b"):
         cfg = QuickstartConfig(
-            output_dir=tmp_path / run, n_demos=3, n_heldout=1, n_seeds=1, n_test=3, train_steps=60
+            output_dir=tmp_path / run,
+            n_demos=3,
+            n_heldout=1,
+            n_seeds=1,
+            n_test=3,
+            train_steps=60,
+            active_round=False,
         )
         summary = run_quickstart(cfg)
         results.append([(s["success"], s["episodes"], s["calibration"]) for s in summary["seeds"]])

@@ -7,7 +7,7 @@ from pathlib import Path
 import pytest
 
 from lerobot_safari.envs.configs import TEST_SEEDS
-from lerobot_safari.experiments.table1 import ExperimentConfig, seed_runs, own_test_seeds, win_share
+from lerobot_safari.experiments.table1 import ExperimentConfig, own_test_seeds, seed_runs, win_share
 
 REPO = Path(__file__).resolve().parents[1]
 

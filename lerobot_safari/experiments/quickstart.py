@@ -49,6 +49,11 @@ class QuickstartConfig:
     train_steps: int = 5000
     batch_size: int = 64
     seed: int = 0
+    # The active round: half of the n_demos asked for by the robot (SAFARI's gate) vs all passive, and the
+    # ZERO control (the expert takes over at step 0 of a perturbed start), on the same test starts.
+    active_round: bool = True
+    active_train_steps: int = 3000
+    active_retrain_every: int = 5
 
     def __post_init__(self):
         for name in ("n_demos", "n_heldout", "n_seeds", "n_test", "train_steps", "batch_size"):
@@ -139,6 +144,21 @@ def results_table(seeds: list[dict]) -> str:
     return "\n".join(lines)
 
 
+def run_active_round(cfg: QuickstartConfig) -> dict:
+    """A small Table I (experiments.table1): pl, zero and al at N = n_demos, half of them asked for."""
+    from lerobot_safari.experiments.table1 import ExperimentConfig, run_experiment
+
+    n_heldout = min(2, cfg.n_demos // 2 - 1) if cfg.n_demos >= 4 else 1
+    experiment = ExperimentConfig(
+        env=cfg.env, policy=cfg.policy, methods=["pl", "zero", "al"], n_demos=cfg.n_demos,
+        initial_demos=max(n_heldout + 2, cfg.n_demos // 2), n_heldout=n_heldout,
+        retrain_every=cfg.active_retrain_every, train_steps=cfg.active_train_steps,
+        final_train_steps=cfg.active_train_steps, n_seeds=cfg.n_seeds, n_test=cfg.n_test,
+        output_dir=cfg.output_dir / "active_round", work_dir=cfg.output_dir / "active_round_work",
+    )  # fmt: skip
+    return run_experiment(experiment, made_by=" ".join(["safari-quickstart", *sys.argv[1:]]))
+
+
 def run_quickstart(cfg: QuickstartConfig) -> dict:
     start = time.time()
     cfg.output_dir.mkdir(parents=True, exist_ok=True)
@@ -192,6 +212,13 @@ def run_quickstart(cfg: QuickstartConfig) -> dict:
         f"(95% CI {paired['ci95_low']:+.1f} .. {paired['ci95_high']:+.1f}; "
         f"{paired['wins']} wins / {paired['ties']} ties / {paired['losses']} losses over {cfg.n_seeds} seeds)"
     )
+    if cfg.active_round:
+        print("\nActive round: half of the demos asked for by the robot (al) vs all passive (pl) vs ZERO")
+        active = run_active_round(cfg)
+        summary["active_round"] = active
+        summary["wall_s"] = time.time() - start
+        (cfg.output_dir / "results.json").write_text(json.dumps(summary, indent=2))
+        print(f"where the robot asked for help: {cfg.output_dir / 'active_round' / 'query_steps.png'}")
     print(f"results: {cfg.output_dir / 'results.json'}")
     print(f"plot: {cfg.output_dir / 'uncertainty.png'}")
     print(f"made by: {summary['command']}  ({summary['wall_s']:.0f} s)")

@@ -216,7 +216,9 @@ def run_method(cfg: ExperimentConfig, k: int, method: str, initial: Path, n_init
             extra, base,
         )  # fmt: skip
         if summary.demos_added < extra:
-            raise RuntimeError(f"{method}: only {summary.demos_added} of {extra} demos after {summary.tries} tries")
+            raise RuntimeError(
+                f"{method}: only {summary.demos_added} of {extra} demos after {summary.tries} tries"
+            )
         meta = LeRobotDatasetMetadata(REPO_ID, root=root)
         steps = [e.query_step for e in summary.episodes if e.query_step is not None]
         timings["gate_train_s"] = summary.timings["train_s"]
@@ -311,10 +313,10 @@ def seed_done(cfg: ExperimentConfig, k: int, wanted: set[str]) -> bool:
     return path.exists() and wanted <= set(json.loads(path.read_text())["methods"])
 
 
-def _run_and_save(cfg: ExperimentConfig, k: int) -> int:
+def _run_and_save(cfg: ExperimentConfig, k: int, made_by: str) -> int:
     logging.basicConfig(level=logging.INFO)
     result = run_seed(cfg, k)
-    result["command"] = command()
+    result["command"] = made_by
     path = seed_file(cfg, k)
     tmp = path.with_suffix(".tmp")
     tmp.write_text(json.dumps(result, indent=2))
@@ -340,10 +342,14 @@ def summarize(cfg: ExperimentConfig, seeds: list[dict]) -> dict:
         mean, se = mean_and_se(success[n])
         low, high = t_interval(success[n]) if len(seeds) > 1 else (float("nan"), float("nan"))
         frames = [s["methods"][n]["expert_frames"] for s in seeds]
+        spent = [s["methods"][n].get("expert_frames_spent", s["methods"][n]["expert_frames"]) for s in seeds]
+        steps = [q for s in seeds for q in s["methods"][n].get("query_steps", [])]
         per_method[n] = {
             "success_mean": mean, "success_se": se, "ci95": [low, high],
-            "expert_frames_mean": float(np.mean(frames)),
-            "query_at_step0": share_at_step0([q for s in seeds for q in s["methods"][n].get("query_steps", [])]),
+            "expert_frames_mean": float(np.mean(frames)), "expert_frames_spent_mean": float(np.mean(spent)),
+            "tries_mean": float(np.mean([s["methods"][n]["tries"] for s in seeds])),
+            "query_at_step0": share_at_step0(steps),
+            "query_step_median": float(np.median(steps)) if steps else None,
         }  # fmt: skip
     reference = "al" if cfg.experiment == "table1" else None
     comparisons = {}
@@ -368,14 +374,17 @@ def markdown(cfg: ExperimentConfig, summary: dict, seeds: list[dict]) -> str:
         f"{summary['n_seeds']} experiment seeds x {cfg.n_test} own test starts (perturb_steps = "
         f"{cfg.env.perturb_steps}), BC head acting. Success in %, mean ± SE over seeds, t-based 95% CI.",
         "",
-        "| method | success | 95% CI | expert frames / seed | queries at step 0 |",
-        "|---|---|---|---|---|",
+        "| method | success | 95% CI | expert frames in the demos / spent (failed takeovers incl.) | episodes "
+        "/ seed | queries at step 0 | median query step |",
+        "|---|---|---|---|---|---|---|",
     ]
     for n, m in summary["methods"].items():
         step0 = "–" if m["query_at_step0"] is None else f"{100 * m['query_at_step0']:.0f} %"
+        median = "–" if m["query_step_median"] is None else f"{m['query_step_median']:.0f}"
         lines.append(
             f"| {n} | {m['success_mean']:.1f} ± {m['success_se']:.1f} | {m['ci95'][0]:.1f} .. {m['ci95'][1]:.1f} | "
-            f"{m['expert_frames_mean']:.0f} | {step0} |"
+            f"{m['expert_frames_mean']:.0f} / {m['expert_frames_spent_mean']:.0f} | {m['tries_mean']:.1f} | {step0} | "
+            f"{median} |"
         )
     if summary["al_vs"]:
         lines += [
@@ -425,13 +434,41 @@ def plot(cfg: ExperimentConfig, summary: dict, seeds: list[dict], path: Path) ->
     else:
         ax.bar(names, means, yerr=err, capsize=3, color="tab:blue")
         ax.set_ylabel("normalized test instances solved")
-    ax.set_title(f"{cfg.env.type}: N = {cfg.n_demos}, {len(seeds)} seeds x {cfg.n_test} tests (95% t-CI)", fontsize=9)
+    ax.set_title(
+        f"{cfg.env.type}: N = {cfg.n_demos}, {len(seeds)} seeds x {cfg.n_test} tests (95% t-CI)", fontsize=9
+    )
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)
 
 
-def run_experiment(cfg: ExperimentConfig) -> dict:
+def plot_query_steps(seeds: list[dict], names: list[str], path: Path, horizon: int) -> None:
+    """Where in the episode each gated method asked for help (all seeds pooled)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    gated = [n for n in names if any(s["methods"][n].get("query_steps") for s in seeds)]
+    if not gated:
+        return
+    fig, axes = plt.subplots(len(gated), 1, figsize=(6, 1.3 * len(gated) + 0.7), sharex=True, squeeze=False)
+    bins = np.arange(0, horizon + 2) - 0.5
+    for ax, n in zip(axes[:, 0], gated, strict=True):
+        ax.hist(
+            [q for s in seeds for q in s["methods"][n].get("query_steps", [])], bins=bins, color="tab:orange"
+        )
+        ax.set_ylabel(n, rotation=0, ha="right", fontsize=8)
+    axes[-1, 0].set_xlabel("step at which the robot asked for help (the expert took over)")
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def run_experiment(cfg: ExperimentConfig, made_by: str | None = None) -> dict:
+    """Run the missing seeds (in `workers` processes), then table, summary and figures from every seed on disk.
+    `made_by`: the command recorded with the results (default: this process's command line)."""
+    made_by = made_by or command()
     out = cfg.results_dir
     out.mkdir(parents=True, exist_ok=True)
     wanted = {name for name, _, _ in seed_runs(cfg)}
@@ -441,19 +478,19 @@ def run_experiment(cfg: ExperimentConfig) -> dict:
         with tqdm(total=len(todo), desc=f"{cfg.experiment} seeds", unit="seed") as bar:
             if cfg.workers == 1:
                 for k in todo:
-                    _run_and_save(cfg, k)
+                    _run_and_save(cfg, k, made_by)
                     bar.update(1)
             else:
                 with ProcessPoolExecutor(cfg.workers, mp_context=get_context("spawn")) as pool:
-                    for _ in pool.map(_run_and_save, [cfg] * len(todo), todo):
+                    for _ in pool.map(_run_and_save, [cfg] * len(todo), todo, [made_by] * len(todo)):
                         bar.update(1)
     seeds = [json.loads(p.read_text()) for p in sorted(out.glob("seed_*.json"))]
     seeds = [s for s in seeds if wanted <= set(s["methods"])]
     summary = summarize(cfg, seeds)
-    summary["command"] = command()
+    summary["command"] = made_by
     (out / "summary.json").write_text(json.dumps(summary, indent=2))
     md = markdown(cfg, summary, seeds)
-    (out / "results.md").write_text(f"{md}\n\nMade by: `{command()}`\n")
+    (out / "results.md").write_text(f"{md}\n\nMade by: `{made_by}`\n")
     if cfg.experiment == "fig5a":
         figure = out / "fig5a.png"
     elif cfg.output_dir is None:  # Fig. 5C (normalized solved instances per method) has its own folder
@@ -462,6 +499,7 @@ def run_experiment(cfg: ExperimentConfig) -> dict:
         figure = out / "fig5c.png"
     figure.parent.mkdir(parents=True, exist_ok=True)
     plot(cfg, summary, seeds, figure)
+    plot_query_steps(seeds, list(summary["methods"]), out / "query_steps.png", cfg.env.episode_length)
     print(md)
     print(f"results: {out}")
     return summary
