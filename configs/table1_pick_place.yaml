@@ -1,6 +1,8 @@
 # Table I + Fig. 5C on Fetch pick-and-place: safari-experiment --config_path=configs/table1_pick_place.yaml
 # N = 20 demos per method (10 shared passive, 2 of them held out for calibration, + 10 per method):
 # passive BC succeeds ~30 % at N = 20 from perturbed starts (docs/results/active_gates, method.md).
+# The gate's policy is retrained after every 2 new demos for 2000 steps (the final policies: 3000), so
+# that a seed with every method fits ~5 min of one core.
 experiment: table1
 env:
   type: safari_fetch_pick_place
@@ -9,8 +11,8 @@ methods: [pl, dart, zero, al, al_grace5, random, oracle]
 n_demos: 20
 initial_demos: 10
 n_heldout: 2
-retrain_every: 1
-train_steps: 3000
+retrain_every: 2
+train_steps: 2000
 final_train_steps: 3000
 n_seeds: 20
 n_test: 50

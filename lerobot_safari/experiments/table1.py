@@ -191,6 +191,27 @@ def active_config(cfg: ExperimentConfig, overrides: dict) -> ActiveConfig:
     )
 
 
+def run_settings(cfg: ExperimentConfig, method: str) -> dict:
+    """What a run's result depends on besides its seed: stored with it, checked when it is reused."""
+    return {
+        "env": dataclasses.asdict(cfg.env), "method": METHODS[method], "n_demos": cfg.n_demos,
+        "n_heldout": cfg.n_heldout, "retrain_every": cfg.retrain_every, "train_steps": cfg.train_steps,
+        "final_train_steps": cfg.final_train_steps, "batch_size": cfg.batch_size, "n_test": cfg.n_test,
+        "tune": cfg.tune, "policy": json.loads(json.dumps(dataclasses.asdict(cfg.policy), default=str)),
+    }  # fmt: skip
+
+
+def check_reusable(result: dict, cfg: ExperimentConfig, name: str, where: Path) -> dict:
+    expected = json.loads(json.dumps(run_settings(cfg, result["method"]), default=str))
+    if result.get("settings") != expected:
+        differ = sorted(k for k in expected if (result.get("settings") or {}).get(k) != expected[k])
+        raise ValueError(
+            f"{where} holds a result of {name!r} made with other settings ({', '.join(differ)}); rerun with the "
+            "settings it was made with, or choose another --output_dir / --work_dir"
+        )
+    return result
+
+
 def run_method(cfg: ExperimentConfig, k: int, method: str, initial: Path, n_initial: int, work: Path) -> dict:
     """Collect method's demos on top of a copy of the initial ones, train its final policy, test it."""
     kind, overrides = METHODS[method]
@@ -202,6 +223,7 @@ def run_method(cfg: ExperimentConfig, k: int, method: str, initial: Path, n_init
     base = demo_seed_start(cfg, k)
     timings = {"record_s": 0.0, "gate_train_s": 0.0, "active_episodes_s": 0.0}
     out = {"method": method, "initial_demos": n_initial, "extra_demos": extra}
+    out["settings"] = json.loads(json.dumps(run_settings(cfg, method), default=str))
     initial_frames = LeRobotDatasetMetadata(REPO_ID, root=initial).total_frames
     if extra == 0 or kind in ("passive", "dart"):
         # Extra passive demos come from the seeds after the initial ones (the active episodes use the same).
@@ -275,9 +297,10 @@ def run_seed(cfg: ExperimentConfig, k: int) -> dict:
     for name, method, n_initial in runs:
         done = work / f"{name}.json"
         if name in methods:
+            check_reusable(methods[name], cfg, name, seed_file(cfg, k))
             continue
         if done.exists():
-            methods[name] = json.loads(done.read_text())
+            methods[name] = check_reusable(json.loads(done.read_text()), cfg, name, done)
             continue
         initial = work / f"initial_{n_initial}"
         marker = initial.with_suffix(".done")
