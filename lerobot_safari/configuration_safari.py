@@ -5,13 +5,15 @@ from dataclasses import dataclass, field
 
 from lerobot.configs import FeatureType, NormalizationMode, PreTrainedConfig
 from lerobot.optim import AdamConfig
-from lerobot.utils.constants import ACTION, OBS_STATE
+from lerobot.utils.constants import ACTION, OBS_ENV_STATE, OBS_STATE
 
 PLANNERS = ("cem", "random_shooting", "gradient")
 PLANNER_MODES = ("paper", "residual")
 PLANNER_OBJECTIVES = ("final", "trajectory")
 THRESHOLD_REFERENCES = ("err_train", "heldout_quantile")
 SAFE_ACTIONS = ("zero", "hold")
+# The vector features of SAFARI's state, in this order after the camera codes.
+VECTOR_FEATURES = (OBS_STATE, OBS_ENV_STATE)
 
 
 @PreTrainedConfig.register_subclass("safari")
@@ -54,10 +56,15 @@ class SafariConfig(PreTrainedConfig):
     dae_noise_std: float = 0.1
     dae_loss_weight: float = 1.0
 
-    # Vision. With one camera feature, s = [frozen conv-autoencoder code (standardized), observation.state].
-    # The autoencoder is trained beforehand on frames from random interaction (safari-train-encoder); its
+    # State. s = [code of each camera (sorted by key), observation.state, observation.environment_state]
+    # for whatever subset the dataset has (observation.state is required). Camera frames of any size are
+    # resized to vision_image_size x vision_image_size (processor step `safari_resize_images`) and encoded
+    # by one frozen conv autoencoder shared by all cameras: one artifact to train and ship, trained on the
+    # frames of every camera, one batched encoder call per step. Its standardized code is part of s.
+    # The autoencoder is trained beforehand (safari-train-encoder, from a sim or a dataset's own frames); its
     # weights are copied into the policy, so a saved policy no longer needs this folder.
     vision_encoder_path: str | None = None
+    vision_image_size: int = 32
     vision_latent_dim: int = 16
     vision_channels: int = 32
 
@@ -183,34 +190,39 @@ class SafariConfig(PreTrainedConfig):
         return None
 
     def validate_features(self) -> None:
-        state = (self.input_features or {}).get(OBS_STATE)
+        inputs = self.input_features or {}
+        state = inputs.get(OBS_STATE)
         if state is None:
             raise ValueError(
                 f"SAFARI needs the input feature '{OBS_STATE}' (a 1-d state vector); "
-                f"got input features {sorted(self.input_features or {})}"
+                f"got input features {sorted(inputs)}"
             )
-        if state.type is not FeatureType.STATE or len(state.shape) != 1:
-            raise ValueError(
-                f"'{OBS_STATE}' must be a STATE feature of shape (state_dim,), got {state.type} {state.shape}"
-            )
+        for key, kind in ((OBS_STATE, FeatureType.STATE), (OBS_ENV_STATE, FeatureType.ENV)):
+            ft = inputs.get(key)
+            if ft is not None and (ft.type is not kind or len(ft.shape) != 1):
+                raise ValueError(
+                    f"'{key}' must be a {kind.value} feature of shape (dim,), got {ft.type} {ft.shape}"
+                )
         images = self.image_features
-        others = sorted(k for k in self.input_features if k != OBS_STATE and k not in images)
+        others = sorted(k for k in inputs if k not in VECTOR_FEATURES and k not in images)
         if others:
             raise ValueError(
-                f"SAFARI reads '{OBS_STATE}' and at most one camera; remove or rename the extra input features "
-                f"{others} (e.g. with --rename_map or by recording them outside observation.*)"
+                f"SAFARI reads {list(VECTOR_FEATURES)} and camera features (observation.images.*); the input "
+                f"features {others} are neither: remove or rename them (e.g. with --rename_map)"
             )
-        if len(images) > 1:
-            raise ValueError(f"SAFARI handles at most one camera feature, got {sorted(images)}")
-        if images:
-            key, image = next(iter(images.items()))
-            if len(image.shape) != 3 or image.shape[0] != 3 or image.shape[1] != image.shape[2]:
-                raise ValueError(f"'{key}' must be a square RGB image of shape (3, S, S), got {image.shape}")
-            if self.vision_encoder_path is None:
-                raise ValueError(
-                    f"'{key}' is a camera feature: set --policy.vision_encoder_path to a frozen vision "
-                    "autoencoder (train one with safari-train-encoder)"
-                )
+        for key, image in images.items():
+            if len(image.shape) != 3 or image.shape[0] != 3:
+                raise ValueError(f"'{key}' must be an RGB image of shape (3, H, W), got {image.shape}")
+        if images and self.vision_encoder_path is None:
+            raise ValueError(
+                f"{sorted(images)} are camera features: SAFARI encodes them with a frozen vision autoencoder. "
+                "Train one on your frames (safari-train-encoder --dataset.repo_id=... --dataset.root=..., or from "
+                "a sim with --env.type=...) and pass its folder as --policy.vision_encoder_path"
+            )
+        if self.vision_image_size % 8 != 0 or self.vision_image_size < 8:
+            raise ValueError(
+                f"vision_image_size must be a positive multiple of 8, got {self.vision_image_size}"
+            )
         action = (self.output_features or {}).get(ACTION)
         if action is None or action.type is not FeatureType.ACTION or len(action.shape) != 1:
             raise ValueError(
@@ -219,14 +231,23 @@ class SafariConfig(PreTrainedConfig):
             )
 
     @property
-    def image_key(self) -> str | None:
-        return next(iter(self.image_features), None)
+    def image_keys(self) -> list[str]:
+        return sorted(self.image_features)
+
+    @property
+    def vector_keys(self) -> list[str]:
+        return [k for k in VECTOR_FEATURES if k in (self.input_features or {})]
+
+    @property
+    def state_layout(self) -> list[tuple[str, int]]:
+        """(feature, width) of each block of SAFARI's state s, in order: camera codes, then the vectors."""
+        codes = [(k, self.vision_latent_dim) for k in self.image_keys]
+        return codes + [(k, self.input_features[k].shape[0]) for k in self.vector_keys]
 
     @property
     def state_dim(self) -> int:
-        """Dimension of SAFARI's state s: observation.state, plus the vision code with a camera."""
-        code = self.vision_latent_dim if self.image_key else 0
-        return self.input_features[OBS_STATE].shape[0] + code
+        """Dimension of SAFARI's state s (all blocks of `state_layout`)."""
+        return sum(width for _, width in self.state_layout)
 
     @property
     def action_dim(self) -> int:

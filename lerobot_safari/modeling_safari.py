@@ -52,7 +52,7 @@ class SafariPolicy(PreTrainedPolicy):
         super().__init__(config)
         config.validate_features()
         self.config = config
-        self.vision = make_frozen_vision_encoder(config) if config.image_key else None
+        self.vision = make_frozen_vision_encoder(config) if config.image_keys else None
         self.model = SafariModel(config)
         # Calibration (lerobot_safari.calibration), saved with the weights. NaN = not calibrated.
         self.register_buffer("err_train", torch.tensor(float("nan")))
@@ -126,21 +126,24 @@ class SafariPolicy(PreTrainedPolicy):
         return [p for p in self.parameters() if p.requires_grad]  # the vision encoder stays frozen
 
     def policy_state(self, batch: dict[str, Tensor]) -> Tensor:
-        """SAFARI's state s from a (normalized) batch: observation.state, preceded by the standardized code
-        of the camera frame when the policy has a camera. Leading dimensions are kept: (..., state_dim)."""
-        state = checked_input(batch, OBS_STATE, self.config.input_features[OBS_STATE].shape)
-        if self.vision is None:
-            return state
-        key = self.config.image_key
-        frames = checked_input(batch, key, self.config.input_features[key].shape)  # (..., 3, S, S) in [0, 1]
-        if not bool(self.vision_ready):
-            raise RuntimeError(
-                f"the vision encoder was never loaded: {self.config.vision_encoder_path!r} did not exist when "
-                "the policy was built and no trained checkpoint was loaded"
-            )
-        with torch.no_grad():
-            code = self.vision.encode(frames)  # (..., latent_dim)
-        return torch.cat([code, state], dim=-1)
+        """SAFARI's state s from a (normalized) batch, blocks in `config.state_layout` order: the standardized
+        code of each camera frame (resized to vision_image_size by the preprocessor), observation.state,
+        observation.environment_state. Leading dimensions are kept: (..., state_dim)."""
+        parts = []
+        if self.vision is not None:
+            if not bool(self.vision_ready):
+                raise RuntimeError(
+                    f"the vision encoder was never loaded: {self.config.vision_encoder_path!r} did not exist when "
+                    "the policy was built and no trained checkpoint was loaded"
+                )
+            size = self.config.vision_image_size
+            frames = [checked_input(batch, key, (3, size, size)) for key in self.config.image_keys]
+            with torch.no_grad():
+                codes = self.vision.encode(torch.stack(frames, dim=-4))  # (..., cameras, latent): one call
+            parts.append(codes.flatten(-2))
+        for key in self.config.vector_keys:
+            parts.append(checked_input(batch, key, self.config.input_features[key].shape))
+        return torch.cat(parts, dim=-1) if len(parts) > 1 else parts[0]
 
     @torch.no_grad()
     def set_normalization(self, dataset_stats: dict) -> None:
@@ -163,7 +166,9 @@ class SafariPolicy(PreTrainedPolicy):
             )
         if self.config.safe_action == "zero":
             return ((0.0 - self.action_shift) / self.action_scale).expand(state.shape[0], -1)
-        raw_position = state[:, -self.state_shift.shape[0] :] * self.state_scale + self.state_shift  # (B, D)
+        start = len(self.config.image_keys) * self.config.vision_latent_dim  # observation.state's block in s
+        block = state[:, start : start + self.state_shift.shape[0]]
+        raw_position = block * self.state_scale + self.state_shift  # (B, D)
         return (raw_position[:, : self.action_shift.shape[0]] - self.action_shift) / self.action_scale
 
     def reset(self):
@@ -420,9 +425,9 @@ def check_finite(tensor: Tensor, key: str) -> None:
 
 
 def make_frozen_vision_encoder(config: SafariConfig) -> SafariConvAutoencoder:
-    """The camera's autoencoder: loaded from `vision_encoder_path` when it exists (a fresh policy), else an
-    empty shell whose weights come from the checkpoint being loaded (`from_pretrained`)."""
-    size = config.image_features[config.image_key].shape[-1]
+    """The cameras' shared autoencoder: loaded from `vision_encoder_path` when it exists (a fresh policy), else
+    an empty shell whose weights come from the checkpoint being loaded (`from_pretrained`)."""
+    size = config.vision_image_size
     path = Path(config.vision_encoder_path) if config.vision_encoder_path else None
     if path is not None and (path / ENCODER_WEIGHTS).is_file():
         encoder = SafariConvAutoencoder.load(path)
@@ -431,7 +436,7 @@ def make_frozen_vision_encoder(config: SafariConfig) -> SafariConvAutoencoder:
         if found != expected:
             raise ValueError(
                 f"vision encoder at {path} has (image_size, latent_dim, channels) = {found}; the policy expects "
-                f"{expected} (set --policy.vision_latent_dim / vision_channels to match)"
+                f"{expected} (set --policy.vision_image_size / vision_latent_dim / vision_channels to match)"
             )
         encoder.ready = True
     else:

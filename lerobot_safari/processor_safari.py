@@ -1,11 +1,12 @@
 """Pre- and post-processing of the SAFARI policy: LeRobot's registered steps plus two guards.
 
-preprocessor:  rename -> add batch dim -> safari_input_check -> device -> normalize
+preprocessor:  rename -> add batch dim -> safari_input_check -> safari_resize_images -> device -> normalize
 postprocessor: unnormalize -> safari_action_bounds -> cpu
 
 `safari_input_check` turns a bad observation (a missing key, a wrong shape or dtype, NaN/inf, an empty
 batch) into a ValueError that names the key and what was expected, before anything is computed on it.
-`safari_action_bounds` guarantees what leaves the policy: a finite action inside the range of the training
+`safari_resize_images` brings every camera frame, whatever its size, to the square size of the vision encoder
+(area-averaged bilinear, antialiased). `safari_action_bounds` guarantees what leaves the policy: a finite action inside the range of the training
 actions (per dimension, from the dataset statistics), never NaN, never beyond what the expert ever sent.
 """
 
@@ -24,6 +25,7 @@ from lerobot.processor import (
 )
 from lerobot.processor.factory import make_default_policy_processor_steps, make_policy_processor_pipelines
 from lerobot.utils.constants import ACTION
+from torch.nn import functional
 
 from lerobot_safari.configuration_safari import SafariConfig
 
@@ -59,7 +61,12 @@ class SafariInputCheckStep(ObservationProcessorStep):
                 raise ValueError(
                     f"'{key}' must be a floating-point tensor {expected}, got dtype {value.dtype}"
                 )
-            if value.dim() < len(shape) + 1 or list(value.shape[-len(shape) :]) != list(shape):
+            if key in self.visual:  # any frame size: safari_resize_images brings it to the encoder's
+                if value.dim() < 4 or value.shape[-3] != 3:
+                    raise ValueError(
+                        f"'{key}' must be RGB frames of shape (B, 3, H, W), got {tuple(value.shape)}"
+                    )
+            elif value.dim() < len(shape) + 1 or list(value.shape[-len(shape) :]) != list(shape):
                 raise ValueError(f"'{key}' must have shape {expected}, got {tuple(value.shape)}")
             if value.shape[0] == 0:
                 raise ValueError(f"'{key}' is an empty batch (shape {tuple(value.shape)}); need B >= 1")
@@ -81,6 +88,52 @@ class SafariInputCheckStep(ObservationProcessorStep):
     def transform_features(
         self, features: dict[PipelineFeatureType, dict[str, PolicyFeature]]
     ) -> dict[PipelineFeatureType, dict[str, PolicyFeature]]:
+        return features
+
+
+def resize_frames(frames: torch.Tensor, size: int) -> torch.Tensor:
+    """Camera frames (..., 3, H, W) (floats in [0, 1], or uint8) as floats (..., 3, size, size) in [0, 1]."""
+    if frames.dtype == torch.uint8:
+        frames = frames.float() / 255.0
+    if tuple(frames.shape[-2:]) == (size, size):
+        return frames
+    lead = frames.shape[:-3]
+    flat = frames.reshape(-1, *frames.shape[-3:]).float()
+    out = functional.interpolate(
+        flat, size=(size, size), mode="bilinear", antialias=True, align_corners=False
+    )
+    return out.clamp(0.0, 1.0).reshape(*lead, 3, size, size)
+
+
+@dataclass
+@ProcessorStepRegistry.register(name="safari_resize_images")
+class SafariResizeImagesStep(ObservationProcessorStep):
+    """Resize the camera frames to the vision encoder's input size (any camera resolution works).
+
+    Attributes:
+        keys: the camera keys; size: the square side the encoder expects (SafariConfig.vision_image_size).
+    """
+
+    keys: list[str] = field(default_factory=list)
+    size: int = 32
+
+    def observation(self, observation: dict) -> dict:
+        out = dict(observation)
+        for key in self.keys:
+            if key in out:
+                out[key] = resize_frames(out[key], self.size)
+        return out
+
+    def get_config(self) -> dict[str, Any]:
+        return {"keys": self.keys, "size": self.size}
+
+    def transform_features(
+        self, features: dict[PipelineFeatureType, dict[str, PolicyFeature]]
+    ) -> dict[PipelineFeatureType, dict[str, PolicyFeature]]:
+        obs = features.get(PipelineFeatureType.OBSERVATION, {})
+        for key in self.keys:
+            if key in obs:
+                obs[key] = PolicyFeature(obs[key].type, (3, self.size, self.size))
         return features
 
 
@@ -141,8 +194,9 @@ def make_safari_pre_post_processors(
         shapes={k: list(ft.shape) for k, ft in config.input_features.items()},
         visual=[k for k, ft in config.input_features.items() if ft.type is FeatureType.VISUAL],
     )
+    resize = SafariResizeImagesStep(keys=config.image_keys, size=config.vision_image_size)
     low, high = action_bounds(dataset_stats)
     return make_policy_processor_pipelines(
-        input_steps=[s.rename_observations, s.add_batch_dim, check, s.to_device, s.normalize],
+        input_steps=[s.rename_observations, s.add_batch_dim, check, resize, s.to_device, s.normalize],
         output_steps=[s.unnormalize, SafariActionBoundsStep(low, high), s.to_cpu],
     )

@@ -105,11 +105,22 @@ class TransitionData:
         }
 
 
-def stack_items(dataset: LeRobotDataset, keys: list[str]) -> dict[str, Tensor]:
-    """Every item of a LeRobotDataset (decoded by LeRobot), the given keys stacked along a new first axis."""
+def stack_items(dataset: LeRobotDataset, keys: list[str], image_size: int | None = None) -> dict[str, Tensor]:
+    """Every item of a LeRobotDataset (decoded by LeRobot), the given keys stacked along a new first axis;
+    with `image_size`, camera frames are resized as they are read (a 480x640 recording is not held at full
+    size in memory)."""
+    from lerobot_safari.processor_safari import resize_frames
+
+    def read(i: int) -> dict:
+        item = dataset[i]
+        if image_size is not None:
+            for key in dataset.meta.camera_keys:
+                if key in item:
+                    item[key] = resize_frames(item[key], image_size)
+        return item
+
     items = [
-        dataset[i]
-        for i in trange(len(dataset), desc="reading frames", leave=False, disable=len(dataset) < 5000)
+        read(i) for i in trange(len(dataset), desc="reading frames", leave=False, disable=len(dataset) < 5000)
     ]
     return {key: torch.stack([item[key] for item in items]) for key in keys}
 
@@ -168,7 +179,8 @@ def load_transitions(
     delta_timestamps = resolve_delta_timestamps(config, meta)
     dataset = LeRobotDataset(repo_id, root=root, episodes=episodes, delta_timestamps=delta_timestamps)
     input_keys = list(config.input_features)
-    batch = preprocessor(stack_items(dataset, [*input_keys, OBS_STATE_IS_PAD, ACTION]))
+    items = stack_items(dataset, [*input_keys, OBS_STATE_IS_PAD, ACTION], config.vision_image_size)
+    batch = preprocessor(items)
     return TransitionData({k: batch[k] for k in input_keys}, batch[OBS_STATE_IS_PAD], batch[ACTION])
 
 
@@ -179,7 +191,7 @@ def load_frames(
     check_dataset_matches(config, LeRobotDatasetMetadata(repo_id, root=root))
     dataset = LeRobotDataset(repo_id, root=root, episodes=episodes)
     keys = list(config.input_features)
-    batch = preprocessor(stack_items(dataset, keys))
+    batch = preprocessor(stack_items(dataset, keys, config.vision_image_size))
     return {key: batch[key] for key in keys}
 
 

@@ -1,0 +1,17 @@
+# Table I + Fig. 5C on Sawyer nut-onto-peg: safari-experiment --config_path=configs/table1_nut_peg.yaml
+# N = 20 demos per method (10 shared passive, 2 held out for calibration, + 10 per method). How N was chosen
+# (tuning seeds, passive BC from perturbed starts, 2 seeds x 50 tests each; docs/results/table1_tune/choose_n/):
+# N = 10: 49 %, N = 20: 56 %, N = 40: 44 % -> N = 20 sits in the informative 30-70 % band.
+experiment: table1
+env:
+  type: safari_sawyer_nut_peg
+  perturb_steps: 10
+methods: [pl, dart, zero, al, al_grace5, random, oracle]
+n_demos: 20
+initial_demos: 10
+n_heldout: 2
+retrain_every: 2
+train_steps: 2000
+final_train_steps: 3000
+n_seeds: 12
+n_test: 50
