@@ -29,10 +29,11 @@ def run(*args: str, cwd: Path) -> subprocess.CompletedProcess:
     return proc
 
 
-def train(dataset: Path, repo_id: str, out: Path, steps: int, *extra: str) -> Path:
+def train(dataset: Path, repo_id: str, out: Path, steps: int, *extra: str, batch_size: int = 64) -> Path:
     run(
         "lerobot-train", "--policy.type=safari", f"--dataset.repo_id={repo_id}", f"--dataset.root={dataset}",
-        f"--output_dir={out}", f"--steps={steps}", "--batch_size=64", f"--save_freq={steps}", "--num_workers=0",
+        f"--output_dir={out}", f"--steps={steps}", f"--batch_size={batch_size}", f"--save_freq={steps}",
+        "--num_workers=0",
         "--policy.device=cpu", "--policy.push_to_hub=false", *extra, cwd=out.parent,
     )  # fmt: skip
     return out / "checkpoints" / "last" / "pretrained_model"
@@ -145,7 +146,7 @@ def test_so101_like_two_480x640_cameras_and_absolute_joints(tmp_path):
     enc = tmp_path / "encoder"
     run(
         "safari-train-encoder", "--dataset.repo_id=local/so101", f"--dataset.root={data}", f"--output_dir={enc}",
-        "--steps=150", "--num_frames=200", cwd=tmp_path,
+        "--steps=150", "--num_frames=100", cwd=tmp_path,
     )  # fmt: skip
     summary = json.loads((enc / "training_summary.json").read_text())
     assert summary["source"]["camera_keys"] == ["observation.images.front", "observation.images.wrist"]
@@ -157,10 +158,11 @@ def test_so101_like_two_480x640_cameras_and_absolute_joints(tmp_path):
         enc / "README.md"
     ).read_text()
     assert SafariConvAutoencoder.load(enc).image_size == 32  # loads offline from the folder alone
-    # lerobot-train on the 480x640 frames: the preprocessor resizes them for the shared encoder.
+    # lerobot-train on the 480x640 frames (decoding them dominates: few steps): the preprocessor resizes them
+    # for the shared encoder.
     model = train(
-        data, "local/so101", tmp_path / "train", 200, f"--policy.vision_encoder_path={enc}",
-        "--policy.safe_action=hold", "--policy.beta=0",
+        data, "local/so101", tmp_path / "train", 10, f"--policy.vision_encoder_path={enc}",
+        "--policy.safe_action=hold", "--policy.beta=0", batch_size=8,
     )  # fmt: skip
     policy = SafariPolicy.from_pretrained(model).eval()
     assert policy.config.state_layout == [
