@@ -136,6 +136,10 @@ def test_safari_record_active_end_to_end_survives_sigkill_and_resumes(tmp_path):
     assert "robot-requested demos added" in done.stdout
     demos = LeRobotDataset("local/active", root=root)
     assert demos.meta.total_episodes == 5 + 3  # the active phase's target, despite the kill
+    # The card push_to_hub would upload says how the episodes were recorded.
+    card = (root / "README.md").read_text()
+    assert "safari-record --mode=active" in card and "- gate: uncertainty" in card
+    assert "- robot-requested demos: 3" in card and "- initial (passive) demos: 5" in card
     rollouts = LeRobotDataset("local/active_rollouts", root=out / "rollouts")
     data = rollouts.hf_dataset.with_format("numpy")
     episode = np.asarray(data["episode_index"])

@@ -65,6 +65,37 @@ def test_safari_record_writes_a_v3_dataset(pipeline):
     dataset = LeRobotDataset("local/cli_demos", root=pipeline["data"])
     assert dataset.meta.total_episodes == 5
     assert dataset.meta.tasks.index.tolist() == ["Pick up the cube and place it at the goal."]
+    card = (pipeline["data"] / "README.md").read_text()  # the card push_to_hub uploads
+    assert (
+        "safari-record --mode=passive" in card and "- episodes: 5" in card and "expert success: 100%" in card
+    )
+
+
+@pytest.mark.slow
+def test_model_card_states_data_calibration_and_measured_results(pipeline, tmp_path):
+    from lerobot_safari import SafariPolicy
+
+    card = (pipeline["model"] / "README.md").read_text()
+    assert "- Dataset: `local/cli_demos`" in card and "held-out (calibration) episodes: [3, 4]" in card
+    assert (
+        "Reference: `heldout_quantile` (q90 of u on held-out episodes)" in card
+        and "Ask for help (query) when u >" in card
+    )
+    assert "Not stated here" in card  # no measured results given yet
+    info = tmp_path / "eval_info.json"
+    info.write_text(json.dumps({"overall": {"pc_success": 42.0, "n_episodes": 50, "avg_sum_reward": 21.0}}))
+    out = tmp_path / "with_results"
+    run(
+        "safari-calibrate",
+        f"--policy_path={pipeline['model']}",
+        f"--results_path={info}",
+        f"--output_dir={out}",
+        cwd=tmp_path,
+    )
+    assert "- lerobot-eval, 50 episodes: 42.0 % success" in (out / "README.md").read_text()
+    assert SafariPolicy.from_pretrained(
+        out
+    ).is_calibrated  # the exact folder that would be uploaded loads back
 
 
 @pytest.mark.slow

@@ -39,6 +39,8 @@ class CalibrateConfig:
     heldout_episodes: list[int] | None = None
     # Where to write the calibrated policy; default: in place.
     output_dir: Path | None = None
+    # Measured results to state in the model card: lerobot-eval's eval_info.json (its "overall" entry).
+    results_path: Path | None = None
     push_to_hub: bool = False
     repo_id: str | None = None
 
@@ -64,6 +66,23 @@ def split_from_train_config(policy_path: Path) -> tuple[str, Path | None, list[i
         )
     train_ds, eval_ds = make_train_eval_datasets(cfg)
     return cfg.dataset.repo_id, cfg.dataset.root, list(train_ds.episodes), list(eval_ds.episodes)
+
+
+def eval_results(path: Path) -> dict:
+    """The model card's results entry from lerobot-eval's eval_info.json."""
+    if not Path(path).is_file():
+        raise FileNotFoundError(
+            f"--results_path={path} does not exist (expected lerobot-eval's eval_info.json)"
+        )
+    overall = json.loads(Path(path).read_text()).get("overall")
+    if not overall or "pc_success" not in overall:
+        raise ValueError(
+            f"--results_path={path} has no 'overall.pc_success': is it lerobot-eval's eval_info.json?"
+        )
+    return {
+        f"lerobot-eval, {overall.get('n_episodes', '?')} episodes": f"{overall['pc_success']:.1f} % success "
+        f"(avg sum reward {overall.get('avg_sum_reward', float('nan')):.3g})"
+    }
 
 
 def calibrate(cfg: CalibrateConfig) -> dict:
@@ -93,13 +112,15 @@ def calibrate(cfg: CalibrateConfig) -> dict:
     )
     summary.update(train_episodes=len(train_eps), heldout_episodes=heldout_eps)
     out = Path(cfg.output_dir) if cfg.output_dir else path
-    write_policy_folder(policy, pre, post, out, dataset_repo_id=repo_id)
+    training = {"train_episodes": len(train_eps), "held-out (calibration) episodes": heldout_eps}
+    results = eval_results(cfg.results_path) if cfg.results_path else None
+    write_policy_folder(policy, pre, post, out, repo_id, training, results)
     if out != path and (path / "train_config.json").is_file():
         (out / "train_config.json").write_text((path / "train_config.json").read_text())
     print(json.dumps(summary, indent=2))
     print(f"calibrated policy written to {out}")
     if cfg.push_to_hub:
-        print(push_policy_to_hub(policy, pre, post, cfg.repo_id, dataset_repo_id=repo_id))
+        print(push_policy_to_hub(policy, pre, post, cfg.repo_id, None, repo_id, training, results))
     return summary
 
 

@@ -39,6 +39,7 @@ from lerobot_safari.configuration_safari import SafariConfig
 from lerobot_safari.envs.configs import TEST_SEED_START, SafariFetchPickPlaceEnv
 from lerobot_safari.envs.experts import make_expert
 from lerobot_safari.envs.factory import make_safari_env
+from lerobot_safari.hub import dataset_description, push_dataset, write_dataset_card
 from lerobot_safari.record.active import ActiveConfig, ActiveSession, load_bundle_from_policy_path, run_active
 from lerobot_safari.record.loop import RECORD_MODES, DurableRecorder, SimFrames, record_expert_episodes
 
@@ -183,8 +184,14 @@ def record(cfg: SafariRecordConfig) -> Path:
         f"Recorded {summary.saved} {cfg.mode} episodes to {recorder.root} ({recorder.num_episodes} in total; "
         f"expert success {summary.expert_success_rate:.0%} over {len(summary.episodes)} tries)"
     )
+    details = {
+        "env": env_cfg.type, "episodes": recorder.num_episodes, "expert success": f"{summary.expert_success_rate:.0%}",
+        **({"DART noise std": cfg.dart_noise_std} if cfg.mode == "dart" else {}),
+    }  # fmt: skip
+    description = dataset_description(cfg.mode, details)
+    write_dataset_card(recorder.dataset, description, cfg.dataset.tags)
     if cfg.dataset.push_to_hub:
-        recorder.dataset.push_to_hub(tags=cfg.dataset.tags, private=cfg.dataset.private)
+        push_dataset(recorder.dataset, description, cfg.dataset.tags, cfg.dataset.private)
     return recorder.root
 
 
@@ -275,8 +282,17 @@ def record_active(cfg: SafariRecordConfig) -> Path:
         f"(no demo spent), {summary.failed_takeovers} takeovers the expert did not finish; "
         f"{summary.expert_frames} expert frames. Full episodes: {output_dir / 'rollouts'}"
     )
+    details = {
+        "gate": cfg.active.gate, "acting": cfg.active.actor, "initial (passive) demos": demos.num_episodes - summary.demos_added,
+        "robot-requested demos": summary.demos_added, "active episodes": summary.tries,
+        "episodes without a query": summary.no_query, "takeovers the expert did not finish": summary.failed_takeovers,
+        "expert frames": summary.expert_frames, "retrain every": f"{cfg.active.retrain_every} demos",
+        "held-out (calibration) episodes": cfg.active.n_heldout, "full episodes": "<dataset>_rollouts (intervention, uncertainty)",
+    }  # fmt: skip
+    description = dataset_description("active", details)
+    write_dataset_card(demos.dataset, description, cfg.dataset.tags)
     if cfg.dataset.push_to_hub:
-        demos.dataset.push_to_hub(tags=cfg.dataset.tags, private=cfg.dataset.private)
+        push_dataset(demos.dataset, description, cfg.dataset.tags, cfg.dataset.private)
     return root
 
 
