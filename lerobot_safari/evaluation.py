@@ -46,6 +46,7 @@ def rollout_policy(
     progress: bool = True,
     env_wrapper=None,
     record_states: bool = False,
+    live=None,
 ) -> list[EpisodeResult]:
     """Run one episode per seed, all envs in lock-step and the policy batched over them.
 
@@ -55,6 +56,8 @@ def rollout_policy(
         env_wrapper: optional callable env -> wrapped env (e.g. `envs.faults.FaultInjection`).
         record_states: keep the normalized SAFARI state of every step (to recompute u offline, e.g. for
             other imagination horizons).
+        live: a `live_view.LiveView`: per episode (timeline `episode` = index in `seeds`) the camera frames,
+            u, the thresholds and failure / stop events.
     """
     if stop_on_failure:
         policy.require_calibration("stop on predicted failures")
@@ -81,10 +84,16 @@ def rollout_policy(
             for i in np.flatnonzero(active):
                 result = results[i]
                 result.uncertainty.append(float(uncertainty[i]))
+                if live is not None:
+                    log_live(live, policy, i, seeds[i], step, float(uncertainty[i]), observations[i])
                 if record_states:
                     result.states.append(states[i].tolist())
                 if failed[i] and result.failure_step is None:
                     result.failure_step = step
+                    if live is not None:
+                        live.log_event(
+                            step, "failure predicted" + (": stop (safe action)" if stop_on_failure else "")
+                        )
                 if stop_on_failure and failed[i]:
                     result.stopped, active[i] = True, False
                     continue
@@ -99,6 +108,16 @@ def rollout_policy(
         for env in envs:
             env.close()
     return results
+
+
+def log_live(
+    live, policy: SafariPolicy, index: int, seed: int, step: int, u: float, observation: dict
+) -> None:
+    live.episode, live.seed = index, seed
+    query = policy.query_threshold if policy.is_calibrated else None
+    failure = policy.failure_threshold if policy.is_calibrated else None
+    images = {"pixels": observation["pixels"]} if "pixels" in observation else {}
+    live.log_step(step, u, query, failure, images)
 
 
 def failure_prediction_scores(results: list[EpisodeResult]) -> dict[str, float]:

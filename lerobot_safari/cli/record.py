@@ -40,6 +40,7 @@ from lerobot_safari.envs.configs import TEST_SEED_START, SafariFetchPickPlaceEnv
 from lerobot_safari.envs.experts import make_expert
 from lerobot_safari.envs.factory import make_safari_env
 from lerobot_safari.hub import dataset_description, push_dataset, write_dataset_card
+from lerobot_safari.live_view import make_live_view
 from lerobot_safari.record.active import ActiveConfig, ActiveSession, load_bundle_from_policy_path, run_active
 from lerobot_safari.record.loop import RECORD_MODES, DurableRecorder, SimFrames, record_expert_episodes
 
@@ -122,6 +123,10 @@ class SafariRecordConfig:
     episode_time_s: float = 60.0
     reset_time_s: float = 30.0
     play_sounds: bool = True
+    # See it live (LeRobot's flag; needs lerobot[viz]): camera frames, u(s_t), the thresholds and the query
+    # events in the rerun viewer, or, with display_save_path, into a rerun recording file (no viewer).
+    display_data: bool = False
+    display_save_path: Path | None = None
 
     def __post_init__(self):
         policy_path = parser.get_path_arg("policy")
@@ -167,6 +172,7 @@ def record(cfg: SafariRecordConfig) -> Path:
         recorder = DurableRecorder.create(cfg.dataset.repo_id, cfg.dataset.root, env_cfg, cfg.dataset.video)
         start = cfg.seed
     seeds = range(start, TEST_SEED_START) if start < TEST_SEED_START else range(start, 2**31 - 1)
+    live = make_live_view(cfg.display_data, cfg.display_save_path, f"safari_record_{cfg.mode}")
     try:
         summary = record_expert_episodes(
             env_cfg,
@@ -177,9 +183,12 @@ def record(cfg: SafariRecordConfig) -> Path:
             task=task,
             mode=cfg.mode,
             dart_noise_std=cfg.dart_noise_std,
+            live=live,
         )
     finally:
         recorder.close()
+        if live is not None:
+            live.close()
     print(
         f"Recorded {summary.saved} {cfg.mode} episodes to {recorder.root} ({recorder.num_episodes} in total; "
         f"expert success {summary.expert_success_rate:.0%} over {len(summary.episodes)} tries)"
@@ -256,11 +265,14 @@ def record_active(cfg: SafariRecordConfig) -> Path:
             pretrained=pretrained,
             fps=fps,
             resume=cfg.resume,
+            live=make_live_view(cfg.display_data, cfg.display_save_path, "safari_record_active"),
         )
         try:
             summary = run_active(session)
         finally:
             demos.close()
+            if session.live is not None:
+                session.live.close()
     finally:
         robot.disconnect()
         teleop.disconnect()

@@ -288,6 +288,7 @@ class ActiveSession:
     fps: int | None = None
     resume: bool = False
     extra_log: dict = field(default_factory=dict)
+    live: object = None  # a live_view.LiveView (--display_data)
 
 
 def read_state(output_dir: Path) -> dict | None:
@@ -382,7 +383,7 @@ def run_active(session: ActiveSession) -> ActiveSummary:
                 on_query = getattr(s.episodes, "alert", None)
                 record = run_episode(
                     s.robot, s.teleop, s.episodes, gate, s.frames, seed, s.task, actor, judge, fps=s.fps,
-                    on_query=on_query,
+                    on_query=on_query, live=s.live,
                 )  # fmt: skip
                 log = commit_active_episode(s, rollouts, record, rollout_spec, summary, bundle_demos)
                 log.seconds = time.perf_counter() - started

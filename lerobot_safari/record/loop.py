@@ -184,6 +184,7 @@ def run_episode(
     expert_noise_std: float = 0.0,
     fps: int | None = None,
     on_query: Callable[[Query], None] | None = None,
+    live=None,
 ) -> EpisodeRecord:
     """Run one episode: the actor acts until the gate fires, then the teleoperator (the expert) acts from the
     current state until the episode is over.
@@ -195,6 +196,7 @@ def run_episode(
         expert_noise_std: DART: the executed expert action is label + N(0, std^2), clipped to [-1, 1];
             the stored label is the clean one.
         fps: pace the loop (real hardware); None runs as fast as the sim allows.
+        live: a `live_view.LiveView` (--display_data): frames, u, thresholds and the query, step by step.
     """
     if actor is None and not isinstance(gate, ZeroGate):
         raise ValueError(f"the {gate.name!r} gate lets a policy act first: pass an actor")
@@ -209,6 +211,12 @@ def run_episode(
             part.reset()
     with_seed = EPISODE_SEED in frames.features
     record = EpisodeRecord(seed, [], False, None)
+    cameras = [k for k, ft in frames.features.items() if ft.get("dtype") in ("image", "video")]
+    failure_threshold = (
+        judge.policy.failure_threshold if judge is not None and judge.policy.is_calibrated else None
+    )
+    if live is not None:
+        live.start_episode(seed)
 
     def expert_action() -> np.ndarray:
         return action_vector(teleop.get_action(), frames.action_names)
@@ -226,6 +234,11 @@ def run_episode(
                 record.query = Query(step, u, gate.threshold)
                 if on_query is not None:
                     on_query(record.query)
+                if live is not None:
+                    live.log_event(
+                        step,
+                        f"query ({gate.name} gate, u {u:.4g}, threshold {gate.threshold:.4g}): expert takes over",
+                    )
         if record.query is not None:
             label = expert_action()
             executed = label
@@ -245,12 +258,23 @@ def run_episode(
             frame[EPISODE_SEED] = np.array([seed], dtype=np.int64)
         frame["task"] = task
         record.frames.append(frame)
+        if live is not None:
+            live.log_step(
+                step,
+                u,
+                gate.threshold,
+                failure_threshold,
+                {k: frame[k] for k in cameras},
+                record.query is not None,
+            )
         robot.send_action(action_dict(executed, frames.action_names))
         if episodes.over(record.query is not None):
             break
         if fps is not None:
             time.sleep(max(0.0, 1.0 / fps - (time.perf_counter() - started)))
     record.success = episodes.succeeded()
+    if live is not None:
+        live.log_event(record.length - 1, "solved" if record.success else "not solved")
     return record
 
 
@@ -293,6 +317,7 @@ def record_expert_episodes(
     mode: str = "passive",
     dart_noise_std: float = 0.1,
     keep_failures: bool = False,
+    live=None,
 ) -> RecordSummary:
     """Record `num_episodes` expert episodes (the `zero` gate: the expert acts from step 0), one seed each.
 
@@ -319,7 +344,7 @@ def record_expert_episodes(
                     )
                 noise = dart_noise_std if mode == "dart" else 0.0
                 episode = run_episode(
-                    robot, teleop, episodes, ZeroGate(), frames, seed, task, expert_noise_std=noise
+                    robot, teleop, episodes, ZeroGate(), frames, seed, task, expert_noise_std=noise, live=live
                 )
                 keep = episode.success or keep_failures
                 if keep:
