@@ -14,10 +14,12 @@ METAWORLD_STATE_DIM = (
     39  # hand (3), gripper (1), object pos+quat (7), padding (7), previous frame (18), goal (3)
 )
 HAND_POS = slice(0, 3)
-# The push camera: in front of the table, facing the robot, so that puck, goal and gripper are all in view.
-PUSH_CAMERA_POS = np.array([0.0, 1.25, 0.6])
-PUSH_CAMERA_TARGET = np.array([0.0, 0.72, 0.0])
-PUSH_CAMERA_FOVY = 40.0
+# The push camera: in front of the table, facing the robot, framed on the region where the puck starts and the
+# goal lies, so that at 32x32 both show as ~4x4-pixel blobs (they were 1-3 pixels with the whole table in view);
+# the gripper enters the view as it reaches for the puck (its position is in agent_pos anyway).
+PUSH_CAMERA_POS = np.array([0.0, 1.05, 0.45])
+PUSH_CAMERA_TARGET = np.array([0.0, 0.74, 0.0])
+PUSH_CAMERA_FOVY = 34.0
 PUSH_CAMERA = "topview"  # the scene camera that is re-posed to PUSH_CAMERA_*
 PUCK_RGBA = np.array(
     [0.2, 0.6, 1.0, 1.0]
