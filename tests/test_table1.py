@@ -87,3 +87,20 @@ def test_safari_experiment_bad_method_is_one_clear_line(tmp_path):
     proc = run_cli("--quick=true", "--methods=[pl,nope]", f"--output_dir={tmp_path}")
     assert proc.returncode != 0
     assert "methods ['nope'] are unknown" in proc.stderr and "Traceback" not in proc.stderr
+
+
+def test_safari_experiment_quick_fig5a(tmp_path):
+    out = tmp_path / "out"
+    proc = run_cli(
+        "--config_path=configs/fig5a_pick_place.yaml", "--quick=true", f"--output_dir={out}",
+        f"--work_dir={tmp_path / 'work'}",
+    )  # fmt: skip
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    methods = json.loads((out / "seed_000.json").read_text())["methods"]
+    assert set(methods) == {"gamma_0", "gamma_0.4"}
+    assert methods["gamma_0"]["method"] == "pl" and methods["gamma_0.4"]["initial_demos"] == 3
+    assert (
+        methods["gamma_0.4"]["demos"] == methods["gamma_0"]["demos"] == 5
+        and methods["gamma_0.4"]["gamma"] == 0.4
+    )
+    assert (out / "fig5a.png").stat().st_size > 0

@@ -392,8 +392,13 @@ def share_at_step0(steps: list[int]) -> float | None:
 
 
 def markdown(cfg: ExperimentConfig, summary: dict, seeds: list[dict]) -> str:
+    shared = (
+        f"{cfg.initial_demos} shared passive"
+        if cfg.experiment == "table1"
+        else "gamma_g: (1 - g) N passive, g N asked for by SAFARI's gate"
+    )
     lines = [
-        f"{cfg.env.type}: N = {cfg.n_demos} demos per method ({cfg.initial_demos} shared passive), "
+        f"{cfg.env.type}: N = {cfg.n_demos} demos per method ({shared}), "
         f"{summary['n_seeds']} experiment seeds x {cfg.n_test} own test starts (perturb_steps = "
         f"{cfg.env.perturb_steps}), BC head acting. Success in %, mean ± SE over seeds, t-based 95% CI.",
         "",
@@ -423,6 +428,8 @@ def markdown(cfg: ExperimentConfig, summary: dict, seeds: list[dict]) -> str:
                 f"| {n} | {c['al_wins_pct']:.0f} % | {c['al_losses_pct']:.0f} % | {c['mean_diff']:+.1f} ± {c['se']:.1f} | "
                 f"{c['ci95_low']:+.1f} .. {c['ci95_high']:+.1f} |"
             )
+    if summary.get("excluded_seeds"):
+        lines += ["", f"Excluded (a method could not collect its N demos): {summary['excluded_seeds']}"]
     walls = [s["wall_s"] for s in seeds]
     split = {
         key: np.mean([sum(m["timings"][key] for m in s["methods"].values()) for s in seeds])
@@ -509,7 +516,15 @@ def run_experiment(cfg: ExperimentConfig, made_by: str | None = None) -> dict:
                         bar.update(1)
     seeds = [json.loads(p.read_text()) for p in sorted(out.glob("seed_*.json"))]
     seeds = [s for s in seeds if wanted <= set(s["methods"])]
+    incomplete = {
+        s["seed"]: {n: m["incomplete"] for n, m in s["methods"].items() if "incomplete" in m} for s in seeds
+    }
+    incomplete = {k: v for k, v in incomplete.items() if v}
+    seeds = [s for s in seeds if s["seed"] not in incomplete]
+    if not seeds:
+        raise RuntimeError(f"no complete experiment seed in {out} (incomplete: {incomplete})")
     summary = summarize(cfg, seeds)
+    summary["excluded_seeds"] = incomplete
     summary["command"] = made_by
     (out / "summary.json").write_text(json.dumps(summary, indent=2))
     md = markdown(cfg, summary, seeds)
