@@ -29,6 +29,9 @@ from lerobot_safari.planner import plan_familiar_actions, shift_plan
 from lerobot_safari.vision import ENCODER_WEIGHTS, SafariConvAutoencoder
 
 OBS_STATE_IS_PAD = f"{OBS_STATE}_is_pad"
+# SAFARI's state s, already computed (camera codes included): with a frozen encoder, in-process training encodes
+# every frame once instead of at every gradient step (`training.train_policy`); policy_state passes it through.
+SAFARI_STATE = "observation.safari_state"
 WEIGHTS_DIGEST = "model.safetensors.sha256.json"  # written next to the weights by save_pretrained
 
 
@@ -128,7 +131,10 @@ class SafariPolicy(PreTrainedPolicy):
     def policy_state(self, batch: dict[str, Tensor]) -> Tensor:
         """SAFARI's state s from a (normalized) batch, blocks in `config.state_layout` order: the standardized
         code of each camera frame (resized to vision_image_size by the preprocessor), observation.state,
-        observation.environment_state. Leading dimensions are kept: (..., state_dim)."""
+        observation.environment_state. Leading dimensions are kept: (..., state_dim). A batch that carries the
+        state already computed (SAFARI_STATE) is passed through."""
+        if isinstance(batch, dict) and SAFARI_STATE in batch:
+            return checked_input(batch, SAFARI_STATE, (self.config.state_dim,))
         parts = []
         if self.vision is not None:
             if not bool(self.vision_ready):

@@ -24,7 +24,7 @@ from torch import Tensor
 from tqdm import trange
 
 from lerobot_safari.configuration_safari import SafariConfig
-from lerobot_safari.modeling_safari import OBS_STATE_IS_PAD, SafariPolicy
+from lerobot_safari.modeling_safari import OBS_STATE_IS_PAD, SAFARI_STATE, SafariPolicy
 from lerobot_safari.processor_safari import make_safari_pre_post_processors
 
 
@@ -103,6 +103,21 @@ class TransitionData:
             OBS_STATE_IS_PAD: self.is_pad[idx],
             ACTION: self.actions[idx],
         }
+
+    @torch.no_grad()
+    def encoded(self, policy: SafariPolicy, chunk: int = 1024) -> "TransitionData":
+        """The same items with SAFARI's state s computed once (camera frames through the frozen encoder), so
+        that training does not re-encode every frame at every step. Without cameras: unchanged."""
+        if not policy.config.image_keys:
+            return self
+        n = len(self)
+        states = torch.cat(
+            [
+                policy.policy_state({k: v[i : i + chunk] for k, v in self.inputs.items()})
+                for i in range(0, n, chunk)
+            ]
+        )  # (n, 2, state_dim)
+        return TransitionData({SAFARI_STATE: states}, self.is_pad, self.actions)
 
 
 def stack_items(dataset: LeRobotDataset, keys: list[str], image_size: int | None = None) -> dict[str, Tensor]:
@@ -206,6 +221,7 @@ def train_policy(
     """Adam on SafariPolicy.forward with uniformly sampled minibatches; returns the per-step loss dicts."""
     generator = torch.Generator().manual_seed(seed)
     torch.manual_seed(seed)
+    data = data.encoded(policy)  # the encoder is frozen: encode each frame once
     optimizer_cfg = policy.config.get_optimizer_preset()
     optimizer = optimizer_cfg.build(policy.get_optim_params())
     policy.train()

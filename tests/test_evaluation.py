@@ -76,6 +76,23 @@ def test_rollout_feeds_camera_tasks_through_lerobots_observation_mapping(tmp_pat
     assert all(r.length >= 1 and all(u >= 0 for u in r.uncertainty) for r in results)
     # Different camera frames give different states, hence different uncertainty.
     assert results[0].uncertainty[0] != results[1].uncertainty[0]
+    # Training encodes each frame once (the encoder is frozen): the same losses as encoding at every step.
+    import copy
+
+    from lerobot_safari.training import load_transitions, train_policy
+
+    data = load_transitions("local/vision", tmp_path / "demos", [0], cfg, pre)
+    encoded = data.encoded(policy)
+    assert set(encoded.inputs) == {"observation.safari_state"} and encoded.inputs["observation.safari_state"].shape[1:] == (
+        2, cfg.state_dim,
+    )  # fmt: skip
+    torch.manual_seed(0)
+    idx = torch.arange(8)
+    raw_loss = copy.deepcopy(policy).train().forward(data.batch(idx))[1]
+    torch.manual_seed(0)
+    enc_loss = copy.deepcopy(policy).train().forward(encoded.batch(idx))[1]
+    assert raw_loss == enc_loss
+    assert len(train_policy(copy.deepcopy(policy), data, 3, 4, progress=False)) == 3
 
 
 def test_stop_on_failure_holds_still_with_the_zero_action(trained):
