@@ -1,6 +1,6 @@
 # Table II analog, Sawyer push from the 32x32 camera: N = 50 demos, gamma in {0, 0.5, 0.8} (0 / 25 / 40 of
 # them asked for by the robot), the same 25 test starts for every gamma within a seed, each seed its own.
-#   safari-train-encoder --env.type=safari_sawyer_push_vision --output_dir=docs/results/table2/encoder
+#   safari-train-encoder --env.type=safari_sawyer_push_vision --num_frames=8000 --output_dir=docs/results/table2/encoder
 #   safari-experiment --config_path=configs/table2_push_vision.yaml
 experiment: fig5a
 env:

@@ -61,6 +61,8 @@ class TrainEncoderConfig:
     # Training frames (the paper used ~10 minutes of random movement on the real robot); from a dataset: at
     # most this many, evenly spaced over its training episodes.
     num_frames: int = 4000
+    # Sim: steps per random-interaction episode (shorter episodes: more object/goal layouts for the same frames).
+    episode_steps: int = 20
     # Share of held-out frames (sim: a separate random-interaction run; dataset: its last episodes).
     heldout_fraction: float = 0.1
     image_size: int = 32
@@ -77,6 +79,8 @@ class TrainEncoderConfig:
         for name in ("num_frames", "latent_dim", "steps", "batch_size", "image_size"):
             if getattr(self, name) < 1:
                 raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
+        if self.episode_steps < 1:
+            raise ValueError(f"episode_steps must be >= 1, got {self.episode_steps}")
         if not 0 < self.heldout_fraction < 1:
             raise ValueError(f"heldout_fraction must be in (0, 1), got {self.heldout_fraction}")
         if self.push_to_hub and not self.repo_id:
@@ -124,8 +128,8 @@ def dataset_frames(cfg: TrainEncoderConfig) -> tuple[torch.Tensor, torch.Tensor,
 
 def sim_frames(cfg: TrainEncoderConfig) -> tuple[torch.Tensor, torch.Tensor, dict]:
     n_held = max(1, round(cfg.num_frames * cfg.heldout_fraction))
-    train = torch.from_numpy(collect_random_frames(cfg.env, cfg.num_frames, cfg.seed))
-    heldout = torch.from_numpy(collect_random_frames(cfg.env, n_held, cfg.seed + 1))
+    train = torch.from_numpy(collect_random_frames(cfg.env, cfg.num_frames, cfg.seed, cfg.episode_steps))
+    heldout = torch.from_numpy(collect_random_frames(cfg.env, n_held, cfg.seed + 1, cfg.episode_steps))
     train, heldout = resize_frames(train, cfg.image_size), resize_frames(heldout, cfg.image_size)
     return train, heldout, {"env": cfg.env.type, "heldout": f"random interaction with seed {cfg.seed + 1}"}
 
@@ -158,13 +162,13 @@ def save_reconstruction_grid(
 
     pick = frames[torch.linspace(0, len(frames) - 1, min(n, len(frames))).long()]
     recon = model(pick)
-    fig, axes = plt.subplots(2, len(pick), figsize=(1.2 * len(pick), 2.7), squeeze=False)
+    fig, axes = plt.subplots(2, len(pick), figsize=(1.1 * len(pick), 2.4), squeeze=False)
     for j in range(len(pick)):
         for i, img in enumerate((pick[j], recon[j])):
             axes[i, j].imshow(img.permute(1, 2, 0).numpy())
             axes[i, j].axis("off")
-    axes[0, 0].set_title("held-out frames (top) / reconstructions (bottom)", fontsize=8, loc="left")
-    fig.tight_layout()
+    fig.suptitle("held-out frames (top) / reconstructions (bottom)", fontsize=8)
+    fig.subplots_adjust(left=0.01, right=0.99, bottom=0.01, top=0.88, wspace=0.05, hspace=0.05)
     fig.savefig(path, dpi=120)
     plt.close(fig)
 

@@ -123,7 +123,8 @@ def crash_mode(mode: str, cfg: CrashStudyConfig, rng: np.random.Generator) -> di
         kills.append({"kill": k, "delay_s": delay, "phase": doing, "committed_before": before, **state,
                       "exited_by_itself": finished_early, "returncode": proc.returncode, "error": error})  # fmt: skip
     # Let the last resumed run finish (the active phase to its target; passive/dart: 2 more episodes).
-    final_cmd = command(mode, root, cfg, resume=True)
+    # (Every kill may have come before the dataset existed, on a slow machine: then the last run starts it.)
+    final_cmd = command(mode, root, cfg, resume=root.exists() and (root / COMMIT_FILE).exists())
     if mode != "active":
         final_cmd = [
             a if not a.startswith("--dataset.num_episodes") else "--dataset.num_episodes=2" for a in final_cmd

@@ -33,7 +33,8 @@ def dataset_files(root: Path) -> list[str]:
     )
 
 
-PENDING_TARGET = "target.json"  # in PENDING_DIR: the episode count the commit in progress will reach
+PENDING_TARGET = "target.json"
+CREATING_SUFFIX = ".creating"  # a dataset being created lives here until it is complete  # in PENDING_DIR: the episode count the commit in progress will reach
 
 
 def write_commit(root: Path, total_episodes: int | None = None) -> None:
@@ -114,15 +115,26 @@ class DurableRecorder:
             from lerobot_safari.record.loop import record_features
 
             features = record_features(env_cfg, use_videos)
+        # Created under a temporary name and renamed when complete: a crash during creation leaves no
+        # half-made dataset at `root` (which --resume could not open), only a stale temporary folder.
+        root = Path(root)
+        if root.exists():
+            raise FileExistsError(f"{root} already exists: resume it or choose another root")
+        tmp = root.with_name(root.name + CREATING_SUFFIX)
+        if tmp.exists():
+            shutil.rmtree(tmp)
         dataset = LeRobotDataset.create(
             repo_id=repo_id,
             fps=fps or env_cfg.fps,
             features=features,
-            root=root,
+            root=tmp,
             robot_type=robot_type or env_cfg.type,
             use_videos=use_videos,
         )
-        return cls(dataset)
+        write_commit(tmp, 0)
+        dataset.finalize()
+        os.replace(tmp, root)
+        return cls(LeRobotDataset.resume(repo_id, root=root))
 
     @classmethod
     def resume(cls, repo_id: str, root, env_cfg=None, *, features: dict | None = None) -> "DurableRecorder":
