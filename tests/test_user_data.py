@@ -157,6 +157,9 @@ def test_so101_like_two_480x640_cameras_and_absolute_joints(tmp_path):
     assert (enc / "reconstructions.png").stat().st_size > 0 and "Held-out reconstruction MSE" in (
         enc / "README.md"
     ).read_text()
+    from lerobot_safari.cli.train_encoder import ARTIFACT_FILES
+
+    assert sorted(p.name for p in enc.iterdir()) == sorted(ARTIFACT_FILES)  # exactly what push_to_hub uploads
     assert SafariConvAutoencoder.load(enc).image_size == 32  # loads offline from the folder alone
     # lerobot-train on the 480x640 frames (decoding them dominates: few steps): the preprocessor resizes them
     # for the shared encoder.
