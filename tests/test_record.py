@@ -85,3 +85,36 @@ def test_vision_dataset_stores_32x32_images(tmp_path):
     obs, _ = env.reset(seed=7)
     np.testing.assert_array_equal((item[OBS_IMAGE].numpy().transpose(1, 2, 0) * 255).round(), obs["pixels"])
     env.close()
+
+
+def test_an_error_while_cleaning_up_after_ctrl_c_is_still_a_stop(tmp_path, capsys):
+    import pytest
+
+    from lerobot_safari.cli.errors import run_with_clean_errors
+
+    def command():
+        try:
+            raise KeyboardInterrupt
+        except KeyboardInterrupt:
+            raise KeyError("size")  # noqa: B904 -- what LeRobot's half-saved episode buffer raised in cleanup
+
+    with pytest.raises(SystemExit) as stop:
+        run_with_clean_errors("safari-record", command)
+    assert stop.value.code == 130 and "stopped; every committed episode is on disk" in capsys.readouterr().err
+
+
+def test_close_after_an_interrupted_save_drops_the_half_saved_episode(tmp_path):
+    import numpy as np
+
+    from lerobot_safari.envs.configs import SafariFetchPickPlaceEnv
+    from lerobot_safari.record.durable import DurableRecorder
+
+    recorder = DurableRecorder.create("local/half", tmp_path / "half", SafariFetchPickPlaceEnv())
+    frame = {k: np.zeros(ft["shape"], dtype=ft["dtype"]) for k, ft in recorder.dataset.meta.features.items()
+             if k not in ("timestamp", "frame_index", "episode_index", "index", "task_index")}  # fmt: skip
+    recorder.add_frame({**frame, "task": "t"})
+    recorder.dataset.writer.episode_buffer.pop("size")  # as an interrupt inside save_episode leaves it
+    recorder.close()  # no KeyError: the half-saved episode is dropped
+    again = DurableRecorder.resume("local/half", tmp_path / "half", SafariFetchPickPlaceEnv())
+    assert again.num_episodes == 0 and not again.dataset.has_pending_frames()
+    again.close()

@@ -14,6 +14,17 @@ def one_line(error: BaseException) -> str:
     return " ".join(message.split())
 
 
+def interrupted(error: BaseException) -> bool:
+    """Whether `error` was raised while a KeyboardInterrupt was being handled (its context chain has one)."""
+    seen = set()
+    while error is not None and id(error) not in seen:
+        if isinstance(error, KeyboardInterrupt):
+            return True
+        seen.add(id(error))
+        error = error.__context__
+    return False
+
+
 def run_with_clean_errors(prog: str, command: Callable[[], None]) -> None:
     """Run a CLI; a user error (bad flag value, missing folder, absent device) or a full disk prints
     `prog: error: ...` and exits with code 1. SAFARI_TRACEBACK=1 shows the full traceback instead."""
@@ -27,6 +38,12 @@ def run_with_clean_errors(prog: str, command: Callable[[], None]) -> None:
         )
         sys.exit(130)
     except Exception as e:
+        if interrupted(e):  # Ctrl-C, then an error while cleaning up after it: still a stop
+            print(
+                f"{prog}: stopped; every committed episode is on disk (--resume=true continues)",
+                file=sys.stderr,
+            )
+            sys.exit(130)
         if os.environ.get("SAFARI_TRACEBACK") == "1":
             raise
         if isinstance(e, ParsingError) and isinstance(e.__cause__ or e.__context__, USER_ERRORS):

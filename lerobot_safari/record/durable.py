@@ -196,7 +196,11 @@ class DurableRecorder:
         self.dataset = LeRobotDataset.resume(self.repo_id, root=self.root)
 
     def close(self) -> None:
-        """Drop an unfinished episode and close the files."""
-        if self.dataset.has_pending_frames():
+        """Drop an unfinished episode and close the files. Also after an interrupt inside LeRobot's
+        save_episode, which leaves the episode buffer half-emptied (no "size"): that episode was not
+        committed, so it is dropped too (a later resume rolls back any of its files)."""
+        writer = self.dataset.writer
+        buffer = writer.episode_buffer if writer is not None else None
+        if buffer is not None and buffer.get("size", 1) > 0:
             self.dataset.clear_episode_buffer()
         self.dataset.finalize()
