@@ -8,10 +8,13 @@ it struck while an episode was being committed, `recover_dataset` (run by `--res
 to the last commit.
 """
 
+import contextlib
 import json
 import logging
 import os
 import shutil
+import signal
+import threading
 from pathlib import Path
 
 import numpy as np
@@ -87,6 +90,22 @@ def recover_dataset(root) -> bool:
     shutil.rmtree(pending)
     logging.warning("rolled %s back to its last committed episode", root)
     return True
+
+
+@contextlib.contextmanager
+def deferred_sigint():
+    """Hold SIGINT (Ctrl-C) until the block ends, then raise KeyboardInterrupt; main thread only."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    received = []
+    previous = signal.signal(signal.SIGINT, lambda signum, frame: received.append(signum))
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
+    if received:
+        raise KeyboardInterrupt
 
 
 class DurableRecorder:
@@ -175,7 +194,13 @@ class DurableRecorder:
         self.dataset.clear_episode_buffer()
 
     def save_episode(self) -> None:
-        """Save the buffered episode and commit it (finalize, record the files, reopen for the next one)."""
+        """Save the buffered episode and commit it (finalize, record the files, reopen for the next one).
+        Ctrl-C during the commit is deferred until it is complete (an interrupt inside LeRobot's writers
+        or the datasets cache locks could otherwise leave them unusable for the clean-up)."""
+        with deferred_sigint():
+            self._save_and_commit()
+
+    def _save_and_commit(self) -> None:
         pending = self.root / PENDING_DIR
         if pending.exists():
             shutil.rmtree(pending)
