@@ -4,7 +4,18 @@ study with 20 kills per mode."""
 
 import pytest
 
-from lerobot_safari.experiments.crash_study import CrashStudyConfig, run_crash_study
+from lerobot_safari.experiments.crash_study import CrashStudyConfig, check_dataset, run_crash_study
+
+
+def test_check_dataset_of_a_run_killed_before_its_first_episode(tmp_path):
+    """A kill between creating the dataset and committing its first episode leaves an empty dataset, which
+    LeRobot cannot open for reading: the check reads its metadata instead (it used to go to the Hub)."""
+    from lerobot_safari.envs.configs import SafariFetchPickPlaceEnv
+    from lerobot_safari.record.durable import DurableRecorder
+
+    root = tmp_path / "demos"
+    DurableRecorder.create("local/crash", root, SafariFetchPickPlaceEnv()).close()
+    assert check_dataset(root) == {"episodes": 0, "frames": 0, "readable": True, "seeds_unique": True}
 
 
 @pytest.mark.slow

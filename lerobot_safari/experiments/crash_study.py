@@ -63,9 +63,16 @@ def command(mode: str, root: Path, cfg: CrashStudyConfig, resume: bool) -> list[
 
 def check_dataset(root: Path) -> dict:
     """Load the dataset as a user would after a crash; every episode readable, seeds unique."""
-    from lerobot.datasets import LeRobotDataset
+    from lerobot.datasets import LeRobotDataset, LeRobotDatasetMetadata
 
     recover_dataset(root)
+    if committed_episodes(root) == 0:
+        # Killed after the dataset was created, before its first episode: LeRobot cannot open a dataset
+        # without data for reading (it would go to the Hub), so check its metadata and that no data is left.
+        meta = LeRobotDatasetMetadata("local/crash", root=root)
+        no_data = not any((root / "data").rglob("*.parquet"))
+        return {"episodes": meta.total_episodes, "frames": meta.total_frames,
+                "readable": meta.total_episodes == 0 and no_data, "seeds_unique": True}  # fmt: skip
     dataset = LeRobotDataset("local/crash", root=root)
     data = dataset.hf_dataset.with_format("numpy")
     episodes = np.asarray(data["episode_index"])
