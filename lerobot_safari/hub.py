@@ -128,6 +128,25 @@ def push_dataset(dataset, description: str, tags: list[str] | None = None, priva
     dataset.push_to_hub(tags=tags, private=private, license=DATASET_LICENSE, dataset_description=description)
 
 
+def upload_folder(
+    folder: Path, repo_id: str, message: str, patterns: list[str], private: bool | None = None
+) -> str:
+    """Create the model repository `repo_id` on the Hub if needed and upload the files of `folder` that match
+    `patterns` in one commit; returns the commit URL."""
+    from huggingface_hub import HfApi
+
+    api = HfApi()
+    repo_id = api.create_repo(repo_id=repo_id, private=private, exist_ok=True).repo_id
+    info = api.upload_folder(
+        repo_id=repo_id,
+        repo_type="model",
+        folder_path=folder,
+        commit_message=message,
+        allow_patterns=patterns,
+    )
+    return info.commit_url
+
+
 def push_policy_to_hub(
     policy: SafariPolicy,
     preprocessor,
@@ -138,20 +157,9 @@ def push_policy_to_hub(
     training: dict | None = None,
     results: dict | None = None,
 ) -> str:
-    """Create `repo_id` on the Hub if needed and upload the policy folder in one commit; returns its URL."""
-    from huggingface_hub import HfApi
-
-    api = HfApi()
-    repo_id = api.create_repo(repo_id=repo_id, private=private, exist_ok=True).repo_id
+    """Upload the policy folder (`write_policy_folder`) to `repo_id` in one commit; returns its URL."""
     with TemporaryDirectory(ignore_cleanup_errors=True) as tmp:
         folder = write_policy_folder(
             policy, preprocessor, postprocessor, Path(tmp) / "policy", dataset_repo_id, training, results
         )
-        info = api.upload_folder(
-            repo_id=repo_id,
-            repo_type="model",
-            folder_path=folder,
-            commit_message="Upload calibrated SAFARI policy",
-            allow_patterns=HUB_ALLOW_PATTERNS,
-        )
-    return info.commit_url
+        return upload_folder(folder, repo_id, "Upload calibrated SAFARI policy", HUB_ALLOW_PATTERNS, private)

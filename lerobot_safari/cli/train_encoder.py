@@ -225,18 +225,9 @@ def train_encoder(cfg: TrainEncoderConfig) -> Path:
 
 def push_encoder_to_hub(folder: Path, repo_id: str, private: bool | None = None) -> str:
     """Upload the encoder folder (ARTIFACT_FILES) to a Hub model repository in one commit; returns its URL."""
-    from huggingface_hub import HfApi
+    from lerobot_safari.hub import upload_folder
 
-    api = HfApi()
-    repo_id = api.create_repo(repo_id=repo_id, private=private, exist_ok=True).repo_id
-    info = api.upload_folder(
-        repo_id=repo_id,
-        repo_type="model",
-        folder_path=folder,
-        commit_message="Upload SAFARI vision encoder",
-        allow_patterns=ARTIFACT_FILES,
-    )
-    return info.commit_url
+    return upload_folder(folder, repo_id, "Upload SAFARI vision encoder", ARTIFACT_FILES, private)
 
 
 @parser.wrap()
