@@ -319,14 +319,16 @@ class SafariPolicy(PreTrainedPolicy):
             state = state[:, -1]
         m = self.model
         action = m.policy(state)  # (B, action_dim)
-        plan = None
+        plan, uncertainty = None, None
         if self.config.beta > 0:
             warm = self._plan if self._plan is not None and self._plan.shape[0] == state.shape[0] else None
-            plan = plan_familiar_actions(m.policy, m.dynamics, m.dae, state, warm, self.config)  # (B, H, A)
+            # (B, H, A), and u(s_t) (B,) when the plan's own rollouts contain it (`plan_gives_uncertainty`)
+            plan, uncertainty = plan_familiar_actions(m.policy, m.dynamics, m.dae, state, warm, self.config)
             action = action + self.config.beta * plan[:, 0]
-        uncertainty = imagined_uncertainty(
-            m.policy, m.dynamics, m.dae, state, self.config.imagination_horizon
-        )  # (B,)
+        if uncertainty is None:
+            uncertainty = imagined_uncertainty(
+                m.policy, m.dynamics, m.dae, state, self.config.imagination_horizon
+            )  # (B,)
         if not torch.isfinite(action).all():
             raise FloatingPointError(
                 "SAFARI produced a non-finite action from a finite state (an observation far outside the training range, or corrupt weights); refusing to act"

@@ -2,16 +2,30 @@
 
 import torch
 from torch import Tensor, nn
+from torch.nn.functional import linear
 
 
-def mlp(in_dim: int, hidden_dims: list[int], out_dim: int) -> nn.Sequential:
+class MLP(nn.Sequential):
+    """Linear / ReLU layers, evaluated without a module call per layer.
+
+    The planner calls these small networks ~15 times per control step; at batch 1 the per-layer module calls
+    of `nn.Sequential` cost more than the arithmetic. Same parameters and state-dict keys as nn.Sequential.
+    """
+
+    def forward(self, x: Tensor) -> Tensor:
+        for layer in self:
+            x = linear(x, layer.weight, layer.bias) if isinstance(layer, nn.Linear) else torch.relu(x)
+        return x
+
+
+def mlp(in_dim: int, hidden_dims: list[int], out_dim: int) -> MLP:
     """Feed-forward ReLU network in_dim -> hidden_dims... -> out_dim with a linear output layer."""
     layers: list[nn.Module] = []
     for width in hidden_dims:
         layers += [nn.Linear(in_dim, width), nn.ReLU()]
         in_dim = width
     layers.append(nn.Linear(in_dim, out_dim))
-    return nn.Sequential(*layers)
+    return MLP(*layers)
 
 
 class SafariPolicyNet(nn.Module):

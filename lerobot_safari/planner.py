@@ -18,6 +18,43 @@ from lerobot_safari.imagination import denoising_error, imagined_uncertainty
 from lerobot_safari.networks import SafariDenoisingAutoencoder, SafariDynamicsNet, SafariPolicyNet
 
 
+def plan_rollout(
+    policy: SafariPolicyNet,
+    dynamics: SafariDynamicsNet,
+    dae: SafariDenoisingAutoencoder,
+    state: Tensor,
+    candidates: Tensor,
+    config: SafariConfig,
+) -> tuple[Tensor, Tensor | None]:
+    """The planned states of every candidate, all candidates and batch elements in one pass.
+
+    Args:
+        state: (B, state_dim) normalized current states.
+        candidates: (N, B, H, action_dim) normalized action sequences ("paper") or residuals ("residual").
+
+    Returns:
+        (N, B, state_dim) the last planned state s_hat_{t+H}, and (N, B, H) the denoising error of each
+        planned state s_hat_{t+1..t+H} ("trajectory" objective; None for "final").
+    """
+    n, batch, horizon, action_dim = candidates.shape
+    # Candidates and batch elements flattened into one (N * B) batch: plain matrix products, no views per layer.
+    flat = candidates.reshape(n * batch, horizon, action_dim)
+    s = state.repeat(n, 1)  # (N * B, state_dim)
+    base = None
+    if config.planner_mode == "residual":  # f(s_t): the same for every candidate, computed once
+        base = policy(state).repeat(n, 1)  # (N * B, action_dim)
+    errors = []
+    for k in range(horizon):
+        action = flat[:, k]  # (N * B, action_dim)
+        if base is not None:  # what the hybrid policy would do there
+            action = (base if k == 0 else policy(s)) + config.beta * action
+        s = dynamics.step(s, action)  # (N * B, state_dim)
+        if config.planner_objective == "trajectory":
+            errors.append(denoising_error(dae, s))  # (N * B,)
+    last = s.view(n, batch, -1)  # (N, B, state_dim)
+    return last, (torch.stack(errors, dim=-1).view(n, batch, horizon) if errors else None)
+
+
 def plan_cost(
     policy: SafariPolicyNet,
     dynamics: SafariDynamicsNet,
@@ -26,30 +63,30 @@ def plan_cost(
     candidates: Tensor,
     config: SafariConfig,
 ) -> Tensor:
-    """Uncertainty of candidate sequences, all candidates and batch elements in one pass.
+    """Uncertainty of candidate sequences (`plan_rollout`), all candidates and batch elements in one pass.
 
-    "final" (eq. 1): u(s_hat_{t+H+1}), the imagined uncertainty of the last planned state.
+    "final" (eq. 1): u(s_hat_{t+H}), the imagined uncertainty of the last planned state.
     "trajectory": the mean denoising error over the H planned states.
-
-    Args:
-        state: (B, state_dim) normalized current states.
-        candidates: (N, B, H, action_dim) normalized action sequences ("paper") or residuals ("residual").
 
     Returns:
         (N, B) the cost of each candidate.
     """
-    s = state.unsqueeze(0).expand(candidates.shape[0], -1, -1)  # (N, B, state_dim)
-    errors = []
-    for k in range(candidates.shape[2]):
-        action = candidates[:, :, k]  # (N, B, action_dim)
-        if config.planner_mode == "residual":
-            action = policy(s) + config.beta * action  # what the hybrid policy would do there
-        s = dynamics.step(s, action)  # (N, B, state_dim)
-        if config.planner_objective == "trajectory":
-            errors.append(denoising_error(dae, s))  # (N, B)
-    if config.planner_objective == "trajectory":
-        return torch.stack(errors).mean(dim=0)  # (N, B)
-    return imagined_uncertainty(policy, dynamics, dae, s, config.imagination_horizon)  # (N, B)
+    last, errors = plan_rollout(policy, dynamics, dae, state, candidates, config)
+    if errors is not None:
+        return errors.mean(dim=-1)  # (N, B)
+    return imagined_uncertainty(policy, dynamics, dae, last, config.imagination_horizon)  # (N, B)
+
+
+def plan_gives_uncertainty(config: SafariConfig) -> bool:
+    """Whether the sampling planner's rollouts contain u(s_t): residual plans scored on the trajectory over
+    the imagination horizon, so that the zero residual's planned states are exactly the policy's imagined
+    rollout (planner "gradient" has no zero candidate)."""
+    return (
+        config.planner != "gradient"
+        and config.planner_mode == "residual"
+        and config.planner_objective == "trajectory"
+        and config.plan_horizon == config.imagination_horizon
+    )
 
 
 @torch.no_grad()
@@ -60,46 +97,67 @@ def plan_familiar_actions(
     state: Tensor,
     warm_start: Tensor | None,
     config: SafariConfig,
-) -> Tensor:
+) -> tuple[Tensor, Tensor | None]:
     """a_p (or delta) = argmin u(planned states): CEM, random shooting or gradient descent, batched.
+
+    The first sampled population holds the current mean (the warm start) and, in residual mode, the zero
+    residual (plain BC). When `plan_gives_uncertainty(config)`, the zero residual's planned states are the
+    policy's imagined rollout, so u(s_t) comes out of the same pass instead of a rollout of its own.
 
     Args:
         state: (B, state_dim) normalized current states.
         warm_start: (B, H, action_dim) the previous plan shifted by one step, or None to start from zero.
 
     Returns:
-        (B, H, action_dim) the best plan found for each batch element; execute its first element only.
+        (B, H, action_dim) the best plan found for each batch element (execute its first element only), and
+        (B,) u(s_t) when the planner computed it (else None).
     """
     batch, action_dim = state.shape[0], config.action_dim
     shape = (batch, config.plan_horizon, action_dim)
     mean = torch.zeros(shape, device=state.device, dtype=state.dtype) if warm_start is None else warm_start
     if config.planner == "gradient":
-        return gradient_plan(policy, dynamics, dae, state, mean, config)
+        return gradient_plan(policy, dynamics, dae, state, mean, config), None
     std = torch.full(shape, config.planner_init_std, device=state.device, dtype=state.dtype)
     iterations = config.planner_iterations if config.planner == "cem" else 1
     best_actions, best_cost = mean.clone(), torch.full((batch,), float("inf"), device=state.device)
     rows = torch.arange(batch, device=state.device)
-    for _ in range(iterations):
-        # Sample. Candidate 0 is the current mean itself, so a warm start is never lost.
+    uncertainty = None
+    for it in range(iterations):
+        # Sample. Candidate 0 is the current mean itself, so a warm start is never lost; candidate 1 (first
+        # population, residual mode) is the zero residual, i.e. plain BC.
         noise = torch.randn((config.planner_samples, *shape), device=state.device, dtype=state.dtype)
         noise[0] = 0.0
         clip = config.planner_action_clip
         candidates = (mean + std * noise).clamp(-clip, clip)  # (N, B, H, A)
+        if it == 0 and config.planner_mode == "residual":
+            candidates[1] = 0.0
         # Score.
-        cost = plan_cost(policy, dynamics, dae, state, candidates, config)  # (N, B)
+        last, errors = plan_rollout(policy, dynamics, dae, state, candidates, config)
+        if errors is not None:
+            cost = errors.mean(dim=-1)  # (N, B)
+        else:
+            cost = imagined_uncertainty(policy, dynamics, dae, last, config.imagination_horizon)
+        if it == 0 and plan_gives_uncertainty(config):
+            # u(s_t) = mean of e over s_t and the zero residual's H planned states (eq. of `imagined_uncertainty`).
+            u = (denoising_error(dae, state) + errors[1].sum(dim=-1)) / (config.plan_horizon + 1)  # (B,)
+            uncertainty = torch.nan_to_num(u, nan=float("inf"))
         cost = torch.nan_to_num(cost, nan=float("inf"))
         # Select: keep the best sequence seen so far for each batch element.
         it_cost, it_idx = cost.min(dim=0)  # (B,)
         it_best = candidates[it_idx, rows]  # (B, H, A)
         improved = it_cost < best_cost
-        best_actions[improved], best_cost[improved] = it_best[improved], it_cost[improved]
+        best_actions = torch.where(improved[:, None, None], it_best, best_actions)
+        best_cost = torch.where(improved, it_cost, best_cost)
         # Refit (CEM): move the sampling distribution to the elites.
-        elite_idx = cost.topk(config.planner_elites, dim=0, largest=False).indices  # (K, B)
-        elites = candidates.gather(0, elite_idx[..., None, None].expand(-1, -1, *shape[1:]))  # (K, B, H, A)
-        mean = elites.mean(dim=0)
-        if config.planner_elites > 1:
-            std = elites.std(dim=0, unbiased=False).clamp_min(config.planner_min_std)
-    return best_actions
+        if it + 1 < iterations:
+            elite_idx = cost.topk(config.planner_elites, dim=0, largest=False).indices  # (K, B)
+            elites = candidates.gather(
+                0, elite_idx[..., None, None].expand(-1, -1, *shape[1:])
+            )  # (K, B, H, A)
+            mean = elites.mean(dim=0)
+            if config.planner_elites > 1:
+                std = elites.std(dim=0, unbiased=False).clamp_min(config.planner_min_std)
+    return best_actions, uncertainty
 
 
 def gradient_plan(

@@ -11,3 +11,14 @@ def test_hybrid_study_smoke(tmp_path):
         summary["bc"]["minus_bc"]["mean_diff"] == 0.0
         and (tmp_path / "out" / "safari_fetch_pick_place" / "tune" / "results.md").exists()
     )
+    # A variant added later runs alone on the stored seeds (BC retrained and checked to be the same networks).
+    import json
+
+    seed0 = tmp_path / "out" / "safari_fetch_pick_place" / "tune" / "seed0.json"
+    before = json.loads(seed0.read_text())
+    cfg.variants = ["residual_traj_b0.1_trust", "shoot32_residual_traj_b0.2_trust"]
+    summary = run_hybrid_study(cfg)
+    assert set(summary) == {"bc", "residual_traj_b0.1_trust", "shoot32_residual_traj_b0.2_trust"}
+    after = json.loads(seed0.read_text())
+    assert after["methods"]["residual_traj_b0.1_trust"] == before["methods"]["residual_traj_b0.1_trust"]
+    assert after["methods"]["bc"]["success"] == before["methods"]["bc"]["success"]

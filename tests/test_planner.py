@@ -14,7 +14,7 @@ def test_planner_moves_toward_the_familiar_state(planner, objective):
     )
     m, settings = policy.model, policy.config
     state = torch.tensor([[3.0, -2.0], [-1.5, 1.0]])  # (B=2, 2); the familiar state is the origin
-    plan = plan_familiar_actions(m.policy, m.dynamics, m.dae, state, None, settings)  # (B, H, 2)
+    plan, _ = plan_familiar_actions(m.policy, m.dynamics, m.dae, state, None, settings)  # (B, H, 2)
     zero = torch.zeros_like(plan)
     cost = plan_cost(m.policy, m.dynamics, m.dae, state, plan[None], settings)[0]
     cost_zero = plan_cost(m.policy, m.dynamics, m.dae, state, zero[None], settings)[0]
@@ -48,7 +48,7 @@ def test_warm_start_is_the_shifted_plan_and_is_kept():
     state = torch.tensor([[1.0, 1.0]])
     warm = torch.full((1, settings.plan_horizon, 2), -0.2)
     # Near-zero sampling spread: the result is the warm start itself (candidate 0), not a fresh start.
-    out = plan_familiar_actions(m.policy, m.dynamics, m.dae, state, warm, settings)
+    out, _ = plan_familiar_actions(m.policy, m.dynamics, m.dae, state, warm, settings)
     torch.testing.assert_close(out, warm, rtol=0, atol=1e-4)
 
 
@@ -82,7 +82,7 @@ def test_residual_planner_moves_toward_the_familiar_state(planner):
     )  # fmt: skip
     state = torch.tensor([[1.0, -0.5], [-0.6, 0.8]])
     m = policy.model
-    plan = plan_familiar_actions(m.policy, m.dynamics, m.dae, state, None, policy.config)
+    plan, _ = plan_familiar_actions(m.policy, m.dynamics, m.dae, state, None, policy.config)
     cost = plan_cost(m.policy, m.dynamics, m.dae, state, plan[None], policy.config)[0]
     cost_zero = plan_cost(m.policy, m.dynamics, m.dae, state, torch.zeros_like(plan)[None], policy.config)[0]
     assert torch.all(cost < 0.5 * cost_zero)
@@ -93,3 +93,29 @@ def test_gradient_planner_leaves_the_networks_without_gradients():
     policy = known_answer_policy(dim=2, planner="gradient", beta=0.5)
     policy.select_action({"observation.state": torch.tensor([[1.0, 1.0]])})
     assert all(p.grad is None for p in policy.parameters())
+
+
+@pytest.mark.parametrize("iterations", [1, 3])
+def test_the_plan_computes_u_of_the_current_state_in_its_own_pass(trained, iterations):
+    """The zero residual's planned states are the policy's imagined rollout: the hybrid's u(s_t) (what the
+    query and failure thresholds see) equals the separate rollout's, without paying for that rollout."""
+    import copy
+
+    from lerobot_safari.planner import plan_gives_uncertainty
+
+    policy = copy.deepcopy(trained["policy"])
+    policy.config.planner_iterations = iterations
+    assert plan_gives_uncertainty(policy.config)  # the default configuration
+    m, state = policy.model, trained["train_states"][:5]
+    plan, u = plan_familiar_actions(m.policy, m.dynamics, m.dae, state, None, policy.config)
+    expected = policy.imagined_uncertainty({"observation.state": state})
+    torch.testing.assert_close(u, expected, rtol=1e-5, atol=1e-6)
+    policy.select_action({"observation.state": state})
+    torch.testing.assert_close(policy.last_uncertainty, expected, rtol=1e-5, atol=1e-6)
+    # Where the plan's rollouts are not u's (another horizon, the paper's planner), u has its own pass.
+    policy.config.plan_horizon = policy.config.imagination_horizon + 1
+    assert not plan_gives_uncertainty(policy.config)
+    assert plan_familiar_actions(m.policy, m.dynamics, m.dae, state, None, policy.config)[1] is None
+    policy.reset()
+    policy.select_action({"observation.state": state})
+    torch.testing.assert_close(policy.last_uncertainty, expected, rtol=1e-5, atol=1e-6)

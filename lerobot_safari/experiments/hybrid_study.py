@@ -5,7 +5,7 @@ Per experiment seed: its own demos (nominal starts) and held-out demos, one SAFA
 paired. Per variant: success, paired difference to BC, and the realized uncertainty of the states the robot
 actually visited (a planner that works must lower it). `--phase=tune` uses starts outside the reserved test
 range (seeds 2000+) to choose; `--phase=test` reports on test seeds (1000-1999), each seed its own set.
-Resumable per seed.
+Resumable per seed, and per variant: variants added later run alone and join the seed's file.
 """
 
 import copy
@@ -28,6 +28,7 @@ from lerobot_safari.experiments.stats import mean_and_se, paired_summary
 
 TRUST = {"planner_init_std": 0.1, "planner_min_std": 0.02, "planner_action_clip": 0.3}
 WIDE = {"planner_init_std": 1.0, "planner_min_std": 0.05, "planner_action_clip": 2.0}  # the paper's sampling
+SHOOT = {"planner_iterations": 1}  # one sampled population around the warm start (random shooting)
 RESIDUAL_TRAJ = {"planner_mode": "residual", "planner_objective": "trajectory"}
 VARIANTS = {
     "paper_final_b0.2": {"planner_mode": "paper", "planner_objective": "final", "beta": 0.2, **WIDE},
@@ -39,6 +40,10 @@ VARIANTS = {
     "residual_traj_b0.2_trust": {**RESIDUAL_TRAJ, "beta": 0.2, **TRUST},
     "residual_traj_b0.5_trust": {**RESIDUAL_TRAJ, "beta": 0.5, **TRUST},
     "residual_final_b0.2_trust": {"planner_mode": "residual", "planner_objective": "final", "beta": 0.2, **TRUST},
+    # With the zero residual (plain BC) among the first candidates and u(s_t) from the plan's own pass:
+    "cem128x3_residual_traj_b0.2_trust": {**RESIDUAL_TRAJ, "beta": 0.2, **TRUST},
+    "shoot64_residual_traj_b0.2_trust": {**RESIDUAL_TRAJ, "beta": 0.2, **TRUST, **SHOOT, "planner_samples": 64},
+    "shoot32_residual_traj_b0.2_trust": {**RESIDUAL_TRAJ, "beta": 0.2, **TRUST, **SHOOT, "planner_samples": 32},
     "gradient_residual_traj_b0.2_trust": {
         "planner": "gradient", **RESIDUAL_TRAJ, "beta": 0.2, "planner_iterations": 5, "planner_lr": 0.05, **TRUST,
     },
@@ -85,7 +90,10 @@ def with_config(policy, **overrides):
     return clone
 
 
-def run_seed(cfg: HybridStudyConfig, k: int) -> dict:
+def run_seed(cfg: HybridStudyConfig, k: int, done: dict | None = None) -> dict:
+    """BC and every variant of `cfg.variants` on seed k. With `done` (the seed's stored result), only the
+    variants it lacks run: the seed's training is deterministic, and BC is run again to check that the new
+    variants act with the same networks as the stored ones (their pairing depends on it)."""
     nominal = dataclasses.replace(cfg.env, perturb_steps=0)
     started = time.perf_counter()
     trained = seed_policy(
@@ -94,7 +102,8 @@ def run_seed(cfg: HybridStudyConfig, k: int) -> dict:
     )  # fmt: skip
     train_s = time.perf_counter() - started
     seeds = starts(cfg, k)
-    methods = {"bc": {"beta": 0.0}, **{v: VARIANTS[v] for v in cfg.variants}}
+    todo = [v for v in cfg.variants if done is None or v not in done["methods"]]
+    methods = {"bc": {"beta": 0.0}, **{v: VARIANTS[v] for v in todo}}
     out = {"seed": k, "starts": [seeds[0], seeds[-1]], "train_s": train_s, "methods": {}}
     for name, overrides in methods.items():
         policy = with_config(trained.policy, **overrides)
@@ -110,6 +119,17 @@ def run_seed(cfg: HybridStudyConfig, k: int) -> dict:
             else float("nan"),
             "eval_s": time.perf_counter() - started,
         }
+    if done is not None:
+        if (
+            out["methods"]["bc"]["success"] != done["methods"]["bc"]["success"]
+            or out["starts"] != done["starts"]
+        ):
+            raise RuntimeError(
+                f"seed {k}: the retrained BC scores {out['methods']['bc']['success']} on starts {out['starts']}, "
+                f"the stored result {done['methods']['bc']['success']} on {done['starts']}: the new variants "
+                "would not be paired with the stored ones; move the seed's file away to rerun it whole"
+            )
+        out = {**done, "methods": {**done["methods"], **out["methods"]}}
     return out
 
 
@@ -119,10 +139,11 @@ def run_hybrid_study(cfg: HybridStudyConfig) -> dict:
     seeds = []
     for k in tqdm(range(cfg.first_seed, cfg.first_seed + cfg.n_seeds), desc=f"hybrid study ({cfg.phase})"):
         path = out_dir / f"seed{k}.json"
-        if path.exists():
-            seeds.append(json.loads(path.read_text()))
+        done = json.loads(path.read_text()) if path.exists() else None
+        if done is not None and all(v in done["methods"] for v in cfg.variants):
+            seeds.append(done)
             continue
-        result = run_seed(cfg, k)
+        result = run_seed(cfg, k, done)
         path.write_text(json.dumps(result, indent=2))
         seeds.append(result)
     names = [n for n in seeds[0]["methods"] if all(n in s["methods"] for s in seeds)]
