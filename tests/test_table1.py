@@ -27,6 +27,22 @@ def test_fig5a_runs_sweep_gamma_with_pl_at_zero():
     assert [(m, n) for _, m, n in runs] == [("pl", 20), ("al", 10), ("al", 2)]
 
 
+def test_stored_results_are_reused_only_under_the_settings_they_depend_on(tmp_path):
+    from lerobot_safari.experiments.table1 import check_reusable, run_settings
+
+    cfg = ExperimentConfig()
+    stored = {"method": "al", "settings": json.loads(json.dumps(run_settings(cfg, "al"), default=str))}
+    # The planner is never used (gates and tests act with the BC head): changing it keeps the result.
+    cfg.policy.planner_samples, cfg.policy.beta = 32, 0.5
+    assert check_reusable(stored, cfg, "al", tmp_path) is stored
+    # What the result depends on is checked, and named.
+    cfg.policy.imagination_horizon = 3
+    with pytest.raises(ValueError, match=r"other settings \(policy\)"):
+        check_reusable(stored, cfg, "al", tmp_path)
+    with pytest.raises(ValueError, match=r"other settings \(n_demos\)"):
+        check_reusable(stored, ExperimentConfig(n_demos=30), "al", tmp_path)
+
+
 def test_table1_counts_strict_wins_only():
     assert win_share([5, 3, 4, 2], [4, 3, 5, 1]) == 50.0
 

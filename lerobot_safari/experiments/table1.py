@@ -191,6 +191,23 @@ def active_config(cfg: ExperimentConfig, overrides: dict) -> ActiveConfig:
     )
 
 
+# SafariConfig fields that no run of these experiments reads: gates and tests act with the BC head (beta = 0),
+# so the planner's settings do not enter a result (a change of their defaults keeps stored results valid).
+UNUSED_POLICY_FIELDS = ("beta", "paper_planner", "plan_horizon")
+
+
+def unused_policy_field(name: str) -> bool:
+    return name in UNUSED_POLICY_FIELDS or name.startswith("planner")
+
+
+def comparable(settings: dict | None) -> dict | None:
+    """Settings without the policy fields that do not enter a result."""
+    if not settings or not isinstance(settings.get("policy"), dict):
+        return settings
+    policy = {k: v for k, v in settings["policy"].items() if not unused_policy_field(k)}
+    return {**settings, "policy": policy}
+
+
 def run_settings(cfg: ExperimentConfig, method: str) -> dict:
     """What a run's result depends on besides its seed: stored with it, checked when it is reused."""
     return {
@@ -202,9 +219,10 @@ def run_settings(cfg: ExperimentConfig, method: str) -> dict:
 
 
 def check_reusable(result: dict, cfg: ExperimentConfig, name: str, where: Path) -> dict:
-    expected = json.loads(json.dumps(run_settings(cfg, result["method"]), default=str))
-    if result.get("settings") != expected:
-        differ = sorted(k for k in expected if (result.get("settings") or {}).get(k) != expected[k])
+    expected = comparable(json.loads(json.dumps(run_settings(cfg, result["method"]), default=str)))
+    stored = comparable(result.get("settings"))
+    if stored != expected:
+        differ = sorted(k for k in expected if (stored or {}).get(k) != expected[k])
         raise ValueError(
             f"{where} holds a result of {name!r} made with other settings ({', '.join(differ)}); rerun with the "
             "settings it was made with, or choose another --output_dir / --work_dir"
