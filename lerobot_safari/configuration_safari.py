@@ -78,8 +78,12 @@ class SafariConfig(PreTrainedConfig):
     beta: float = 0.2
     planner: str = "cem"
     plan_horizon: int = 5
-    planner_samples: int = 128
-    planner_iterations: int = 3
+    # One population of 32 around the warm start (the previous plan, shifted): on 10 tuning seeds it scored
+    # like CEM 128 x 3 (hybrid - BC +0.2 vs -1.4 points, both CIs across 0; docs/results/hybrid_lean/) at a
+    # fifth of the cost. The zero residual (plain BC) is always one of the candidates, and with plan_horizon =
+    # imagination_horizon the plan's own rollouts give u(s_t) (planner.plan_gives_uncertainty).
+    planner_samples: int = 32
+    planner_iterations: int = 1
     planner_elites: int = 16
     # Trust region: sampling std at the start and its floor, and planned values clamped to +-planner_action_clip
     # (normalized action units, i.e. standard deviations). Paper-like: 1.0, 0.05, 2.0.

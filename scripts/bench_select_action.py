@@ -72,10 +72,15 @@ def main() -> None:
     width = SafariConfig().policy_hidden_dims
     plain = mlp(STATE_DIM, width, ACTION_DIM).eval()
     hybrid, bc = safari(), safari(beta=0.0)
+    cem = safari(planner="cem", planner_samples=128, planner_iterations=3, planner_elites=16)
     methods = {
         f"SAFARI hybrid (default: {hybrid.config.planner} {hybrid.config.planner_samples}x"
         f"{hybrid.config.planner_iterations}, beta={hybrid.config.beta})": (
             lambda: hybrid.select_action(batch),
+            1,
+        ),
+        "SAFARI hybrid, CEM 128x3 (the default before the lean plan)": (
+            lambda: cem.select_action(batch),
             1,
         ),
         "SAFARI beta=0 (BC + u every step)": (lambda: bc.select_action(batch), 1),
@@ -103,12 +108,14 @@ def main() -> None:
         )
     result = {name: statistics.median(v) for name, v in rounds.items()}
     names = list(result)
-    hybrid_ms, bc_ms, tdmpc_ms = result[names[0]], result[names[1]], result["LeRobot tdmpc (default config)"]
+    hybrid_ms, bc_ms = result[names[0]], result["SAFARI beta=0 (BC + u every step)"]
+    tdmpc_ms = result["LeRobot tdmpc (default config)"]
     print(f"select_action, batch 1, 1 thread, {args.rounds} interleaved rounds (torch {torch.__version__})")
     for name, ms in result.items():
         print(f"  {name:60s} {ms:9.3f} ms")
     ratios = {
         "hybrid_over_beta0": hybrid_ms / bc_ms,
+        "cem128x3_over_hybrid": result[names[1]] / hybrid_ms,
         "beta0_over_plain_mlp": bc_ms / result[f"plain MLP {width}"],
         "tdmpc_over_hybrid": tdmpc_ms / hybrid_ms,
         "planner_loop_over_batched": looped / batched,
