@@ -2,20 +2,47 @@
 
 import torch
 from torch import Tensor, nn
-from torch.nn.functional import linear
 
 
 class MLP(nn.Sequential):
-    """Linear / ReLU layers, evaluated without a module call per layer.
+    """Linear / ReLU layers, with a fast path for acting.
 
-    The planner calls these small networks ~15 times per control step; at batch 1 the per-layer module calls
-    of `nn.Sequential` cost more than the arithmetic. Same parameters and state-dict keys as nn.Sequential.
+    The planner calls these small networks ~20 times per control step, where at batch 1-32 the per-call
+    overhead of `nn.Linear` (a transpose per call, module dispatch) costs more than the arithmetic. Without
+    gradients the forward pass runs on cached, pre-transposed weights (rebuilt whenever a parameter changes:
+    an optimizer step, `load_state_dict`, `.to()`); with gradients (training, the gradient planner) it is the
+    plain layer-by-layer pass. Same parameters and state-dict keys as nn.Sequential.
     """
 
     def forward(self, x: Tensor) -> Tensor:
-        for layer in self:
-            x = linear(x, layer.weight, layer.bias) if isinstance(layer, nn.Linear) else torch.relu(x)
-        return x
+        if torch.is_grad_enabled():
+            for layer in self:
+                x = layer(x)
+            return x
+        layers = self._acting_layers()
+        shape = x.shape
+        x = x.reshape(-1, shape[-1])
+        last = len(layers) - 1
+        for i, (weight_t, bias) in enumerate(layers):
+            x = torch.addmm(bias, x, weight_t)
+            if i < last:
+                x = x.relu_()
+        return x.view(*shape[:-1], x.shape[-1])
+
+    def _acting_layers(self) -> list[tuple[Tensor, Tensor]]:
+        params = self.__dict__.get("_params")
+        if params is None or params[0] is not self[0].weight:
+            params = self.__dict__["_params"] = list(self.parameters())
+        # In-place changes (optimizer steps, load_state_dict) bump a tensor's version; .to() moves the data.
+        key = (params[0].data_ptr(), *[p._version for p in params])
+        if self.__dict__.get("_acting_key") != key:
+            linears = [layer for layer in self if isinstance(layer, nn.Linear)]
+            with torch.inference_mode(False):  # ordinary tensors, usable in and out of inference mode
+                self.__dict__["_acting"] = [
+                    (m.weight.detach().t().contiguous(), m.bias.detach()) for m in linears
+                ]
+            self.__dict__["_acting_key"] = key
+        return self.__dict__["_acting"]
 
 
 def mlp(in_dim: int, hidden_dims: list[int], out_dim: int) -> MLP:
