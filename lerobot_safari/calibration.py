@@ -52,3 +52,16 @@ def query_threshold(config: SafariConfig, err_train_value: Tensor, quantiles: Te
 def failure_threshold(config: SafariConfig, err_train_value: Tensor, quantiles: Tensor) -> Tensor:
     """u above which a failure is predicted and execution stops: failure_factor x reference."""
     return config.failure_factor * reference_level(config, err_train_value, quantiles)
+
+
+def conformal_threshold(max_u_successes, alpha: float) -> float:
+    """Split-conformal stop threshold: the k-th smallest episode-max u of n successful validation episodes,
+    k = ceil((n + 1)(1 - alpha)), so that a new successful episode exceeds it with probability <= alpha.
+
+    Returns inf (never stop) when n is too small for that guarantee (k > n).
+    """
+    import math
+
+    scores = sorted(float(v) for v in max_u_successes)
+    k = math.ceil((len(scores) + 1) * (1 - alpha))
+    return scores[k - 1] if 0 < k <= len(scores) else float("inf")

@@ -19,6 +19,7 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
+from lerobot_safari.calibration import conformal_threshold
 from lerobot_safari.configuration_safari import SafariConfig
 from lerobot_safari.envs.configs import TEST_SEED_START, SafariFetchPickPlaceEnv
 from lerobot_safari.envs.faults import FAULTS, FaultInjection
@@ -98,8 +99,7 @@ def run_seed(cfg: FaultStudyConfig, k: int) -> dict:
     thresholds = {"failure_threshold": policy.failure_threshold}
     for alpha in cfg.conformal_alphas:
         if ok_max:
-            level = min(1.0, np.ceil((len(ok_max) + 1) * (1 - alpha)) / len(ok_max))
-            thresholds[f"conformal_{alpha:g}"] = float(np.quantile(ok_max, level))
+            thresholds[f"conformal_{alpha:g}"] = conformal_threshold(ok_max, alpha)
     test_seeds = list(range(TEST_SEED_START + k * cfg.n_test, TEST_SEED_START + (k + 1) * cfg.n_test))
     rng = np.random.default_rng(k)
     episodes = []

@@ -5,6 +5,9 @@ test starts (perturbed) keeping the visited states. For every T the failure thre
 (failure_factor x the held-out q90 of u computed with that T) and u is recomputed on the same visited states:
 a failure is predicted at the first step with u above the threshold. Reported per T: precision, recall and
 F1 of "predicted" against "failed", the mean step at which failures are predicted, and AUROC of episode-max u.
+A second rule, the conformal threshold, fixes the false-stop rate instead: per T, the threshold that at most
+`false_stop_rate` of successful *validation* episodes (own starts, outside the test range) would cross
+(`calibration.conformal_threshold`), so that the T's are compared at the same rate of stopped successes.
 """
 
 import dataclasses
@@ -17,13 +20,17 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
-from lerobot_safari.calibration import heldout_quantiles, interpolate_quantile
+from lerobot_safari.calibration import conformal_threshold, heldout_quantiles, interpolate_quantile
 from lerobot_safari.configuration_safari import SafariConfig
 from lerobot_safari.envs.configs import TEST_SEED_START, SafariFetchPickPlaceEnv
 from lerobot_safari.evaluation import rollout_policy
 from lerobot_safari.experiments.seeds import seed_policy
 from lerobot_safari.experiments.stats import auroc, mean_and_se, t_interval
 from lerobot_safari.training import load_frames
+
+VALIDATION_SEED_START = (
+    3000  # outside the test starts (1000-1999) and the tuning starts (2000+) of the studies
+)
 
 
 @dataclass
@@ -35,6 +42,9 @@ class Fig5BConfig:
     n_demos: int = 20
     n_heldout: int = 4
     n_test: int = 50
+    # Validation rollouts of the conformal rule (starts VALIDATION_SEED_START + k * n_validation onwards).
+    n_validation: int = 50
+    false_stop_rate: float = 0.1
     train_steps: int = 5000
     output_dir: Path = Path("docs/results/fig5b")
     work_dir: Path = Path("outputs/fig5b")
@@ -53,7 +63,22 @@ def prediction_scores(first_steps: list[int | None], failed: list[bool]) -> dict
         else float("nan"),
         "mean_step_to_predict": float(np.mean(steps)) if steps else float("nan"),
         "always_fail_f1": 2 * failed.mean() / (1 + failed.mean()) if failed.any() else float("nan"),
+        "tp": tp,
+        "precision_den": float(predicted.sum()),
+        "successes": float((~failed).sum()),
     }
+
+
+def uncertainty_trace(policy, result, horizon: int) -> np.ndarray:
+    """u(s_t) with T = horizon at every state an episode visited, (steps,)."""
+    with torch.no_grad():
+        return policy.imagined_uncertainty(torch.tensor(result.states), horizon=horizon).numpy()
+
+
+def first_crossing(u: np.ndarray, threshold: float) -> int | None:
+    """The first step with u above the threshold (the predicted failure), or None."""
+    over = np.flatnonzero(u > threshold)
+    return int(over[0]) if len(over) else None
 
 
 def run_seed(cfg: Fig5BConfig, k: int) -> dict:
@@ -69,22 +94,32 @@ def run_seed(cfg: Fig5BConfig, k: int) -> dict:
         policy, pre, trained.postprocessor, cfg.env, starts, progress=False, record_states=True
     )
     heldout = load_frames("local/fig5b", root, trained.heldout_episodes, policy.config, pre)
+    first_validation = VALIDATION_SEED_START + k * cfg.n_validation
+    validation = rollout_policy(
+        policy, pre, trained.postprocessor, cfg.env, list(range(first_validation, first_validation + cfg.n_validation)),
+        progress=False, record_states=True,
+    )  # fmt: skip
     failed = [not r.success for r in results]
     per_t = {}
     for horizon in cfg.horizons:
         u_heldout = policy.imagined_uncertainty(heldout, horizon=horizon)
         reference = interpolate_quantile(heldout_quantiles(u_heldout), policy.config.heldout_quantile)
         threshold = float(policy.config.failure_factor * reference)
-        first, max_u = [], []
-        for r in results:
-            u = policy.imagined_uncertainty(torch.tensor(r.states), horizon=horizon).numpy()  # (steps,)
-            over = np.flatnonzero(u > threshold)
-            first.append(int(over[0]) if len(over) else None)
-            max_u.append(float(u.max()))
+        traces = [uncertainty_trace(policy, r, horizon) for r in results]
+        max_u = [float(u.max()) for u in traces]
+        conformal = conformal_threshold(
+            [uncertainty_trace(policy, r, horizon).max() for r in validation if r.success],
+            cfg.false_stop_rate,
+        )
         per_t[str(horizon)] = {
             "threshold": threshold,
-            **prediction_scores(first, failed),
+            **prediction_scores([first_crossing(u, threshold) for u in traces], failed),
             "auroc_max_u": auroc(max_u, failed),
+            "conformal": {
+                "threshold": conformal,
+                "validation_successes": int(sum(r.success for r in validation)),
+                **prediction_scores([first_crossing(u, conformal) for u in traces], failed),
+            },
         }
     return {"seed": k, "starts": [starts[0], starts[-1]], "failure_rate": float(np.mean(failed)), "T": per_t}
 
@@ -95,16 +130,25 @@ def plot(seeds: list[dict], horizons: list[int], path: Path) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    f1 = np.array([[s["T"][str(t)]["f1"] for t in horizons] for s in seeds])
-    steps = np.array([[s["T"][str(t)]["mean_step_to_predict"] for t in horizons] for s in seeds])
-    fig, ax = plt.subplots(figsize=(5.5, 3.5))
-    ax.errorbar(horizons, np.nanmean(f1, 0), yerr=np.nanstd(f1, 0), color="tab:blue", marker="o", label="F1")
+    fig, ax = plt.subplots(figsize=(6, 3.8))
+    twin = ax.twinx()
+    for rule, style in (("calibrated", "-"), ("conformal", "--")):
+        rows = [
+            [s["T"][str(t)] if rule == "calibrated" else s["T"][str(t)]["conformal"] for t in horizons]
+            for s in seeds
+        ]
+        f1 = np.array([[r["f1"] for r in row] for row in rows])
+        steps = np.array([[r["mean_step_to_predict"] for r in row] for row in rows])
+        ax.errorbar(horizons, np.nanmean(f1, 0), yerr=np.nanstd(f1, 0), color="tab:blue", marker="o",
+                    linestyle=style, capsize=2, label=f"F1, {rule} threshold")  # fmt: skip
+        twin.errorbar(horizons, np.nanmean(steps, 0), yerr=np.nanstd(steps, 0), color="tab:red", marker="s",
+                      linestyle=style, capsize=2, label=f"steps, {rule} threshold")  # fmt: skip
     ax.set_xlabel("imagined steps T")
     ax.set_ylabel("F1 of failure prediction", color="tab:blue")
     ax.set_ylim(0, 1)
-    twin = ax.twinx()
-    twin.errorbar(horizons, np.nanmean(steps, 0), yerr=np.nanstd(steps, 0), color="tab:red", marker="s")
     twin.set_ylabel("mean step at which failures are predicted", color="tab:red")
+    lines = ax.get_legend_handles_labels()[0] + twin.get_legend_handles_labels()[0]
+    ax.legend(lines, [h.get_label() for h in lines], fontsize=7, loc="lower right")
     ax.set_title(f"Fig. 5B: failure prediction vs T ({len(seeds)} seeds)", fontsize=9)
     fig.tight_layout()
     fig.savefig(path, dpi=120)
@@ -116,8 +160,9 @@ def run_fig5b(cfg: Fig5BConfig) -> list[dict]:
     seeds = []
     for k in tqdm(range(cfg.n_seeds), desc="Fig. 5B seeds"):
         path = cfg.output_dir / f"seed{k}.json"
-        if path.exists():
-            seeds.append(json.loads(path.read_text()))
+        done = json.loads(path.read_text()) if path.exists() else None
+        if done is not None and all("conformal" in done["T"].get(str(t), {}) for t in cfg.horizons):
+            seeds.append(done)
             continue
         result = run_seed(cfg, k)
         path.write_text(json.dumps(result, indent=2))
@@ -136,6 +181,25 @@ def run_fig5b(cfg: Fig5BConfig) -> list[dict]:
             f" | {mean_f1:.2f} ({low:.2f}..{high:.2f}) | {np.nanmean([r['always_fail_f1'] for r in rows]):.2f}"
             f" | {np.nanmean([r['mean_step_to_predict'] for r in rows]):.1f}"
             f" | {np.nanmean([r['auroc_max_u'] for r in rows]):.2f} |"
+        )
+    lines += [
+        "",
+        f"Conformal threshold (at most {cfg.false_stop_rate:g} of successful validation episodes stopped):",
+        "",
+        "| T | precision | recall | F1 (95% t-CI) | mean step to predict | false stops on test successes |",
+        "|---|---|---|---|---|---|",
+    ]
+    for t in cfg.horizons:
+        rows = [s["T"][str(t)]["conformal"] for s in seeds]
+        f1 = [r["f1"] for r in rows]
+        low, high = t_interval(f1)
+        false_stops = [
+            (r["precision_den"] - r["tp"]) / r["successes"] if r["successes"] else float("nan") for r in rows
+        ]
+        lines.append(
+            f"| {t} | {np.nanmean([r['precision'] for r in rows]):.2f} | {np.nanmean([r['recall'] for r in rows]):.2f}"
+            f" | {np.nanmean(f1):.2f} ({low:.2f}..{high:.2f}) | {np.nanmean([r['mean_step_to_predict'] for r in rows]):.1f}"
+            f" | {np.nanmean(false_stops):.2f} |"
         )
     command = " ".join(["python scripts/fig5b.py", *sys.argv[1:]])
     md = (

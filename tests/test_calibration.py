@@ -1,0 +1,24 @@
+import numpy as np
+
+from lerobot_safari.calibration import conformal_threshold
+
+
+def test_conformal_threshold_is_the_right_order_statistic():
+    scores = list(range(1, 20))  # n = 19: k = ceil(20 * 0.95) = 19, the largest
+    assert conformal_threshold(scores[::-1], 0.05) == 19
+    assert conformal_threshold(scores, 0.10) == 18  # k = ceil(20 * 0.9) = 18
+    assert conformal_threshold(list(range(9)), 0.05) == float("inf")  # too few successes: never stop
+    assert conformal_threshold([], 0.05) == float("inf")
+
+
+def test_conformal_threshold_keeps_false_stops_at_most_alpha():
+    rng = np.random.default_rng(0)
+    trials, alpha, n = 4000, 0.1, 30
+    exceed = 0
+    for _ in range(trials):
+        scores = rng.lognormal(size=n + 1)  # n validation successes and one new success
+        exceed += scores[-1] > conformal_threshold(scores[:-1], alpha)
+    rate = exceed / trials
+    # Exact coverage gives P(exceed) = 1 - ceil((n+1)(1-alpha)) / (n+1) = 3/31 = 0.097; 3 standard errors.
+    assert rate <= 3 / 31 + 3 * np.sqrt(0.1 * 0.9 / trials)
+    assert rate > 0.05  # and it is not needlessly loose
