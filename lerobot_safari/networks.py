@@ -30,19 +30,17 @@ class MLP(nn.Sequential):
         return x.view(*shape[:-1], x.shape[-1])
 
     def _acting_layers(self) -> list[tuple[Tensor, Tensor]]:
-        params = self.__dict__.get("_params")
-        if params is None or params[0] is not self[0].weight:
-            params = self.__dict__["_params"] = list(self.parameters())
+        first = self._modules["0"]._parameters["weight"]  # plain dict lookups: this runs ~20 times a step
+        cache = self.__dict__.get("_acting_cache")
+        params = cache[1] if cache is not None and cache[0] is first else list(self.parameters())
         # In-place changes (optimizer steps, load_state_dict) bump a tensor's version; .to() moves the data.
-        key = (params[0].data_ptr(), *[p._version for p in params])
-        if self.__dict__.get("_acting_key") != key:
+        key = (first.data_ptr(), *[p._version for p in params])
+        if cache is None or cache[0] is not first or cache[2] != key:
             linears = [layer for layer in self if isinstance(layer, nn.Linear)]
             with torch.inference_mode(False):  # ordinary tensors, usable in and out of inference mode
-                self.__dict__["_acting"] = [
-                    (m.weight.detach().t().contiguous(), m.bias.detach()) for m in linears
-                ]
-            self.__dict__["_acting_key"] = key
-        return self.__dict__["_acting"]
+                layers = [(m.weight.detach().t().contiguous(), m.bias.detach()) for m in linears]
+            cache = self.__dict__["_acting_cache"] = (first, params, key, layers)
+        return cache[3]
 
 
 def mlp(in_dim: int, hidden_dims: list[int], out_dim: int) -> MLP:

@@ -120,7 +120,6 @@ def plan_familiar_actions(
     std = torch.full(shape, config.planner_init_std, device=state.device, dtype=state.dtype)
     iterations = config.planner_iterations if config.planner == "cem" else 1
     best_actions, best_cost = mean.clone(), torch.full((batch,), float("inf"), device=state.device)
-    rows = torch.arange(batch, device=state.device)
     uncertainty = None
     for it in range(iterations):
         # Sample. Candidate 0 is the current mean itself, so a warm start is never lost; candidate 1 (first
@@ -144,7 +143,7 @@ def plan_familiar_actions(
         cost = torch.nan_to_num(cost, nan=float("inf"))
         # Select: keep the best sequence seen so far for each batch element.
         it_cost, it_idx = cost.min(dim=0)  # (B,)
-        it_best = candidates[it_idx, rows]  # (B, H, A)
+        it_best = candidates.gather(0, it_idx[None, :, None, None].expand(1, -1, *shape[1:]))[0]  # (B, H, A)
         improved = it_cost < best_cost
         best_actions = torch.where(improved[:, None, None], it_best, best_actions)
         best_cost = torch.where(improved, it_cost, best_cost)

@@ -4,7 +4,9 @@ same width, and LeRobot's own `tdmpc` policy for the same state and action sizes
     python scripts/bench_select_action.py [--rounds 5 --calls 200] [--output docs/results/speed/results.json]
 
 Same process, interleaved rounds (every method once per round, medians over rounds), so that machine noise
-hits all methods alike. Also: the batched planner's scoring against a Python loop over candidates.
+hits all methods alike. Times are the CPU time of the calling thread (`time.thread_time`; torch runs on that
+one thread), so other jobs on the machine do not inflate them. Also: the batched planner's scoring against a
+Python loop over candidates.
 """
 
 import argparse
@@ -30,9 +32,9 @@ def median_ms(fn, calls: int) -> float:
         fn()
     times = []
     for _ in range(calls):
-        start = time.perf_counter()
+        start = time.thread_time()
         fn()
-        times.append(time.perf_counter() - start)
+        times.append(time.thread_time() - start)
     return 1000 * statistics.median(times)
 
 
