@@ -87,6 +87,50 @@ def test_active_phase_in_process_with_each_control_gate(trained, demo_root, tmp_
         assert np.isfinite(threshold) and threshold > 0
 
 
+def test_demo_from_start_records_the_asked_instance_from_its_start(trained, demo_root, tmp_path):
+    """demo_from="start": the episode stops where the robot asked, and the expert demonstrates the same task
+    instance (same seed, same perturbed start) from step 0; that full demo is what the dataset gains."""
+    root = tmp_path / "demos"
+    shutil.copytree(demo_root, root)
+    env_cfg = SafariFetchPickPlaceEnv(perturb_steps=10)
+    active = ActiveConfig(gate="oracle", demo_from="start", train_steps=300, retrain_every=0, max_tries=6)
+    bundle = SafariBundle(trained["policy"], trained["pre"], trained["post"])
+    summary = run_sim_active(
+        trained["policy"].config,
+        active,
+        env_cfg,
+        REPO_ID,
+        root,
+        tmp_path / "active",
+        2,
+        300,
+        pretrained=bundle,
+    )
+    assert summary.demos_added == 2 and summary.failed_takeovers == 0  # a demo from the start always finishes
+    data = LeRobotDataset(REPO_ID, root=root).hf_dataset.with_format("numpy")
+    rollouts = LeRobotDataset(f"{REPO_ID}_rollouts", root=tmp_path / "active" / "rollouts").hf_dataset
+    rollouts = rollouts.with_format("numpy")
+    logs = [json.loads(line) for line in (tmp_path / "active" / "episodes.jsonl").read_text().splitlines()]
+    for episode, log in zip(range(12, 14), [e for e in logs if e["demo_saved"]], strict=True):
+        demo = np.asarray(data["episode_index"]) == episode
+        assert int(np.asarray(data[EPISODE_SEED])[demo][0]) == log["seed"]
+        assert demo.sum() == log["expert_frames"]
+        # The demo starts where the policy's episode started (same seed and perturbation), not at the query.
+        asked = np.asarray(rollouts[EPISODE_SEED]).ravel() == log["seed"]
+        policy_states = np.asarray(rollouts[OBS_STATE])[asked]
+        np.testing.assert_allclose(np.asarray(data[OBS_STATE])[demo][0], policy_states[0], atol=1e-6)
+        # The policy's episode ends at the query: its last frame is the hand-over, nothing after it.
+        assert len(policy_states) == log["query_step"] + 1
+        assert np.asarray(rollouts[INTERVENTION]).ravel()[asked].tolist() == [False] * log["query_step"] + [
+            True
+        ]
+
+
+def test_demo_from_names_its_choices():
+    with pytest.raises(ValueError, match=r"active.demo_from must be one of \('query', 'start'\)"):
+        ActiveConfig(demo_from="midway")
+
+
 def test_ensemble_disagreement_is_zero_for_identical_members_only(trained):
     import copy
 

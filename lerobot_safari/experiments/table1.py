@@ -8,7 +8,8 @@ test starts (perturbed, as in the original experiments). Methods:
 - pl: N passive expert demos from the nominal reset (Passive Learning);
 - dart: the extra demos recorded with DART noise on the executed action (labels stay clean);
 - zero: the expert takes over at step 0 of a perturbed start (the ZERO control: "see the test starts");
-- al: SAFARI's uncertainty gate (Active Learning, Sec. III.C), and its variants (al_grace5, al_start_x2);
+- al: SAFARI's uncertainty gate (Active Learning, Sec. III.C), and its variants (al_grace5, al_start_x2,
+  al_restart: on a query the expert demonstrates the same instance from its start instead of taking over);
 - random: the expert takes over at a uniformly random step (Random On-Policy);
 - oracle: the expert takes over when |a_policy - a_expert| exceeds a margin (sim only: an upper bound for
   any gate).
@@ -54,6 +55,8 @@ METHODS = {
     "al": ("active", {"gate": "uncertainty"}),
     "al_grace5": ("active", {"gate": "uncertainty", "grace_steps": 5}),
     "al_start_x2": ("active", {"gate": "uncertainty", "start_relative": 2.0}),
+    # The robot picks the instance (the gate), the expert demonstrates it whole from its start.
+    "al_restart": ("active", {"gate": "uncertainty", "demo_from": "start"}),
     "random": ("active", {"gate": "random"}),
     "ensemble": ("active", {"gate": "ensemble"}),
     "oracle": ("active", {"gate": "oracle"}),

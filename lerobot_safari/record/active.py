@@ -57,6 +57,7 @@ from lerobot_safari.training import load_frames, train_and_calibrate
 
 STATE_FILE = "active_state.json"
 ACTORS = ("bc", "hybrid")
+DEMO_FROM = ("query", "start")
 
 
 @dataclass
@@ -76,6 +77,10 @@ class ActiveConfig:
     ensemble_size: int = 5
     # Who acts before the takeover: SAFARI's BC head ("bc") or its hybrid action, eq. (1) ("hybrid").
     actor: str = "bc"
+    # What a query adds to the demos: "query" (the paper) the expert's takeover from the state where the robot
+    # asked; "start" a full expert demo of the same task instance from its start (the episode stops at the
+    # query; sim only: the env resets to the episode's seed). The robot still chooses which instances to ask.
+    demo_from: str = "query"
     # Retrain after every this many new demos (1 = the paper); 0 = never retrain (keep the first policy).
     retrain_every: int = 1
     # Training of each SAFARI policy (gradient steps, minibatch size).
@@ -95,6 +100,8 @@ class ActiveConfig:
             raise ValueError(f"active.gate must be one of {GATES}, got {self.gate!r}")
         if self.actor not in ACTORS:
             raise ValueError(f"active.actor must be one of {ACTORS}, got {self.actor!r}")
+        if self.demo_from not in DEMO_FROM:
+            raise ValueError(f"active.demo_from must be one of {DEMO_FROM}, got {self.demo_from!r}")
         for name in ("grace_steps", "retrain_every", "n_heldout", "initial_demos", "max_tries"):
             if getattr(self, name) < 0:
                 raise ValueError(f"active.{name} must be >= 0, got {getattr(self, name)}")
@@ -304,7 +311,9 @@ def write_state(output_dir: Path, state: dict) -> None:
 
 
 def count_rollouts(rollouts: DurableRecorder) -> tuple[int, int, int]:
-    """(episodes, episodes without any expert frame, expert frames) in the full-episode dataset."""
+    """(episodes, episodes without any expert frame, expert frames) in the full-episode dataset. With
+    demo_from="start" the expert's frames are in the demos, so after a resume the count of expert frames
+    covers only the hand-over frames of the episodes before it."""
     if rollouts.num_episodes == 0:
         return 0, 0, 0
     from lerobot.datasets import LeRobotDataset
@@ -359,6 +368,11 @@ def run_active(session: ActiveSession) -> ActiveSummary:
     next_seed = max([s.seed - 1, *used]) + 1 if used else s.seed
     if EPISODE_SEED not in s.frames.features:
         next_seed = s.seed + rollouts.num_episodes  # hardware: the seed only numbers the episode
+    if active.demo_from == "start" and EPISODE_SEED not in s.frames.features:
+        raise ValueError(
+            "active.demo_from='start' needs a simulator that resets to an episode's seed; on a real robot use "
+            "active.demo_from='query' (the expert takes over where the robot asked)"
+        )
     max_tries = active.max_tries or 20 * target
     log_path = out / "episodes.jsonl"
     bundle, bundle_demos = None, -1
@@ -381,11 +395,15 @@ def run_active(session: ActiveSession) -> ActiveSummary:
                 seed = next_seed if next_seed not in TEST_SEEDS else TEST_SEEDS.stop
                 next_seed = seed + 1
                 on_query = getattr(s.episodes, "alert", None)
+                restart = active.demo_from == "start"
                 record = run_episode(
                     s.robot, s.teleop, s.episodes, gate, s.frames, seed, s.task, actor, judge, fps=s.fps,
-                    on_query=on_query, live=s.live,
+                    on_query=on_query, live=s.live, stop_at_query=restart,
                 )  # fmt: skip
-                log = commit_active_episode(s, rollouts, record, rollout_spec, summary, bundle_demos)
+                demo = None
+                if restart and record.query is not None:  # the expert shows this instance from its start
+                    demo = run_episode(s.robot, s.teleop, s.episodes, ZeroGate(), s.frames, seed, s.task)
+                log = commit_active_episode(s, rollouts, record, rollout_spec, summary, bundle_demos, demo)
                 log.seconds = time.perf_counter() - started
                 summary.timings["episodes_s"] += log.seconds
                 summary.episodes.append(log)
@@ -433,11 +451,14 @@ def commit_active_episode(
     rollout_spec: dict,
     summary: ActiveSummary,
     policy_demos: int,
+    demo: EpisodeRecord | None = None,
 ) -> ActiveEpisodeLog:
-    """Save the full episode, then (a query whose takeover succeeded) its expert part as a new demo."""
+    """Save the full episode, then (a query whose takeover succeeded) its expert part as a new demo; with
+    `demo` (demo_from="start": the expert's episode from the same start) that episode instead."""
     write_episode(rollouts, record.frames, [k for k in rollout_spec if k in record.frames[0]])
-    expert = record.expert_frames
-    saved = record.query is not None and record.success and len(expert) > 0
+    source = record if demo is None else demo
+    expert = source.expert_frames
+    saved = record.query is not None and source.success and len(expert) > 0
     if saved:
         write_episode(s.demos, expert, [k for k in s.frames.features if k in expert[0]])
     summary.tries += 1

@@ -185,6 +185,7 @@ def run_episode(
     fps: int | None = None,
     on_query: Callable[[Query], None] | None = None,
     live=None,
+    stop_at_query: bool = False,
 ) -> EpisodeRecord:
     """Run one episode: the actor acts until the gate fires, then the teleoperator (the expert) acts from the
     current state until the episode is over.
@@ -197,6 +198,8 @@ def run_episode(
             the stored label is the clean one.
         fps: pace the loop (real hardware); None runs as fast as the sim allows.
         live: a `live_view.LiveView` (--display_data): frames, u, thresholds and the query, step by step.
+        stop_at_query: end the episode when the gate fires, before the expert acts (the frames are the
+            policy's; the demo is recorded separately, e.g. from the episode's start).
     """
     if actor is None and not isinstance(gate, ZeroGate):
         raise ValueError(f"the {gate.name!r} gate lets a policy act first: pass an actor")
@@ -221,6 +224,15 @@ def run_episode(
     def expert_action() -> np.ndarray:
         return action_vector(teleop.get_action(), frames.action_names)
 
+    def store(frame: dict, label: np.ndarray, u: float) -> None:
+        frame[ACTION] = label
+        frame[INTERVENTION] = np.array([record.query is not None], dtype=bool)
+        frame[UNCERTAINTY] = np.array([u], dtype=np.float32)
+        if with_seed:
+            frame[EPISODE_SEED] = np.array([seed], dtype=np.int64)
+        frame["task"] = task
+        record.frames.append(frame)
+
     for step in range(max_steps):
         started = time.perf_counter()
         frame = frames.frame(robot.get_observation())
@@ -239,6 +251,9 @@ def run_episode(
                         step,
                         f"query ({gate.name} gate, u {u:.4g}, threshold {gate.threshold:.4g}): expert takes over",
                     )
+                if stop_at_query:  # the hand-over frame: the state where it asked, the action it proposed
+                    store(frame, np.asarray(policy_action, dtype=np.float32), u)
+                    break
         if record.query is not None:
             label = expert_action()
             executed = label
@@ -251,13 +266,7 @@ def run_episode(
             raise FloatingPointError(
                 f"refusing to send a non-finite action {executed} (step {step}, seed {seed})"
             )
-        frame[ACTION] = label
-        frame[INTERVENTION] = np.array([record.query is not None], dtype=bool)
-        frame[UNCERTAINTY] = np.array([u], dtype=np.float32)
-        if with_seed:
-            frame[EPISODE_SEED] = np.array([seed], dtype=np.int64)
-        frame["task"] = task
-        record.frames.append(frame)
+        store(frame, label, u)
         if live is not None:
             live.log_step(
                 step,
