@@ -25,6 +25,10 @@ def test_fig5a_runs_sweep_gamma_with_pl_at_zero():
     cfg = ExperimentConfig(experiment="fig5a", n_demos=20, n_heldout=1, gammas=[0.0, 0.5, 0.9])
     runs = seed_runs(cfg)
     assert [(m, n) for _, m, n in runs] == [("pl", 20), ("al", 10), ("al", 2)]
+    restart = ExperimentConfig(
+        experiment="fig5a", n_demos=20, n_heldout=1, gammas=[0.0, 0.5], gamma_method="al_restart"
+    )
+    assert [(m, n) for _, m, n in seed_runs(restart)] == [("pl", 20), ("al_restart", 10)]
 
 
 def test_stored_results_are_reused_only_under_the_settings_they_depend_on(tmp_path):
@@ -54,6 +58,7 @@ def test_table1_counts_strict_wins_only():
         ({"n_heldout": 10, "initial_demos": 10}, "need 0 < n_heldout < initial_demos"),
         ({"experiment": "fig5a", "gammas": [0.95], "n_demos": 20}, "gamma 0.95"),
         ({"n_seeds": 21, "n_test": 50}, "exceed the 1000 reserved test seeds"),
+        ({"experiment": "fig5a", "gamma_method": "dart"}, "gamma_method must be one of ['al', 'al_grace5'"),
     ],
 )
 def test_bad_experiment_settings_name_the_field(overrides, message):

@@ -69,7 +69,7 @@ REPO_ID = "local/safari_table1"
 
 @dataclass
 class ExperimentConfig:
-    # table1: every method at one N; fig5a: `al` at each gamma in `gammas` (and pl, gamma = 0).
+    # table1: every method at one N; fig5a: `gamma_method` at each gamma in `gammas` (and pl, gamma = 0).
     experiment: str = "table1"
     # The task; its perturb_steps apply to test and active episodes (passive demos start nominally).
     env: EnvConfig = field(default_factory=lambda: SafariFetchPickPlaceEnv(perturb_steps=10))
@@ -81,6 +81,8 @@ class ExperimentConfig:
     initial_demos: int = 10
     n_heldout: int = 2
     gammas: list[float] = field(default_factory=lambda: [0.0, 0.25, 0.5, 0.75, 0.9])
+    # fig5a: the active method that collects the gamma share (al: SAFARI's gate; any active method of METHODS).
+    gamma_method: str = "al"
     retrain_every: int = 1
     # Gradient steps of the gate's policy (each retraining) and of each method's final policy.
     train_steps: int = 3000
@@ -113,6 +115,9 @@ class ExperimentConfig:
                 "need 0 < n_heldout < initial_demos <= n_demos, got "
                 f"n_heldout={self.n_heldout}, initial_demos={self.initial_demos}, n_demos={self.n_demos}"
             )
+        if METHODS.get(self.gamma_method, ("",))[0] != "active":
+            active = sorted(m for m, (kind, _) in METHODS.items() if kind == "active")
+            raise ValueError(f"gamma_method must be one of {active}, got {self.gamma_method!r}")
         for g in self.gammas if self.experiment == "fig5a" else []:
             if not 0 <= g < 1 or self.n_demos - round(g * self.n_demos) <= self.n_heldout:
                 raise ValueError(
@@ -299,7 +304,7 @@ def seed_runs(cfg: ExperimentConfig) -> list[tuple[str, str, int]]:
     runs = []
     for g in cfg.gammas:
         n_initial = cfg.n_demos - round(g * cfg.n_demos)
-        runs.append((f"gamma_{g:g}", "pl" if n_initial == cfg.n_demos else "al", n_initial))
+        runs.append((f"gamma_{g:g}", "pl" if n_initial == cfg.n_demos else cfg.gamma_method, n_initial))
     return runs
 
 
