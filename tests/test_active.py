@@ -80,6 +80,12 @@ def test_active_phase_in_process_with_each_control_gate(trained, demo_root, tmp_
         assert all(e["query_step"] == 0 for e in logs) and summary.demos_added == 2
     if gate == "oracle":  # the 12-demo BC policy errs by more than 0.5 somewhere in most episodes
         assert summary.demos_added == 2 and all(e["query_step"] is not None for e in logs if e["demo_saved"])
+    from lerobot_safari.record.active import gate_report
+
+    report = gate_report(tmp_path / "active", REPO_ID)  # read back from the folder the phase left
+    assert report["episodes"] == summary.tries and report["no_query"] == summary.no_query
+    assert report["queries"] == summary.tries - summary.no_query
+    assert report["demos_saved"] == summary.demos_added
     if gate == "ensemble":
         folder = tmp_path / "active" / "checkpoints" / "demos_0012"
         assert len(sorted(folder.glob("ensemble_*"))) == 1
