@@ -72,9 +72,14 @@ def plan_cost(
         (N, B) the cost of each candidate.
     """
     last, errors = plan_rollout(policy, dynamics, dae, state, candidates, config)
+    return rollout_cost(policy, dynamics, dae, last, errors, config)
+
+
+def rollout_cost(policy, dynamics, dae, last: Tensor, errors: Tensor | None, config: SafariConfig) -> Tensor:
+    """The objective from a `plan_rollout`: mean error over the planned states, or u of the last one; (N, B)."""
     if errors is not None:
-        return errors.mean(dim=-1)  # (N, B)
-    return imagined_uncertainty(policy, dynamics, dae, last, config.imagination_horizon)  # (N, B)
+        return errors.mean(dim=-1)
+    return imagined_uncertainty(policy, dynamics, dae, last, config.imagination_horizon)
 
 
 def plan_gives_uncertainty(config: SafariConfig) -> bool:
@@ -132,10 +137,7 @@ def plan_familiar_actions(
             candidates[1] = 0.0
         # Score.
         last, errors = plan_rollout(policy, dynamics, dae, state, candidates, config)
-        if errors is not None:
-            cost = errors.mean(dim=-1)  # (N, B)
-        else:
-            cost = imagined_uncertainty(policy, dynamics, dae, last, config.imagination_horizon)
+        cost = rollout_cost(policy, dynamics, dae, last, errors, config)  # (N, B)
         if it == 0 and plan_gives_uncertainty(config):
             # u(s_t) = mean of e over s_t and the zero residual's H planned states (eq. of `imagined_uncertainty`).
             u = (denoising_error(dae, state) + errors[1].sum(dim=-1)) / (config.plan_horizon + 1)  # (B,)
