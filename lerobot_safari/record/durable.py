@@ -36,8 +36,8 @@ def dataset_files(root: Path) -> list[str]:
     )
 
 
-PENDING_TARGET = "target.json"
-CREATING_SUFFIX = ".creating"  # a dataset being created lives here until it is complete  # in PENDING_DIR: the episode count the commit in progress will reach
+PENDING_TARGET = "target.json"  # in PENDING_DIR: the episode count the commit in progress will reach
+CREATING_SUFFIX = ".creating"  # a dataset being created lives here until it is complete
 
 
 def write_commit(root: Path, total_episodes: int | None = None) -> None:
