@@ -323,7 +323,9 @@ class SafariPolicy(PreTrainedPolicy):
         if self.config.beta > 0:
             warm = self._plan if self._plan is not None and self._plan.shape[0] == state.shape[0] else None
             # (B, H, A), and u(s_t) (B,) when the plan's own rollouts contain it (`plan_gives_uncertainty`)
-            plan, uncertainty = plan_familiar_actions(m.policy, m.dynamics, m.dae, state, warm, self.config)
+            plan, uncertainty = plan_familiar_actions(
+                m.policy, m.dynamics, m.dae, state, warm, self.config, policy_action=action
+            )
             action = action + self.config.beta * plan[:, 0]
         if uncertainty is None:
             uncertainty = imagined_uncertainty(

@@ -25,12 +25,14 @@ def plan_rollout(
     state: Tensor,
     candidates: Tensor,
     config: SafariConfig,
+    policy_action: Tensor | None = None,
 ) -> tuple[Tensor, Tensor | None]:
     """The planned states of every candidate, all candidates and batch elements in one pass.
 
     Args:
         state: (B, state_dim) normalized current states.
         candidates: (N, B, H, action_dim) normalized action sequences ("paper") or residuals ("residual").
+        policy_action: (B, action_dim) f(s_t) when the caller already has it (residual mode), else computed.
 
     Returns:
         (N, B, state_dim) the last planned state s_hat_{t+H}, and (N, B, H) the denoising error of each
@@ -42,17 +44,20 @@ def plan_rollout(
     s = state.repeat(n, 1)  # (N * B, state_dim)
     base = None
     if config.planner_mode == "residual":  # f(s_t): the same for every candidate, computed once
-        base = policy(state).repeat(n, 1)  # (N * B, action_dim)
-    errors = []
+        base = (policy(state) if policy_action is None else policy_action).repeat(n, 1)  # (N * B, action_dim)
+    planned = []
     for k in range(horizon):
         action = flat[:, k]  # (N * B, action_dim)
         if base is not None:  # what the hybrid policy would do there
             action = (base if k == 0 else policy(s)) + config.beta * action
         s = dynamics.step(s, action)  # (N * B, state_dim)
-        if config.planner_objective == "trajectory":
-            errors.append(denoising_error(dae, s))  # (N * B,)
+        planned.append(s)
     last = s.view(n, batch, -1)  # (N, B, state_dim)
-    return last, (torch.stack(errors, dim=-1).view(n, batch, horizon) if errors else None)
+    if config.planner_objective != "trajectory":
+        return last, None
+    # Every planned state of every candidate through the autoencoder in one pass.
+    errors = denoising_error(dae, torch.stack(planned, dim=1))  # (N * B, H)
+    return last, errors.view(n, batch, horizon)
 
 
 def plan_cost(
@@ -102,6 +107,7 @@ def plan_familiar_actions(
     state: Tensor,
     warm_start: Tensor | None,
     config: SafariConfig,
+    policy_action: Tensor | None = None,
 ) -> tuple[Tensor, Tensor | None]:
     """a_p (or delta) = argmin u(planned states): CEM, random shooting or gradient descent, batched.
 
@@ -112,6 +118,7 @@ def plan_familiar_actions(
     Args:
         state: (B, state_dim) normalized current states.
         warm_start: (B, H, action_dim) the previous plan shifted by one step, or None to start from zero.
+        policy_action: (B, action_dim) f(s_t) when the caller already computed it (saves one policy pass).
 
     Returns:
         (B, H, action_dim) the best plan found for each batch element (execute its first element only), and
@@ -136,7 +143,7 @@ def plan_familiar_actions(
         if it == 0 and config.planner_mode == "residual":
             candidates[1] = 0.0
         # Score.
-        last, errors = plan_rollout(policy, dynamics, dae, state, candidates, config)
+        last, errors = plan_rollout(policy, dynamics, dae, state, candidates, config, policy_action)
         cost = rollout_cost(policy, dynamics, dae, last, errors, config)  # (N, B)
         if it == 0 and plan_gives_uncertainty(config):
             # u(s_t) = mean of e over s_t and the zero residual's H planned states (eq. of `imagined_uncertainty`).

@@ -119,3 +119,26 @@ def test_the_plan_computes_u_of_the_current_state_in_its_own_pass(trained, itera
     policy.reset()
     policy.select_action({"observation.state": state})
     torch.testing.assert_close(policy.last_uncertainty, expected, rtol=1e-5, atol=1e-6)
+
+
+def test_plan_reuses_the_callers_policy_action(trained):
+    """Passing f(s_t) in (as select_action does) plans exactly as computing it inside; a different f(s_t)
+    changes the plan, so the argument is really used."""
+    policy = trained["policy"]
+    m, state, cfg = policy.model, trained["train_states"][:4], policy.config
+    assert cfg.planner_mode == "residual"
+    with torch.no_grad():
+        action = m.policy(state)
+    torch.manual_seed(0)
+    inside, u_inside = plan_familiar_actions(m.policy, m.dynamics, m.dae, state, None, cfg)
+    torch.manual_seed(0)
+    given, u_given = plan_familiar_actions(
+        m.policy, m.dynamics, m.dae, state, None, cfg, policy_action=action
+    )
+    torch.testing.assert_close(given, inside)
+    torch.testing.assert_close(u_given, u_inside)
+    torch.manual_seed(0)
+    other, _ = plan_familiar_actions(
+        m.policy, m.dynamics, m.dae, state, None, cfg, policy_action=action + 1.0
+    )
+    assert not torch.allclose(other, inside)
