@@ -219,6 +219,10 @@ def test_safari_record_active_end_to_end_survives_sigkill_and_resumes(tmp_path):
     logs = (out / "episodes.jsonl").read_text().splitlines()
     assert summary["active_episodes"] == rollouts.meta.total_episodes
     assert len(logs) >= rollouts.meta.total_episodes - 1  # at most the killed episode's line is missing
+    # The episodes before the kill count in the summary of the resumed phase (their log lines restore them).
+    asked = [json.loads(line)["query_step"] for line in logs]
+    assert summary["query_steps"] == [q for q in asked if q is not None]
+    assert summary["expert_frames"] == int(intervention.sum())  # every hand-over frame, before the kill too
     assert sorted((out / "checkpoints").glob("*.tmp")) == []  # a checkpoint killed mid-write was redone
 
     # Start from a trained, calibrated policy (--policy.path) with a CLI override of its config.

@@ -125,3 +125,39 @@ def test_safari_experiment_quick_fig5a(tmp_path):
         and methods["gamma_0.4"]["gamma"] == 0.4
     )
     assert (out / "fig5a.png").stat().st_size > 0
+
+
+def test_an_interrupted_active_run_continues_where_it_stopped(tmp_path):
+    """A session's end kills a long active phase; the next invocation continues it (same demos, checkpoints and
+    log) instead of starting the method over, and its result counts the episodes from before the kill."""
+    import signal
+    import time
+
+    out, work = tmp_path / "out", tmp_path / "work"
+    args = (
+        "--config_path=configs/table1_pick_place.yaml", "--quick=true", "--methods=[al]",
+        f"--output_dir={out}", f"--work_dir={work}",
+    )  # fmt: skip
+    env = {**os.environ, "MUJOCO_GL": "egl", "HF_HUB_OFFLINE": "1", "OMP_NUM_THREADS": "1"}
+    exe = Path(sys.executable).with_name("safari-experiment")
+    proc = subprocess.Popen(
+        [str(exe), *args], cwd=REPO, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL
+    )
+    deadline, logged = time.time() + 600, []
+    while not logged and time.time() < deadline and proc.poll() is None:
+        logs = sorted(work.glob("*/seed_000/al/active/episodes.jsonl"))
+        logged = [line for line in logs[0].read_text().splitlines() if line.strip()] if logs else []
+        time.sleep(0.02)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    assert logged, "the active phase never logged an episode"
+    assert not (out / "seed_000.json").exists()  # killed inside the active phase
+
+    done = run_cli(*args)
+    assert done.returncode == 0, done.stderr[-3000:]
+    al = json.loads((out / "seed_000.json").read_text())["methods"]["al"]
+    assert al["resumed"] is True and al["demos"] == 5
+    assert al["tries"] >= len(logged) + 1  # the episodes before the kill count, and more ran after it
+    # Every episode's query is in the result, those before the kill included.
+    assert len(al["query_steps"]) == al["tries"] - al["no_query"]
+    assert al["failed_takeovers"] == len(al["query_steps"]) - 2  # every other query became one of the 2 demos

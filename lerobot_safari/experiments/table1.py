@@ -239,17 +239,33 @@ def check_reusable(result: dict, cfg: ExperimentConfig, name: str, where: Path) 
 
 
 def run_method(cfg: ExperimentConfig, k: int, method: str, initial: Path, n_initial: int, work: Path) -> dict:
-    """Collect method's demos on top of a copy of the initial ones, train its final policy, test it."""
+    """Collect method's demos on top of a copy of the initial ones, train its final policy, test it.
+
+    An active phase interrupted under the same settings (a session's end, a kill) continues where it stopped:
+    its demos, full episodes, checkpoints and log are durable (`run_active` with resume). Passive runs,
+    minutes long, start over."""
     kind, overrides = METHODS[method]
     root = work / "demos"
-    if work.exists():
-        shutil.rmtree(work)
-    shutil.copytree(initial, root)
     extra = cfg.n_demos - n_initial
+    settings = json.loads(json.dumps(run_settings(cfg, method), default=str))
+    settings_file = work / "settings.json"
+    resume = (
+        kind == "active"
+        and extra > 0
+        and settings_file.exists()
+        and json.loads(settings_file.read_text()) == settings
+    )
+    if resume:
+        logging.info("seed %d: %s continues the active phase in %s", k, method, work)
+    else:
+        if work.exists():
+            shutil.rmtree(work)
+        shutil.copytree(initial, root)
+        settings_file.write_text(json.dumps(settings, indent=2))
     base = demo_seed_start(cfg, k)
     timings = {"record_s": 0.0, "gate_train_s": 0.0, "active_episodes_s": 0.0}
-    out = {"method": method, "initial_demos": n_initial, "extra_demos": extra}
-    out["settings"] = json.loads(json.dumps(run_settings(cfg, method), default=str))
+    out = {"method": method, "initial_demos": n_initial, "extra_demos": extra, "resumed": resume}
+    out["settings"] = settings
     initial_frames = LeRobotDatasetMetadata(REPO_ID, root=initial).total_frames
     if extra == 0 or kind in ("passive", "dart"):
         # Extra passive demos come from the seeds after the initial ones (the active episodes use the same).
@@ -261,7 +277,7 @@ def run_method(cfg: ExperimentConfig, k: int, method: str, initial: Path, n_init
     else:
         summary = run_sim_active(
             copy.deepcopy(cfg.policy), active_config(cfg, overrides), cfg.env, REPO_ID, root, work / "active",
-            extra, base,
+            extra, base, resume=resume,
         )  # fmt: skip
         if summary.demos_added < extra:
             raise RuntimeError(

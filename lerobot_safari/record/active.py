@@ -311,9 +311,8 @@ def write_state(output_dir: Path, state: dict) -> None:
 
 
 def count_rollouts(rollouts: DurableRecorder) -> tuple[int, int, int]:
-    """(episodes, episodes without any expert frame, expert frames) in the full-episode dataset. With
-    demo_from="start" the expert's frames are in the demos, so after a resume the count of expert frames
-    covers only the hand-over frames of the episodes before it."""
+    """(episodes, episodes without any expert frame, hand-over frames) in the full-episode dataset. With
+    demo_from="start" the expert's frames are in the demos instead; `resumed_summary` counts them from the log."""
     if rollouts.num_episodes == 0:
         return 0, 0, 0
     from lerobot.datasets import LeRobotDataset
@@ -323,6 +322,30 @@ def count_rollouts(rollouts: DurableRecorder) -> tuple[int, int, int]:
     intervened = np.asarray(data[INTERVENTION]).reshape(-1).astype(bool)
     no_query = sum(not intervened[episodes == e].any() for e in np.unique(episodes))
     return rollouts.num_episodes, int(no_query), int(intervened.sum())
+
+
+def resumed_summary(rollouts: DurableRecorder, log_path: Path, state: dict) -> ActiveSummary:
+    """The summary of the episodes already committed (none for a fresh phase). The full-episode dataset says
+    how many tries were committed; their log lines (written right after each commit) restore the rest: query
+    steps, failed takeovers, the expert's frames (demo_from="start" included) and the time spent."""
+    summary = ActiveSummary(timings=dict(state.get("timings", ActiveSummary().timings)))
+    summary.tries, summary.no_query, summary.expert_frames = count_rollouts(rollouts)
+    lines = log_path.read_text().splitlines() if log_path.exists() else []
+    summary.episodes = [ActiveEpisodeLog(**json.loads(line)) for line in lines if line.strip()][
+        : summary.tries
+    ]
+    summary.failed_takeovers = sum(e.query_step is not None and not e.demo_saved for e in summary.episodes)
+    if len(summary.episodes) == summary.tries:
+        summary.expert_frames = sum(e.expert_frames for e in summary.episodes)
+    else:
+        logging.warning(
+            "%s logs %d of the %d committed episodes (a crash between a commit and its log line): the "
+            "missing ones' query steps and failed takeovers are not counted",
+            log_path,
+            len(summary.episodes),
+            summary.tries,
+        )
+    return summary
 
 
 def run_active(session: ActiveSession) -> ActiveSummary:
@@ -361,9 +384,9 @@ def run_active(session: ActiveSession) -> ActiveSummary:
             fps=s.demos.dataset.meta.fps,
             robot_type=s.demos.dataset.meta.robot_type,
         )
-    summary = ActiveSummary()
+    log_path = out / "episodes.jsonl"
+    summary = resumed_summary(rollouts, log_path, state)
     summary.demos_added = s.demos.num_episodes - n_initial
-    summary.tries, summary.no_query, summary.expert_frames = count_rollouts(rollouts)
     used = s.demos.recorded_seeds() + rollouts.recorded_seeds()
     next_seed = max([s.seed - 1, *used]) + 1 if used else s.seed
     if EPISODE_SEED not in s.frames.features:
@@ -374,7 +397,6 @@ def run_active(session: ActiveSession) -> ActiveSummary:
             "active.demo_from='query' (the expert takes over where the robot asked)"
         )
     max_tries = active.max_tries or 20 * target
-    log_path = out / "episodes.jsonl"
     bundle, bundle_demos = None, -1
     try:
         with tqdm(
@@ -409,6 +431,8 @@ def run_active(session: ActiveSession) -> ActiveSummary:
                 summary.episodes.append(log)
                 with log_path.open("a") as f:
                     f.write(json.dumps(asdict(log)) + "\n")
+                state["timings"] = summary.timings
+                write_state(out, state)
                 bar.update(int(log.demo_saved))
                 tqdm.write(format_log(log, summary, target))
     finally:
@@ -508,9 +532,11 @@ def run_sim_active(
     seed: int = 0,
     task: str = "t",
     pretrained: SafariBundle | None = None,
+    resume: bool = False,
 ) -> ActiveSummary:
     """The active phase in a sim on the demos already at `root` (the in-process form of
-    `safari-record --mode=active`, for experiments and tests): sim robot, scripted expert, durable datasets."""
+    `safari-record --mode=active`, for experiments and tests): sim robot, scripted expert, durable datasets.
+    `resume` continues the phase already in `output_dir` (its demos at `root`)."""
     from lerobot_safari.record.loop import SimFrames
     from lerobot_safari.record.sim_devices import make_sim_devices
 
@@ -519,7 +545,7 @@ def run_sim_active(
     session = ActiveSession(
         config=config, active=active, demos=demos, repo_id=repo_id, robot=robot, teleop=teleop,
         episodes=episodes, frames=SimFrames(env_cfg), task=task, seed=seed, num_demos=num_demos,
-        output_dir=output_dir, pretrained=pretrained,
+        output_dir=output_dir, pretrained=pretrained, resume=resume,
     )  # fmt: skip
     try:
         return run_active(session)
