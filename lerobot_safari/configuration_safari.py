@@ -49,6 +49,10 @@ class SafariConfig(PreTrainedConfig):
     # Dynamics. d_gamma(s, a) -> delta s, s' = s + delta s (normalized units).
     dynamics_hidden_dims: list[int] = field(default_factory=lambda: [128, 128])
     dynamics_loss_weight: float = 1.0
+    # Members of a dynamics ensemble (PETS, Chua et al. 2018): 1 = one network. Every member is trained on
+    # the same transitions from its own initialization; the first one predicts (imagination, planning), the
+    # spread of all of them measures where the model is not to be trusted (`planner_pessimism`).
+    dynamics_ensemble_size: int = 1
 
     # DAE. g_phi: s + N(0, sigma^2) -> s; e(s) = sum_i (s_i - g(s)_i)^2.
     dae_hidden_dims: list[int] = field(default_factory=lambda: [64])
@@ -95,6 +99,11 @@ class SafariConfig(PreTrainedConfig):
     # "paper": plan whole action sequences a_p and roll the dynamics on a_p alone (eq. 1 read literally);
     # "residual": plan residuals delta, imagined actions f(s_k) + beta * delta_k (what the robot will do).
     planner_mode: str = "residual"
+    # Pessimism (MOPO, Yu et al. 2020): weight of the ensemble's disagreement (sum over state dimensions of
+    # the variance of the members' predicted deltas, normalized units) added to the cost of every planned
+    # step, so that the plan avoids actions whose outcome the model cannot agree on. 0 = off; > 0 needs
+    # dynamics_ensemble_size >= 2.
+    planner_pessimism: float = 0.0
     # planner="gradient": Adam step size on the plan (normalized action units); planner_iterations steps.
     planner_lr: float = 0.1
     # One flag for the paper's planner: sets planner_mode="paper", planner_objective="final" and the wide
@@ -180,6 +189,13 @@ class SafariConfig(PreTrainedConfig):
             )
         if self.safe_action not in SAFE_ACTIONS:
             raise ValueError(f"safe_action must be one of {SAFE_ACTIONS}, got {self.safe_action!r}")
+        if self.dynamics_ensemble_size < 1:
+            raise ValueError(f"dynamics_ensemble_size must be >= 1, got {self.dynamics_ensemble_size}")
+        if self.planner_pessimism < 0 or (self.planner_pessimism > 0 and self.dynamics_ensemble_size < 2):
+            raise ValueError(
+                f"planner_pessimism must be >= 0, and > 0 only with an ensemble (dynamics_ensemble_size >= 2); "
+                f"got planner_pessimism={self.planner_pessimism}, dynamics_ensemble_size={self.dynamics_ensemble_size}"
+            )
         if self.u_thr <= 0 or self.failure_factor <= 0:
             raise ValueError(f"u_thr and failure_factor must be > 0, got {self.u_thr}, {self.failure_factor}")
 

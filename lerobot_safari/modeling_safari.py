@@ -346,7 +346,7 @@ class SafariModel(nn.Module):
         self.config = config
         s, a = config.state_dim, config.action_dim
         self.policy = SafariPolicyNet(s, a, config.policy_hidden_dims)
-        self.dynamics = SafariDynamicsNet(s, a, config.dynamics_hidden_dims)
+        self.dynamics = SafariDynamicsNet(s, a, config.dynamics_hidden_dims, config.dynamics_ensemble_size)
         self.dae = SafariDenoisingAutoencoder(s, config.dae_hidden_dims, config.dae_latent_dim)
 
     def losses(self, state: Tensor, action: Tensor, next_state: Tensor, valid: Tensor) -> dict[str, Tensor]:
@@ -359,7 +359,9 @@ class SafariModel(nn.Module):
         """
         cfg = self.config
         policy_loss = F.mse_loss(self.policy(state), action)
-        delta_error = (self.dynamics(state, action) - (next_state - state)).pow(2).mean(dim=-1)  # (B,)
+        # Every ensemble member fits the same transitions; the loss is the members' mean.
+        deltas = self.dynamics.member_deltas(state, action)  # (K, B, state_dim)
+        delta_error = (deltas - (next_state - state)).pow(2).mean(dim=-1).mean(dim=0)  # (B,)
         dynamics_loss = (delta_error * valid).sum() / valid.sum().clamp_min(1)
         noisy = state + cfg.dae_noise_std * torch.randn_like(state)  # (B, state_dim)
         dae_loss = F.mse_loss(self.dae(noisy), state)

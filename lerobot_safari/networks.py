@@ -67,9 +67,13 @@ class SafariPolicyNet(nn.Module):
 class SafariDynamicsNet(nn.Module):
     """d_gamma(s, a) -> delta s, so that s_{t+1} = s_t + d_gamma(s_t, a_t) (Nagabandi et al. 2018)."""
 
-    def __init__(self, state_dim: int, action_dim: int, hidden_dims: list[int]):
+    def __init__(self, state_dim: int, action_dim: int, hidden_dims: list[int], ensemble_size: int = 1):
         super().__init__()
         self.net = mlp(state_dim + action_dim, hidden_dims, state_dim)
+        # Members 2..K of an ensemble: trained alongside, used only for their disagreement with this one.
+        self.peers = nn.ModuleList(
+            SafariDynamicsNet(state_dim, action_dim, hidden_dims) for _ in range(ensemble_size - 1)
+        )
 
     def forward(self, state: Tensor, action: Tensor) -> Tensor:
         return self.net(torch.cat([state, action], dim=-1))  # (..., state_dim)
@@ -77,6 +81,16 @@ class SafariDynamicsNet(nn.Module):
     def step(self, state: Tensor, action: Tensor) -> Tensor:
         """One imagined transition s + d(s, a)."""
         return state + self(state, action)  # (..., state_dim)
+
+    def member_deltas(self, state: Tensor, action: Tensor) -> Tensor:
+        """(K, ..., state_dim) the delta predicted by each of the K members (this network first)."""
+        x = torch.cat([state, action], dim=-1)
+        return torch.stack([self.net(x), *(peer.net(x) for peer in self.peers)])
+
+    def step_with_disagreement(self, state: Tensor, action: Tensor) -> tuple[Tensor, Tensor]:
+        """(s + d_1(s, a), sum_i Var_k[d_k(s, a)_i]): the transition and the members' disagreement on it."""
+        deltas = self.member_deltas(state, action)  # (K, ..., state_dim)
+        return state + deltas[0], deltas.var(dim=0, unbiased=False).sum(dim=-1)
 
 
 class SafariDenoisingAutoencoder(nn.Module):

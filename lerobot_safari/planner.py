@@ -26,7 +26,7 @@ def plan_rollout(
     candidates: Tensor,
     config: SafariConfig,
     policy_action: Tensor | None = None,
-) -> tuple[Tensor, Tensor | None]:
+) -> tuple[Tensor, Tensor | None, Tensor | None]:
     """The planned states of every candidate, all candidates and batch elements in one pass.
 
     Args:
@@ -35,8 +35,9 @@ def plan_rollout(
         policy_action: (B, action_dim) f(s_t) when the caller already has it (residual mode), else computed.
 
     Returns:
-        (N, B, state_dim) the last planned state s_hat_{t+H}, and (N, B, H) the denoising error of each
-        planned state s_hat_{t+1..t+H} ("trajectory" objective; None for "final").
+        (N, B, state_dim) the last planned state s_hat_{t+H}; (N, B, H) the denoising error of each planned
+        state s_hat_{t+1..t+H} ("trajectory" objective; None for "final"); and (N, B, H) the dynamics
+        ensemble's disagreement on each planned transition (with `planner_pessimism` > 0; else None).
     """
     n, batch, horizon, action_dim = candidates.shape
     # Candidates and batch elements flattened into one (N * B) batch: plain matrix products, no views per layer.
@@ -45,19 +46,25 @@ def plan_rollout(
     base = None
     if config.planner_mode == "residual":  # f(s_t): the same for every candidate, computed once
         base = (policy(state) if policy_action is None else policy_action).repeat(n, 1)  # (N * B, action_dim)
-    planned = []
+    pessimism = config.planner_pessimism > 0
+    planned, disagreements = [], []
     for k in range(horizon):
         action = flat[:, k]  # (N * B, action_dim)
         if base is not None:  # what the hybrid policy would do there
             action = (base if k == 0 else policy(s)) + config.beta * action
-        s = dynamics.step(s, action)  # (N * B, state_dim)
+        if pessimism:
+            s, disagreement = dynamics.step_with_disagreement(s, action)  # (N * B, state_dim), (N * B,)
+            disagreements.append(disagreement)
+        else:
+            s = dynamics.step(s, action)  # (N * B, state_dim)
         planned.append(s)
     last = s.view(n, batch, -1)  # (N, B, state_dim)
+    disagreement = torch.stack(disagreements, dim=-1).view(n, batch, horizon) if pessimism else None
     if config.planner_objective != "trajectory":
-        return last, None
+        return last, None, disagreement
     # Every planned state of every candidate through the autoencoder in one pass.
     errors = denoising_error(dae, torch.stack(planned, dim=1))  # (N * B, H)
-    return last, errors.view(n, batch, horizon)
+    return last, errors.view(n, batch, horizon), disagreement
 
 
 def plan_cost(
@@ -72,19 +79,34 @@ def plan_cost(
 
     "final" (eq. 1): u(s_hat_{t+H}), the imagined uncertainty of the last planned state.
     "trajectory": the mean denoising error over the H planned states.
+    Either plus `planner_pessimism` x the ensemble's mean disagreement over the H planned transitions.
 
     Returns:
         (N, B) the cost of each candidate.
     """
-    last, errors = plan_rollout(policy, dynamics, dae, state, candidates, config)
-    return rollout_cost(policy, dynamics, dae, last, errors, config)
+    return rollout_cost(
+        policy, dynamics, dae, *plan_rollout(policy, dynamics, dae, state, candidates, config), config
+    )
 
 
-def rollout_cost(policy, dynamics, dae, last: Tensor, errors: Tensor | None, config: SafariConfig) -> Tensor:
-    """The objective from a `plan_rollout`: mean error over the planned states, or u of the last one; (N, B)."""
+def rollout_cost(
+    policy,
+    dynamics,
+    dae,
+    last: Tensor,
+    errors: Tensor | None,
+    disagreement: Tensor | None,
+    config: SafariConfig,
+) -> Tensor:
+    """The objective from a `plan_rollout`: mean error over the planned states, or u of the last one, plus
+    the pessimism penalty; (N, B)."""
     if errors is not None:
-        return errors.mean(dim=-1)
-    return imagined_uncertainty(policy, dynamics, dae, last, config.imagination_horizon)
+        cost = errors.mean(dim=-1)
+    else:
+        cost = imagined_uncertainty(policy, dynamics, dae, last, config.imagination_horizon)
+    if disagreement is not None:
+        cost = cost + config.planner_pessimism * disagreement.mean(dim=-1)
+    return cost
 
 
 def plan_gives_uncertainty(config: SafariConfig) -> bool:
@@ -143,8 +165,10 @@ def plan_familiar_actions(
         if it == 0 and config.planner_mode == "residual":
             candidates[1] = 0.0
         # Score.
-        last, errors = plan_rollout(policy, dynamics, dae, state, candidates, config, policy_action)
-        cost = rollout_cost(policy, dynamics, dae, last, errors, config)  # (N, B)
+        last, errors, disagreement = plan_rollout(
+            policy, dynamics, dae, state, candidates, config, policy_action
+        )
+        cost = rollout_cost(policy, dynamics, dae, last, errors, disagreement, config)  # (N, B)
         if it == 0 and plan_gives_uncertainty(config):
             # u(s_t) = mean of e over s_t and the zero residual's H planned states (eq. of `imagined_uncertainty`).
             u = (denoising_error(dae, state) + errors[1].sum(dim=-1)) / (config.plan_horizon + 1)  # (B,)

@@ -47,6 +47,8 @@ def test_paper_defaults():
         ("heldout_quantile", 1.5, "heldout_quantile"),
         ("threshold_reference", "median", "threshold_reference"),
         ("imagination_horizon", -1, "imagination_horizon"),
+        ("planner_pessimism", 1.0, "dynamics_ensemble_size"),
+        ("dynamics_ensemble_size", 0, "dynamics_ensemble_size"),
     ],
 )
 def test_bad_hyperparameter_names_the_field(field, value, message):

@@ -22,3 +22,21 @@ def test_hybrid_study_smoke(tmp_path):
     after = json.loads(seed0.read_text())
     assert after["methods"]["residual_traj_b0.1_trust"] == before["methods"]["residual_traj_b0.1_trust"]
     assert after["methods"]["bc"]["success"] == before["methods"]["bc"]["success"]
+
+
+def test_pessimism_variants_need_an_ensemble_and_run_with_one(tmp_path):
+    import pytest
+
+    from lerobot_safari import SafariConfig
+    from lerobot_safari.experiments.hybrid_study import HybridStudyConfig, needs_ensemble, run_hybrid_study
+
+    assert not any(needs_ensemble(v) for v in HybridStudyConfig().variants)  # the default runs on one network
+    with pytest.raises(ValueError, match="dynamics_ensemble_size >= 2"):
+        HybridStudyConfig(variants=["shoot32_pessimism10"])
+    cfg = HybridStudyConfig(
+        policy=SafariConfig(device="cpu", dynamics_ensemble_size=3), n_seeds=1, n_demos=3, n_heldout=1,
+        n_test=2, train_steps=40, variants=["shoot32_pessimism10"], output_dir=tmp_path / "out",
+        work_dir=tmp_path / "work",
+    )  # fmt: skip
+    summary = run_hybrid_study(cfg)
+    assert set(summary) == {"bc", "shoot32_pessimism10"}

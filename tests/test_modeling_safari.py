@@ -175,3 +175,44 @@ def test_predict_action_chunk_has_no_side_effects(trained):
     policy.predict_action_chunk(batch)
     torch.testing.assert_close(policy._plan, warm, rtol=0, atol=0)
     torch.testing.assert_close(policy.failure_predicted, flags, rtol=0, atol=0)
+
+
+def test_dynamics_ensemble_trains_every_member_and_disagrees_off_distribution(demo_root, tmp_path):
+    """Every member learns the transitions (each its own fit), they agree on the demo states more than on
+    states far outside them (what pessimism relies on), and the members survive save / from_pretrained."""
+    from lerobot.datasets import LeRobotDatasetMetadata
+
+    from lerobot_safari.training import load_frames, train_policy
+    from tests.conftest import REPO_ID
+
+    cfg = SafariConfig(device="cpu", dynamics_ensemble_size=3, planner_pessimism=1.0)
+    meta = LeRobotDatasetMetadata(REPO_ID, root=demo_root)
+    episodes = list(range(10))
+    policy, pre, _ = make_policy_for_dataset(cfg, meta, seed=0, train_episodes=episodes)
+    data = load_transitions(REPO_ID, demo_root, episodes, cfg, pre)
+    batch = data.batch(torch.arange(len(data.states)))
+    s, a = batch[OBS_STATE][:, 0], batch[ACTION][:, 0]
+    target = batch[OBS_STATE][:, 1] - s
+    valid = ~batch[OBS_STATE_IS_PAD][:, 1]
+
+    def member_errors():
+        with torch.no_grad():
+            deltas = policy.model.dynamics.member_deltas(s, a)
+        return ((deltas - target).pow(2).mean(-1)[:, valid]).mean(-1)  # (K,)
+
+    before = member_errors()
+    train_policy(policy, data, steps=600, seed=0, progress=False)
+    after = member_errors()
+    assert bool((after < 0.3 * before).all()), (before, after)  # every member fits, not only the first
+    states = load_frames(REPO_ID, demo_root, episodes, cfg, pre)[OBS_STATE]
+    with torch.no_grad():
+        actions = policy.model.policy(states)
+        near = policy.model.dynamics.step_with_disagreement(states, actions)[1].median()
+        far = policy.model.dynamics.step_with_disagreement(states + 4.0, actions)[1].median()
+    assert far > 5 * near
+
+    policy.save_pretrained(tmp_path / "ensemble")
+    loaded = SafariPolicy.from_pretrained(tmp_path / "ensemble")
+    assert len(loaded.model.dynamics.peers) == 2 and loaded.config.planner_pessimism == 1.0
+    for key, value in policy.state_dict().items():
+        torch.testing.assert_close(loaded.state_dict()[key], value, rtol=0, atol=0, equal_nan=True)

@@ -38,3 +38,28 @@ def test_acting_path_equals_the_layer_by_layer_pass_and_follows_weight_changes()
         clone = copy.deepcopy(net)
         clone[0].weight.zero_()
         assert not torch.allclose(clone(x), net(x))
+
+
+def test_dynamics_ensemble_predicts_with_its_first_member_and_measures_disagreement():
+    from lerobot_safari.networks import SafariDynamicsNet
+
+    torch.manual_seed(0)
+    single = SafariDynamicsNet(3, 2, [8])
+    assert not any(
+        ".peers." in k or k.startswith("peers") for k in single.state_dict()
+    )  # old checkpoints load
+    ensemble = SafariDynamicsNet(3, 2, [8], ensemble_size=3)
+    s, a = torch.randn(4, 3), torch.randn(4, 2)
+    deltas = ensemble.member_deltas(s, a)
+    assert deltas.shape == (3, 4, 3)
+    torch.testing.assert_close(deltas[0], ensemble(s, a))
+    nxt, disagreement = ensemble.step_with_disagreement(s, a)
+    torch.testing.assert_close(nxt, ensemble.step(s, a))
+    torch.testing.assert_close(disagreement, deltas.var(dim=0, unbiased=False).sum(-1))
+    assert disagreement.shape == (4,) and bool((disagreement > 0).all())  # own initializations differ
+    with torch.no_grad():
+        for peer in ensemble.peers:
+            peer.load_state_dict(
+                {k: v for k, v in ensemble.state_dict().items() if not k.startswith("peers")}
+            )
+    assert float(ensemble.step_with_disagreement(s, a)[1].abs().max()) == 0.0  # members that agree

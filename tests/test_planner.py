@@ -142,3 +142,30 @@ def test_plan_reuses_the_callers_policy_action(trained):
         m.policy, m.dynamics, m.dae, state, None, cfg, policy_action=action + 1.0
     )
     assert not torch.allclose(other, inside)
+
+
+@torch.no_grad()
+def test_pessimism_keeps_the_plan_where_the_ensemble_agrees():
+    """Known answer: member 1 predicts s' = s + a, a peer s' = s + 2a, so they disagree by |a|^2 / 4 and
+    agree only on small actions. Pessimism must shrink the plan's actions; without it the plan is unchanged
+    by the peer (the first member alone predicts)."""
+    settings = {"planner_samples": 256, "planner_iterations": 5, "planner_objective": "trajectory"}
+    settings["dynamics_ensemble_size"] = 2
+    policy = known_answer_policy(dim=2, **settings)
+    dynamics = policy.model.dynamics
+    peer = dynamics.peers[0]
+    peer.load_state_dict(dynamics.net.state_dict(prefix="net."), strict=True)
+    peer.net[-1].weight.mul_(2.0)  # delta = 2a
+    state = torch.tensor([[3.0, -2.0], [-1.5, 1.0]])
+    m = policy.model
+
+    def plan(pessimism):
+        policy.config.planner_pessimism = pessimism
+        torch.manual_seed(0)
+        return plan_familiar_actions(m.policy, m.dynamics, m.dae, state, None, policy.config)[0]
+
+    bold, careful = plan(0.0), plan(50.0)
+    assert bool((careful.norm(dim=-1).mean(-1) < 0.5 * bold.norm(dim=-1).mean(-1)).all())
+    policy.config.planner_pessimism = 50.0
+    cost = plan_cost(m.policy, m.dynamics, m.dae, state, torch.stack([bold, careful]), policy.config)
+    assert bool((cost[1] < cost[0]).all())  # the careful plan is the better one under the pessimistic cost

@@ -44,6 +44,14 @@ VARIANTS = {
     "cem128x3_residual_traj_b0.2_trust": {**RESIDUAL_TRAJ, "beta": 0.2, **TRUST},
     "shoot64_residual_traj_b0.2_trust": {**RESIDUAL_TRAJ, "beta": 0.2, **TRUST, **SHOOT, "planner_samples": 64},
     "shoot32_residual_traj_b0.2_trust": {**RESIDUAL_TRAJ, "beta": 0.2, **TRUST, **SHOOT, "planner_samples": 32},
+    # Pessimism (needs --policy.dynamics_ensemble_size >= 2): the default plan plus lambda x the ensemble's
+    # disagreement on every planned transition.
+    **{
+        f"shoot32_pessimism{lam:g}": {
+            **RESIDUAL_TRAJ, "beta": 0.2, **TRUST, **SHOOT, "planner_samples": 32, "planner_pessimism": lam,
+        }
+        for lam in (1.0, 10.0, 100.0)
+    },
     "gradient_residual_traj_b0.2_trust": {
         "planner": "gradient", **RESIDUAL_TRAJ, "beta": 0.2, "planner_iterations": 5, "planner_lr": 0.05, **TRUST,
     },
@@ -57,7 +65,8 @@ class HybridStudyConfig:
     env: EnvConfig = field(default_factory=lambda: SafariFetchPickPlaceEnv(perturb_steps=10))
     policy: SafariConfig = field(default_factory=lambda: SafariConfig(device="cpu"))
     phase: str = "tune"  # tune: starts 2000+; test: the reserved test starts 1000-1999
-    variants: list[str] = field(default_factory=lambda: list(VARIANTS))
+    # Default: every variant that acts with one dynamics network (the pessimism ones need an ensemble).
+    variants: list[str] = field(default_factory=lambda: [v for v in VARIANTS if not needs_ensemble(v)])
     n_seeds: int = 5
     first_seed: int = 0
     n_demos: int = 20
@@ -73,6 +82,16 @@ class HybridStudyConfig:
         unknown = sorted(set(self.variants) - set(VARIANTS))
         if unknown:
             raise ValueError(f"variants {unknown} are unknown; choose from {sorted(VARIANTS)}")
+        pessimistic = [v for v in self.variants if needs_ensemble(v)]
+        if pessimistic and self.policy.dynamics_ensemble_size < 2:
+            raise ValueError(
+                f"variants {pessimistic} penalize the disagreement of a dynamics ensemble: pass "
+                f"--policy.dynamics_ensemble_size >= 2 (got {self.policy.dynamics_ensemble_size})"
+            )
+
+
+def needs_ensemble(variant: str) -> bool:
+    return VARIANTS[variant].get("planner_pessimism", 0.0) > 0
 
 
 def starts(cfg: HybridStudyConfig, k: int) -> list[int]:
