@@ -45,6 +45,14 @@ def test_stored_results_are_reused_only_under_the_settings_they_depend_on(tmp_pa
         check_reusable(stored, cfg, "al", tmp_path)
     with pytest.raises(ValueError, match=r"other settings \(n_demos\)"):
         check_reusable(stored, ExperimentConfig(n_demos=30), "al", tmp_path)
+    # The gate's threshold enters the active methods' results only.
+    cfg = ExperimentConfig()
+    passive = {"method": "pl", "settings": json.loads(json.dumps(run_settings(cfg, "pl"), default=str))}
+    stored = {"method": "al", "settings": json.loads(json.dumps(run_settings(cfg, "al"), default=str))}
+    cfg.policy.u_thr = 0.75
+    assert check_reusable(passive, cfg, "pl", tmp_path) is passive
+    with pytest.raises(ValueError, match=r"other settings \(policy\)"):
+        check_reusable(stored, cfg, "al", tmp_path)
 
 
 def test_table1_counts_strict_wins_only():

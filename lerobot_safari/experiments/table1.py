@@ -208,11 +208,21 @@ def unused_policy_field(name: str) -> bool:
     return name in UNUSED_POLICY_FIELDS or name.startswith("planner")
 
 
+# SafariConfig fields that only the gate reads: a passive method's result does not depend on them, so that
+# a new threshold for the active methods keeps the stored passive results (gamma = 0 of Fig. 5A, pl, dart).
+GATE_POLICY_FIELDS = ("u_thr", "heldout_quantile", "threshold_reference", "failure_factor")
+
+
 def comparable(settings: dict | None) -> dict | None:
     """Settings without the policy fields that do not enter a result."""
     if not settings or not isinstance(settings.get("policy"), dict):
         return settings
-    policy = {k: v for k, v in settings["policy"].items() if not unused_policy_field(k)}
+    passive = settings.get("method", [None])[0] in ("passive", "dart")
+    policy = {
+        k: v
+        for k, v in settings["policy"].items()
+        if not unused_policy_field(k) and not (passive and k in GATE_POLICY_FIELDS)
+    }
     return {**settings, "policy": policy}
 
 
