@@ -86,6 +86,12 @@ def test_active_phase_in_process_with_each_control_gate(trained, demo_root, tmp_
     assert report["episodes"] == summary.tries and report["no_query"] == summary.no_query
     assert report["queries"] == summary.tries - summary.no_query
     assert report["demos_saved"] == summary.demos_added
+    steps = report["query_steps_of_saved_and_failed_takeovers"]
+    assert len(steps["saved"]) == summary.demos_added and len(steps["failed"]) == summary.failed_takeovers
+    caught = [
+        v["failed_caught"] for v in report["threshold_scale_c"].values() if v["failed_caught"] is not None
+    ]
+    assert caught == sorted(caught)  # a lower threshold catches at least the failures a higher one does
     if gate == "ensemble":
         folder = tmp_path / "active" / "checkpoints" / "demos_0012"
         assert len(sorted(folder.glob("ensemble_*"))) == 1

@@ -45,6 +45,14 @@ def test_stored_results_are_reused_only_under_the_settings_they_depend_on(tmp_pa
         check_reusable(stored, cfg, "al", tmp_path)
     with pytest.raises(ValueError, match=r"other settings \(n_demos\)"):
         check_reusable(stored, ExperimentConfig(n_demos=30), "al", tmp_path)
+    # A policy field added after a result was stored, at its default value, keeps the result.
+    cfg = ExperimentConfig()
+    old = {"method": "al", "settings": json.loads(json.dumps(run_settings(cfg, "al"), default=str))}
+    del old["settings"]["policy"]["dynamics_ensemble_size"]
+    assert check_reusable(old, cfg, "al", tmp_path) is old
+    cfg.policy.dynamics_ensemble_size = 5
+    with pytest.raises(ValueError, match=r"other settings \(policy\)"):
+        check_reusable(old, cfg, "al", tmp_path)
     # The gate's threshold enters the active methods' results only.
     cfg = ExperimentConfig()
     passive = {"method": "pl", "settings": json.loads(json.dumps(run_settings(cfg, "pl"), default=str))}
@@ -169,3 +177,19 @@ def test_an_interrupted_active_run_continues_where_it_stopped(tmp_path):
     # Every episode's query is in the result, those before the kill included.
     assert len(al["query_steps"]) == al["tries"] - al["no_query"]
     assert al["failed_takeovers"] == len(al["query_steps"]) - 2  # every other query became one of the 2 demos
+
+
+def test_a_failing_seed_is_named_and_the_others_still_run(tmp_path):
+    from lerobot_safari.experiments.table1 import run_experiment
+
+    cfg = ExperimentConfig(
+        quick=True, methods=["pl"], output_dir=tmp_path / "out", work_dir=tmp_path / "work"
+    )
+    cfg.n_seeds = 2
+    # Seed 0 holds a stored result made with other settings: it refuses to mix them, seed 1 still runs.
+    work = cfg.work_dir / str(cfg.results_dir).strip("/").replace("/", "_") / "seed_000"
+    work.mkdir(parents=True)
+    (work / "pl.json").write_text(json.dumps({"method": "pl", "settings": {"n_demos": 99}}))
+    with pytest.raises(RuntimeError, match=r"experiment seeds failed: \{0: .ValueError: .*other settings"):
+        run_experiment(cfg, made_by="test")
+    assert (tmp_path / "out" / "seed_001.json").exists() and not (tmp_path / "out" / "seed_000.json").exists()

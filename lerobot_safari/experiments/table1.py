@@ -26,7 +26,7 @@ import os
 import shutil
 import sys
 import time
-from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass, field
 from multiprocessing import get_context
 from pathlib import Path
@@ -239,6 +239,13 @@ def run_settings(cfg: ExperimentConfig, method: str) -> dict:
 def check_reusable(result: dict, cfg: ExperimentConfig, name: str, where: Path) -> dict:
     expected = comparable(json.loads(json.dumps(run_settings(cfg, result["method"]), default=str)))
     stored = comparable(result.get("settings"))
+    if stored and isinstance(stored.get("policy"), dict):
+        # A policy field added after the result was made, at its default, is what the result was made with.
+        default = json.loads(json.dumps(dataclasses.asdict(SafariConfig()), default=str))
+        added = {
+            k for k, v in expected["policy"].items() if k not in stored["policy"] and default.get(k) == v
+        }
+        expected = {**expected, "policy": {k: v for k, v in expected["policy"].items() if k not in added}}
     if stored != expected:
         differ = sorted(k for k in expected if (stored or {}).get(k) != expected[k])
         raise ValueError(
@@ -557,15 +564,29 @@ def run_experiment(cfg: ExperimentConfig, made_by: str | None = None) -> dict:
     todo = [k for k in range(cfg.first_seed, cfg.first_seed + cfg.n_seeds) if not seed_done(cfg, k, wanted)]
     if todo:
         logging.info("%d experiment seeds to run (%d already done)", len(todo), cfg.n_seeds - len(todo))
+        # A seed that fails is reported at once and the others go on (hours of unattended work); the run
+        # fails at the end, naming every failed seed.
+        failed: dict[int, str] = {}
         with tqdm(total=len(todo), desc=f"{cfg.experiment} seeds", unit="seed") as bar:
+
+            def finished(k: int, result) -> None:
+                try:
+                    result()
+                except Exception as e:  # reported now with its seed, raised again at the end
+                    logging.exception("experiment seed %d failed", k)
+                    failed[k] = f"{type(e).__name__}: {e}"
+                bar.update(1)
+
             if cfg.workers == 1:
                 for k in todo:
-                    _run_and_save(cfg, k, made_by)
-                    bar.update(1)
+                    finished(k, lambda k=k: _run_and_save(cfg, k, made_by))
             else:
                 with ProcessPoolExecutor(cfg.workers, mp_context=get_context("spawn")) as pool:
-                    for _ in pool.map(_run_and_save, [cfg] * len(todo), todo, [made_by] * len(todo)):
-                        bar.update(1)
+                    futures = {pool.submit(_run_and_save, cfg, k, made_by): k for k in todo}
+                    for future in as_completed(futures):
+                        finished(futures[future], future.result)
+        if failed:
+            raise RuntimeError(f"experiment seeds failed: {failed}")
     seeds = [json.loads(p.read_text()) for p in sorted(out.glob("seed_*.json"))]
     seeds = [s for s in seeds if wanted <= set(s["methods"])]
     incomplete = {

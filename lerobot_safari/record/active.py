@@ -581,6 +581,20 @@ def gate_report(output_dir: Path, repo_id: str) -> dict:
         if any(s == ok for _, s in quiet)
     }
     queried = [log for log in logs if log["query_step"] is not None]
+    # What a lower threshold (c x today's) would do on these episodes: the share of the failures it would
+    # have caught, of the solved ones it would have interrupted, and the median step of its first warning.
+    failed_u = [u[episodes == e] for e, log in enumerate(logs)
+                if log["query_step"] is None and not log["success"] and (episodes == e).any()]  # fmt: skip
+    scales = {}
+    for c in (0.9, 0.8, 0.7, 0.6, 0.5, 0.4):
+        first = [int(np.argmax(x >= c * threshold)) for x in failed_u if (x >= c * threshold).any()]
+        scales[f"{c:g}"] = {
+            "failed_caught": float(np.mean([r >= c for r, s in quiet if not s])) if failed_u else None,
+            "solved_asked": float(np.mean([r >= c for r, s in quiet if s]))
+            if any(s for _, s in quiet)
+            else None,
+            "median_first_warning_step_of_failed": float(np.median(first)) if first else None,
+        }
     return {
         "episodes": len(logs),
         "no_query": len(quiet),
@@ -593,4 +607,9 @@ def gate_report(output_dir: Path, repo_id: str) -> dict:
         "no_query_auroc_max_u_for_failure": auroc([r for r, _ in quiet], [not s for _, s in quiet])
         if len({s for _, s in quiet}) == 2
         else float("nan"),
+        "query_steps_of_saved_and_failed_takeovers": {
+            "saved": sorted(log["query_step"] for log in queried if log["demo_saved"]),
+            "failed": sorted(log["query_step"] for log in queried if not log["demo_saved"]),
+        },
+        "threshold_scale_c": scales,
     }
