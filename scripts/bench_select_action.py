@@ -75,6 +75,7 @@ def main() -> None:
     plain = mlp(STATE_DIM, width, ACTION_DIM).eval()
     hybrid, bc = safari(), safari(beta=0.0)
     cem = safari(planner="cem", planner_samples=128, planner_iterations=3, planner_elites=16)
+    pessimist = safari(dynamics_ensemble_size=5, planner_pessimism=10.0)
     methods = {
         f"SAFARI hybrid (default: {hybrid.config.planner} {hybrid.config.planner_samples}x"
         f"{hybrid.config.planner_iterations}, beta={hybrid.config.beta})": (
@@ -85,6 +86,7 @@ def main() -> None:
             lambda: cem.select_action(batch),
             1,
         ),
+        "SAFARI hybrid + pessimism (dynamics ensemble of 5)": (lambda: pessimist.select_action(batch), 1),
         "SAFARI beta=0 (BC + u every step)": (lambda: bc.select_action(batch), 1),
         f"plain MLP {width}": (lambda: plain(batch[OBS_STATE]), 1),
         "SAFARI imagined_uncertainty T=5": (lambda: bc.imagined_uncertainty(batch), 1),
@@ -118,6 +120,7 @@ def main() -> None:
     ratios = {
         "hybrid_over_beta0": hybrid_ms / bc_ms,
         "cem128x3_over_hybrid": result[names[1]] / hybrid_ms,
+        "pessimism_over_hybrid": result["SAFARI hybrid + pessimism (dynamics ensemble of 5)"] / hybrid_ms,
         "beta0_over_plain_mlp": bc_ms / result[f"plain MLP {width}"],
         "tdmpc_over_hybrid": tdmpc_ms / hybrid_ms,
         "planner_loop_over_batched": looped / batched,
