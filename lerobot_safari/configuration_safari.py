@@ -59,6 +59,9 @@ class SafariConfig(PreTrainedConfig):
     dae_latent_dim: int = 16
     dae_noise_std: float = 0.1
     dae_loss_weight: float = 1.0
+    # A second DAE on the pair [s, a] (same sizes, noise and weight): how familiar an action is *at* a state,
+    # which the state DAE cannot tell (`planner_action_familiarity`).
+    state_action_dae: bool = False
 
     # State. s = [code of each camera (sorted by key), observation.state, observation.environment_state]
     # for whatever subset the dataset has (observation.state is required). Camera frames of any size are
@@ -104,6 +107,10 @@ class SafariConfig(PreTrainedConfig):
     # step, so that the plan avoids actions whose outcome the model cannot agree on. 0 = off; > 0 needs
     # dynamics_ensemble_size >= 2.
     planner_pessimism: float = 0.0
+    # Weight of the state-action DAE's error on every planned pair (s_hat_k, a_k) added to the plan's cost:
+    # a learned trust region around the actions the expert took in such states. 0 = off; > 0 needs
+    # state_action_dae.
+    planner_action_familiarity: float = 0.0
     # planner="gradient": Adam step size on the plan (normalized action units); planner_iterations steps.
     planner_lr: float = 0.1
     # One flag for the paper's planner: sets planner_mode="paper", planner_objective="final" and the wide
@@ -195,6 +202,13 @@ class SafariConfig(PreTrainedConfig):
             raise ValueError(
                 f"planner_pessimism must be >= 0, and > 0 only with an ensemble (dynamics_ensemble_size >= 2); "
                 f"got planner_pessimism={self.planner_pessimism}, dynamics_ensemble_size={self.dynamics_ensemble_size}"
+            )
+        if self.planner_action_familiarity < 0 or (
+            self.planner_action_familiarity > 0 and not self.state_action_dae
+        ):
+            raise ValueError(
+                "planner_action_familiarity must be >= 0, and > 0 only with state_action_dae=true; got "
+                f"planner_action_familiarity={self.planner_action_familiarity}, state_action_dae={self.state_action_dae}"
             )
         if self.u_thr <= 0 or self.failure_factor <= 0:
             raise ValueError(f"u_thr and failure_factor must be > 0, got {self.u_thr}, {self.failure_factor}")

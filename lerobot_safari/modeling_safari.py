@@ -324,7 +324,14 @@ class SafariPolicy(PreTrainedPolicy):
             warm = self._plan if self._plan is not None and self._plan.shape[0] == state.shape[0] else None
             # (B, H, A), and u(s_t) (B,) when the plan's own rollouts contain it (`plan_gives_uncertainty`)
             plan, uncertainty = plan_familiar_actions(
-                m.policy, m.dynamics, m.dae, state, warm, self.config, policy_action=action
+                m.policy,
+                m.dynamics,
+                m.dae,
+                state,
+                warm,
+                self.config,
+                policy_action=action,
+                pair_dae=m.pair_dae,
             )
             action = action + self.config.beta * plan[:, 0]
         if uncertainty is None:
@@ -348,6 +355,11 @@ class SafariModel(nn.Module):
         self.policy = SafariPolicyNet(s, a, config.policy_hidden_dims)
         self.dynamics = SafariDynamicsNet(s, a, config.dynamics_hidden_dims, config.dynamics_ensemble_size)
         self.dae = SafariDenoisingAutoencoder(s, config.dae_hidden_dims, config.dae_latent_dim)
+        self.pair_dae = (
+            SafariDenoisingAutoencoder(s + a, config.dae_hidden_dims, config.dae_latent_dim)
+            if config.state_action_dae
+            else None
+        )
 
     def losses(self, state: Tensor, action: Tensor, next_state: Tensor, valid: Tensor) -> dict[str, Tensor]:
         """Named losses of the three heads and their weighted total.
@@ -370,12 +382,13 @@ class SafariModel(nn.Module):
             + cfg.dynamics_loss_weight * dynamics_loss
             + cfg.dae_loss_weight * dae_loss
         )
-        return {
-            "policy_loss": policy_loss,
-            "dynamics_loss": dynamics_loss,
-            "dae_loss": dae_loss,
-            "loss": loss,
-        }
+        out = {"policy_loss": policy_loss, "dynamics_loss": dynamics_loss, "dae_loss": dae_loss}
+        if self.pair_dae is not None:  # the expert's (s, a) pairs, denoised like the states
+            pair = torch.cat([state, action], dim=-1)  # (B, state_dim + action_dim)
+            noisy_pair = pair + cfg.dae_noise_std * torch.randn_like(pair)
+            out["pair_dae_loss"] = F.mse_loss(self.pair_dae(noisy_pair), pair)
+            loss = loss + cfg.dae_loss_weight * out["pair_dae_loss"]
+        return {**out, "loss": loss}
 
 
 def affine_normalization(stats: dict, mode, like: Tensor) -> tuple[Tensor, Tensor]:

@@ -26,6 +26,7 @@ def plan_rollout(
     candidates: Tensor,
     config: SafariConfig,
     policy_action: Tensor | None = None,
+    pair_dae: SafariDenoisingAutoencoder | None = None,
 ) -> tuple[Tensor, Tensor | None, Tensor | None]:
     """The planned states of every candidate, all candidates and batch elements in one pass.
 
@@ -33,11 +34,13 @@ def plan_rollout(
         state: (B, state_dim) normalized current states.
         candidates: (N, B, H, action_dim) normalized action sequences ("paper") or residuals ("residual").
         policy_action: (B, action_dim) f(s_t) when the caller already has it (residual mode), else computed.
+        pair_dae: the state-action DAE (needed with `planner_action_familiarity` > 0).
 
     Returns:
         (N, B, state_dim) the last planned state s_hat_{t+H}; (N, B, H) the denoising error of each planned
-        state s_hat_{t+1..t+H} ("trajectory" objective; None for "final"); and (N, B, H) the dynamics
-        ensemble's disagreement on each planned transition (with `planner_pessimism` > 0; else None).
+        state s_hat_{t+1..t+H} ("trajectory" objective; None for "final"); and (N, B, H) the penalty of
+        each planned step (None when both are off): `planner_pessimism` x the dynamics ensemble's disagreement
+        on the transition plus `planner_action_familiarity` x the state-action DAE's error on (s_hat_k, a_k).
     """
     n, batch, horizon, action_dim = candidates.shape
     # Candidates and batch elements flattened into one (N * B) batch: plain matrix products, no views per layer.
@@ -46,12 +49,18 @@ def plan_rollout(
     base = None
     if config.planner_mode == "residual":  # f(s_t): the same for every candidate, computed once
         base = (policy(state) if policy_action is None else policy_action).repeat(n, 1)  # (N * B, action_dim)
-    pessimism = config.planner_pessimism > 0
-    planned, disagreements = [], []
+    pessimism, familiarity = config.planner_pessimism > 0, config.planner_action_familiarity > 0
+    if familiarity and pair_dae is None:
+        raise ValueError(
+            "planner_action_familiarity > 0 needs the policy's state-action DAE (state_action_dae=true)"
+        )
+    planned, disagreements, pairs = [], [], []
     for k in range(horizon):
         action = flat[:, k]  # (N * B, action_dim)
         if base is not None:  # what the hybrid policy would do there
             action = (base if k == 0 else policy(s)) + config.beta * action
+        if familiarity:
+            pairs.append(torch.cat([s, action], dim=-1))  # (N * B, state_dim + action_dim)
         if pessimism:
             s, disagreement = dynamics.step_with_disagreement(s, action)  # (N * B, state_dim), (N * B,)
             disagreements.append(disagreement)
@@ -59,12 +68,18 @@ def plan_rollout(
             s = dynamics.step(s, action)  # (N * B, state_dim)
         planned.append(s)
     last = s.view(n, batch, -1)  # (N, B, state_dim)
-    disagreement = torch.stack(disagreements, dim=-1).view(n, batch, horizon) if pessimism else None
+    penalty = None
+    if pessimism:
+        penalty = config.planner_pessimism * torch.stack(disagreements, dim=-1)  # (N * B, H)
+    if familiarity:  # every planned pair through the state-action autoencoder in one pass
+        pair_error = config.planner_action_familiarity * denoising_error(pair_dae, torch.stack(pairs, dim=1))
+        penalty = pair_error if penalty is None else penalty + pair_error
+    penalty = penalty.view(n, batch, horizon) if penalty is not None else None
     if config.planner_objective != "trajectory":
-        return last, None, disagreement
+        return last, None, penalty
     # Every planned state of every candidate through the autoencoder in one pass.
     errors = denoising_error(dae, torch.stack(planned, dim=1))  # (N * B, H)
-    return last, errors.view(n, batch, horizon), disagreement
+    return last, errors.view(n, batch, horizon), penalty
 
 
 def plan_cost(
@@ -74,38 +89,32 @@ def plan_cost(
     state: Tensor,
     candidates: Tensor,
     config: SafariConfig,
+    pair_dae: SafariDenoisingAutoencoder | None = None,
 ) -> Tensor:
     """Uncertainty of candidate sequences (`plan_rollout`), all candidates and batch elements in one pass.
 
     "final" (eq. 1): u(s_hat_{t+H}), the imagined uncertainty of the last planned state.
     "trajectory": the mean denoising error over the H planned states.
-    Either plus `planner_pessimism` x the ensemble's mean disagreement over the H planned transitions.
+    Either plus the mean penalty of the H planned steps (pessimism, action familiarity; `plan_rollout`).
 
     Returns:
         (N, B) the cost of each candidate.
     """
-    return rollout_cost(
-        policy, dynamics, dae, *plan_rollout(policy, dynamics, dae, state, candidates, config), config
-    )
+    rollout = plan_rollout(policy, dynamics, dae, state, candidates, config, pair_dae=pair_dae)
+    return rollout_cost(policy, dynamics, dae, *rollout, config)
 
 
 def rollout_cost(
-    policy,
-    dynamics,
-    dae,
-    last: Tensor,
-    errors: Tensor | None,
-    disagreement: Tensor | None,
-    config: SafariConfig,
+    policy, dynamics, dae, last: Tensor, errors: Tensor | None, penalty: Tensor | None, config: SafariConfig
 ) -> Tensor:
     """The objective from a `plan_rollout`: mean error over the planned states, or u of the last one, plus
-    the pessimism penalty; (N, B)."""
+    the mean penalty of the planned steps; (N, B)."""
     if errors is not None:
         cost = errors.mean(dim=-1)
     else:
         cost = imagined_uncertainty(policy, dynamics, dae, last, config.imagination_horizon)
-    if disagreement is not None:
-        cost = cost + config.planner_pessimism * disagreement.mean(dim=-1)
+    if penalty is not None:
+        cost = cost + penalty.mean(dim=-1)
     return cost
 
 
@@ -130,6 +139,7 @@ def plan_familiar_actions(
     warm_start: Tensor | None,
     config: SafariConfig,
     policy_action: Tensor | None = None,
+    pair_dae: SafariDenoisingAutoencoder | None = None,
 ) -> tuple[Tensor, Tensor | None]:
     """a_p (or delta) = argmin u(planned states): CEM, random shooting or gradient descent, batched.
 
@@ -141,6 +151,7 @@ def plan_familiar_actions(
         state: (B, state_dim) normalized current states.
         warm_start: (B, H, action_dim) the previous plan shifted by one step, or None to start from zero.
         policy_action: (B, action_dim) f(s_t) when the caller already computed it (saves one policy pass).
+        pair_dae: the state-action DAE (needed with `planner_action_familiarity` > 0).
 
     Returns:
         (B, H, action_dim) the best plan found for each batch element (execute its first element only), and
@@ -150,7 +161,7 @@ def plan_familiar_actions(
     shape = (batch, config.plan_horizon, action_dim)
     mean = torch.zeros(shape, device=state.device, dtype=state.dtype) if warm_start is None else warm_start
     if config.planner == "gradient":
-        return gradient_plan(policy, dynamics, dae, state, mean, config), None
+        return gradient_plan(policy, dynamics, dae, state, mean, config, pair_dae), None
     std = torch.full(shape, config.planner_init_std, device=state.device, dtype=state.dtype)
     iterations = config.planner_iterations if config.planner == "cem" else 1
     best_actions, best_cost = mean.clone(), torch.full((batch,), float("inf"), device=state.device)
@@ -165,10 +176,10 @@ def plan_familiar_actions(
         if it == 0 and config.planner_mode == "residual":
             candidates[1] = 0.0
         # Score.
-        last, errors, disagreement = plan_rollout(
-            policy, dynamics, dae, state, candidates, config, policy_action
+        last, errors, penalty = plan_rollout(
+            policy, dynamics, dae, state, candidates, config, policy_action, pair_dae
         )
-        cost = rollout_cost(policy, dynamics, dae, last, errors, disagreement, config)  # (N, B)
+        cost = rollout_cost(policy, dynamics, dae, last, errors, penalty, config)  # (N, B)
         if it == 0 and plan_gives_uncertainty(config):
             # u(s_t) = mean of e over s_t and the zero residual's H planned states (eq. of `imagined_uncertainty`).
             u = (denoising_error(dae, state) + errors[1].sum(dim=-1)) / (config.plan_horizon + 1)  # (B,)
@@ -199,6 +210,7 @@ def gradient_plan(
     state: Tensor,
     init: Tensor,
     config: SafariConfig,
+    pair_dae: SafariDenoisingAutoencoder | None = None,
 ) -> Tensor:
     """Gradient descent on the plan through the differentiable dynamics and DAE (`planner_iterations` Adam
     steps of size `planner_lr` from the warm start plus N(0, planner_min_std^2), clamped to
@@ -217,7 +229,7 @@ def gradient_plan(
     optimizer = torch.optim.Adam([plan], lr=config.planner_lr)
     with torch.enable_grad():
         for step in range(config.planner_iterations + 1):
-            cost = plan_cost(policy, dynamics, dae, state, plan[None], config)[0]  # (B,)
+            cost = plan_cost(policy, dynamics, dae, state, plan[None], config, pair_dae)[0]  # (B,)
             cost_now = torch.nan_to_num(cost.detach(), nan=float("inf"))
             improved = cost_now < best_cost
             best[improved], best_cost[improved] = plan.detach()[improved], cost_now[improved]

@@ -49,6 +49,7 @@ def test_paper_defaults():
         ("imagination_horizon", -1, "imagination_horizon"),
         ("planner_pessimism", 1.0, "dynamics_ensemble_size"),
         ("dynamics_ensemble_size", 0, "dynamics_ensemble_size"),
+        ("planner_action_familiarity", 1.0, "state_action_dae"),
     ],
 )
 def test_bad_hyperparameter_names_the_field(field, value, message):

@@ -24,19 +24,23 @@ def test_hybrid_study_smoke(tmp_path):
     assert after["methods"]["bc"]["success"] == before["methods"]["bc"]["success"]
 
 
-def test_pessimism_variants_need_an_ensemble_and_run_with_one(tmp_path):
+def test_pessimism_and_familiarity_variants_need_their_networks_and_run_with_them(tmp_path):
     import pytest
 
     from lerobot_safari import SafariConfig
-    from lerobot_safari.experiments.hybrid_study import HybridStudyConfig, needs_ensemble, run_hybrid_study
+    from lerobot_safari.experiments.hybrid_study import HybridStudyConfig, run_hybrid_study, training_needs
 
-    assert not any(needs_ensemble(v) for v in HybridStudyConfig().variants)  # the default runs on one network
-    with pytest.raises(ValueError, match="dynamics_ensemble_size >= 2"):
+    assert not any(training_needs(v) for v in HybridStudyConfig().variants)  # the default: the three heads
+    with pytest.raises(
+        ValueError, match="variant 'shoot32_pessimism10' needs .*--policy.dynamics_ensemble_size"
+    ):
         HybridStudyConfig(variants=["shoot32_pessimism10"])
+    with pytest.raises(ValueError, match="variant 'shoot32_actfam0.3' needs .*--policy.state_action_dae"):
+        HybridStudyConfig(variants=["shoot32_actfam0.3"])
     cfg = HybridStudyConfig(
-        policy=SafariConfig(device="cpu", dynamics_ensemble_size=3), n_seeds=1, n_demos=3, n_heldout=1,
-        n_test=2, train_steps=40, variants=["shoot32_pessimism10"], output_dir=tmp_path / "out",
-        work_dir=tmp_path / "work",
+        policy=SafariConfig(device="cpu", dynamics_ensemble_size=3, state_action_dae=True), n_seeds=1, n_demos=3,
+        n_heldout=1, n_test=2, train_steps=40, variants=["shoot32_pessimism10", "shoot32_actfam0.3"],
+        output_dir=tmp_path / "out", work_dir=tmp_path / "work",
     )  # fmt: skip
     summary = run_hybrid_study(cfg)
-    assert set(summary) == {"bc", "shoot32_pessimism10"}
+    assert set(summary) == {"bc", "shoot32_pessimism10", "shoot32_actfam0.3"}

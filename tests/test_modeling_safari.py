@@ -177,15 +177,16 @@ def test_predict_action_chunk_has_no_side_effects(trained):
     torch.testing.assert_close(policy.failure_predicted, flags, rtol=0, atol=0)
 
 
-def test_dynamics_ensemble_trains_every_member_and_disagrees_off_distribution(demo_root, tmp_path):
+def test_ensemble_and_state_action_dae_train_and_flag_the_unfamiliar(demo_root, tmp_path):
     """Every member learns the transitions (each its own fit), they agree on the demo states more than on
     states far outside them (what pessimism relies on), and the members survive save / from_pretrained."""
     from lerobot.datasets import LeRobotDatasetMetadata
 
+    from lerobot_safari.imagination import denoising_error
     from lerobot_safari.training import load_frames, train_policy
     from tests.conftest import REPO_ID
 
-    cfg = SafariConfig(device="cpu", dynamics_ensemble_size=3, planner_pessimism=1.0)
+    cfg = SafariConfig(device="cpu", dynamics_ensemble_size=3, planner_pessimism=1.0, state_action_dae=True)
     meta = LeRobotDatasetMetadata(REPO_ID, root=demo_root)
     episodes = list(range(10))
     policy, pre, _ = make_policy_for_dataset(cfg, meta, seed=0, train_episodes=episodes)
@@ -201,9 +202,16 @@ def test_dynamics_ensemble_trains_every_member_and_disagrees_off_distribution(de
         return ((deltas - target).pow(2).mean(-1)[:, valid]).mean(-1)  # (K,)
 
     before = member_errors()
-    train_policy(policy, data, steps=600, seed=0, progress=False)
+    history = train_policy(policy, data, steps=600, seed=0, progress=False)
     after = member_errors()
     assert bool((after < 0.3 * before).all()), (before, after)  # every member fits, not only the first
+    # The state-action DAE learns the expert's pairs: its error grows when the action is not the expert's.
+    assert history[-1]["pair_dae_loss"] < 0.5 * history[0]["pair_dae_loss"]
+    with torch.no_grad():
+        pair_dae = policy.model.pair_dae
+        expert = denoising_error(pair_dae, torch.cat([s, a], -1)).median()
+        other = denoising_error(pair_dae, torch.cat([s, a + 2.0], -1)).median()
+    assert other > 3 * expert
     states = load_frames(REPO_ID, demo_root, episodes, cfg, pre)[OBS_STATE]
     with torch.no_grad():
         actions = policy.model.policy(states)
@@ -214,5 +222,6 @@ def test_dynamics_ensemble_trains_every_member_and_disagrees_off_distribution(de
     policy.save_pretrained(tmp_path / "ensemble")
     loaded = SafariPolicy.from_pretrained(tmp_path / "ensemble")
     assert len(loaded.model.dynamics.peers) == 2 and loaded.config.planner_pessimism == 1.0
+    assert loaded.model.pair_dae is not None
     for key, value in policy.state_dict().items():
         torch.testing.assert_close(loaded.state_dict()[key], value, rtol=0, atol=0, equal_nan=True)

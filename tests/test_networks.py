@@ -62,4 +62,4 @@ def test_dynamics_ensemble_predicts_with_its_first_member_and_measures_disagreem
             peer.load_state_dict(
                 {k: v for k, v in ensemble.state_dict().items() if not k.startswith("peers")}
             )
-    assert float(ensemble.step_with_disagreement(s, a)[1].abs().max()) == 0.0  # members that agree
+    assert float(ensemble.step_with_disagreement(s, a)[1].detach().abs().max()) == 0.0  # members that agree

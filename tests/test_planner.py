@@ -169,3 +169,35 @@ def test_pessimism_keeps_the_plan_where_the_ensemble_agrees():
     policy.config.planner_pessimism = 50.0
     cost = plan_cost(m.policy, m.dynamics, m.dae, state, torch.stack([bold, careful]), policy.config)
     assert bool((cost[1] < cost[0]).all())  # the careful plan is the better one under the pessimistic cost
+
+
+@torch.no_grad()
+def test_action_familiarity_keeps_the_plan_near_familiar_actions():
+    """Known answer: a state-action autoencoder that reconstructs the state and nothing of the action, so its
+    error on (s, a) is |a|^2 (only the action is unfamiliar): weighting it must shrink the planned actions, and
+    the penalized cost must prefer the careful plan."""
+
+    class ActionUnfamiliar(torch.nn.Module):
+        def forward(self, pair):
+            return torch.cat([pair[..., :2], torch.zeros_like(pair[..., 2:])], dim=-1)
+
+    settings = {"planner_samples": 256, "planner_iterations": 5, "planner_objective": "trajectory"}
+    policy = known_answer_policy(dim=2, state_action_dae=True, **settings)
+    policy.model.pair_dae = ActionUnfamiliar()
+    m, state = policy.model, torch.tensor([[3.0, -2.0], [-1.5, 1.0]])
+
+    def plan(weight):
+        policy.config.planner_action_familiarity = weight
+        torch.manual_seed(0)
+        return plan_familiar_actions(
+            m.policy, m.dynamics, m.dae, state, None, policy.config, pair_dae=m.pair_dae
+        )[0]
+
+    bold, careful = plan(0.0), plan(20.0)
+    assert bool((careful.norm(dim=-1).mean(-1) < 0.5 * bold.norm(dim=-1).mean(-1)).all())
+    cost = plan_cost(
+        m.policy, m.dynamics, m.dae, state, torch.stack([bold, careful]), policy.config, m.pair_dae
+    )
+    assert bool((cost[1] < cost[0]).all())
+    with pytest.raises(ValueError, match="state_action_dae"):  # the weight without the network: a clear error
+        plan_cost(m.policy, m.dynamics, m.dae, state, bold[None], policy.config)

@@ -52,6 +52,14 @@ VARIANTS = {
         }
         for lam in (1.0, 10.0, 100.0)
     },
+    # State-action familiarity (needs --policy.state_action_dae=true): the default plan plus w x the error of
+    # the DAE on [s, a] for every planned pair.
+    **{
+        f"shoot32_actfam{w:g}": {
+            **RESIDUAL_TRAJ, "beta": 0.2, **TRUST, **SHOOT, "planner_samples": 32, "planner_action_familiarity": w,
+        }
+        for w in (0.1, 0.3, 1.0)
+    },
     "gradient_residual_traj_b0.2_trust": {
         "planner": "gradient", **RESIDUAL_TRAJ, "beta": 0.2, "planner_iterations": 5, "planner_lr": 0.05, **TRUST,
     },
@@ -65,8 +73,9 @@ class HybridStudyConfig:
     env: EnvConfig = field(default_factory=lambda: SafariFetchPickPlaceEnv(perturb_steps=10))
     policy: SafariConfig = field(default_factory=lambda: SafariConfig(device="cpu"))
     phase: str = "tune"  # tune: starts 2000+; test: the reserved test starts 1000-1999
-    # Default: every variant that acts with one dynamics network (the pessimism ones need an ensemble).
-    variants: list[str] = field(default_factory=lambda: [v for v in VARIANTS if not needs_ensemble(v)])
+    # Default: every variant that acts with the three heads alone (pessimism needs an ensemble, action
+    # familiarity the state-action DAE).
+    variants: list[str] = field(default_factory=lambda: [v for v in VARIANTS if not training_needs(v)])
     n_seeds: int = 5
     first_seed: int = 0
     n_demos: int = 20
@@ -82,16 +91,24 @@ class HybridStudyConfig:
         unknown = sorted(set(self.variants) - set(VARIANTS))
         if unknown:
             raise ValueError(f"variants {unknown} are unknown; choose from {sorted(VARIANTS)}")
-        pessimistic = [v for v in self.variants if needs_ensemble(v)]
-        if pessimistic and self.policy.dynamics_ensemble_size < 2:
-            raise ValueError(
-                f"variants {pessimistic} penalize the disagreement of a dynamics ensemble: pass "
-                f"--policy.dynamics_ensemble_size >= 2 (got {self.policy.dynamics_ensemble_size})"
-            )
+        for v in self.variants:
+            for flag, ok in training_needs(v).items():
+                if not ok(getattr(self.policy, flag)):
+                    raise ValueError(
+                        f"variant {v!r} needs networks trained with another --policy.{flag} "
+                        f"(got {getattr(self.policy, flag)}): pessimism needs dynamics_ensemble_size >= 2, "
+                        "action familiarity state_action_dae=true"
+                    )
 
 
-def needs_ensemble(variant: str) -> bool:
-    return VARIANTS[variant].get("planner_pessimism", 0.0) > 0
+def training_needs(variant: str) -> dict:
+    """{SafariConfig training field: test its value must pass} for the networks a variant acts with."""
+    needs = {}
+    if VARIANTS[variant].get("planner_pessimism", 0.0) > 0:
+        needs["dynamics_ensemble_size"] = lambda k: k >= 2
+    if VARIANTS[variant].get("planner_action_familiarity", 0.0) > 0:
+        needs["state_action_dae"] = bool
+    return needs
 
 
 def starts(cfg: HybridStudyConfig, k: int) -> list[int]:
