@@ -193,3 +193,33 @@ def test_a_failing_seed_is_named_and_the_others_still_run(tmp_path):
     with pytest.raises(RuntimeError, match=r"experiment seeds failed: \{0: .ValueError: .*other settings"):
         run_experiment(cfg, made_by="test")
     assert (tmp_path / "out" / "seed_001.json").exists() and not (tmp_path / "out" / "seed_000.json").exists()
+
+
+def test_fig5a_summary_pairs_each_gamma_with_all_passive():
+    from lerobot_safari.experiments.table1 import markdown, summarize
+
+    cfg = ExperimentConfig(experiment="fig5a", n_demos=20, n_heldout=1, gammas=[0.0, 0.5], n_test=10)
+
+    def run(solved):
+        timings = dict.fromkeys(
+            ("record_s", "gate_train_s", "active_episodes_s", "final_train_s", "test_s"), 1.0
+        )
+        return {
+            "solved": solved,
+            "success": solved / 10,
+            "expert_frames": 100,
+            "tries": 10,
+            "timings": timings,
+        }
+
+    seeds = [
+        {"methods": {"gamma_0": run(a), "gamma_0.5": run(b)}, "wall_s": 1.0}
+        for a, b in [(3, 5), (4, 4), (6, 5), (2, 6)]
+    ]
+    vs = summarize(cfg, seeds)["vs_gamma_0"]
+    assert set(vs) == {"gamma_0.5"}
+    assert (
+        vs["gamma_0.5"]["wins_pct"] == 50.0 and vs["gamma_0.5"]["losses_pct"] == 25.0
+    )  # ties count for neither
+    assert vs["gamma_0.5"]["mean_diff"] == pytest.approx(12.5)  # (+20 + 0 - 10 + 40) / 4 points
+    assert "| gamma_0.5 | 50 % | 25 % | +12.5" in markdown(cfg, summarize(cfg, seeds), seeds)

@@ -443,7 +443,17 @@ def summarize(cfg: ExperimentConfig, seeds: list[dict]) -> dict:
                     "al_losses_pct": win_share(solved[n], solved[reference]),
                     **paired_summary(success[reference], success[n]),
                 }
-    return {"n_seeds": len(seeds), "methods": per_method, "al_vs": comparisons}
+    # Fig. 5A: does each share of robot-requested demos beat all-passive (gamma = 0), seed by seed?
+    vs_passive = {}
+    if cfg.experiment == "fig5a" and names and len(seeds) > 1:
+        base = names[0]
+        for n in names[1:]:
+            vs_passive[n] = {
+                "wins_pct": win_share(solved[n], solved[base]),
+                "losses_pct": win_share(solved[base], solved[n]),
+                **paired_summary(success[n], success[base]),
+            }
+    return {"n_seeds": len(seeds), "methods": per_method, "al_vs": comparisons, "vs_gamma_0": vs_passive}
 
 
 def share_at_step0(steps: list[int]) -> float | None:
@@ -485,6 +495,20 @@ def markdown(cfg: ExperimentConfig, summary: dict, seeds: list[dict]) -> str:
         for n, c in summary["al_vs"].items():
             lines.append(
                 f"| {n} | {c['al_wins_pct']:.0f} % | {c['al_losses_pct']:.0f} % | {c['mean_diff']:+.1f} ± {c['se']:.1f} | "
+                f"{c['ci95_low']:+.1f} .. {c['ci95_high']:+.1f} |"
+            )
+    if summary.get("vs_gamma_0"):
+        lines += [
+            "",
+            "Each share of robot-requested demos against all-passive demos (gamma = 0), paired by seed: % of seeds "
+            "in which it solved more test instances, and the difference in points.",
+            "",
+            "| run vs gamma_0 | wins | losses | difference (± SE) | 95% CI |",
+            "|---|---|---|---|---|",
+        ]
+        for n, c in summary["vs_gamma_0"].items():
+            lines.append(
+                f"| {n} | {c['wins_pct']:.0f} % | {c['losses_pct']:.0f} % | {c['mean_diff']:+.1f} ± {c['se']:.1f} | "
                 f"{c['ci95_low']:+.1f} .. {c['ci95_high']:+.1f} |"
             )
     if summary.get("excluded_seeds"):
