@@ -223,3 +223,27 @@ def test_fig5a_summary_pairs_each_gamma_with_all_passive():
     )  # ties count for neither
     assert vs["gamma_0.5"]["mean_diff"] == pytest.approx(12.5)  # (+20 + 0 - 10 + 40) / 4 points
     assert "| gamma_0.5 | 50 % | 25 % | +12.5" in markdown(cfg, summarize(cfg, seeds), seeds)
+
+
+def test_compare_experiments_pairs_runs_by_seed_and_refuses_other_test_starts(tmp_path):
+    from lerobot_safari.experiments.table1 import compare_experiments
+
+    def write(folder, k, solved, test_seeds=(1000, 1024)):
+        folder.mkdir(exist_ok=True)
+        methods = {name: {"solved": n, "success": n / 25} for name, n in solved.items()}
+        (folder / f"seed_{k:03d}.json").write_text(
+            json.dumps({"test_seeds": list(test_seeds), "methods": methods})
+        )
+
+    a, b = tmp_path / "a", tmp_path / "b"
+    for k, (x, y) in enumerate([(19, 15), (16, 11), (12, 12)]):
+        write(a, k, {"gamma_0": 10, "gamma_0.8": x})
+        write(b, k, {"gamma_0": 10, "gamma_0.8": y})
+    write(a, 3, {"gamma_0.8": 20})  # a seed only A has: not paired
+    c = compare_experiments(a, b)["gamma_0.8"]
+    assert c["seeds"] == ["seed_000.json", "seed_001.json", "seed_002.json"]
+    assert c["a_wins_pct"] == pytest.approx(200 / 3) and c["ties"] == 1
+    assert c["mean_diff"] == pytest.approx(100 * (4 + 5 + 0) / 25 / 3)
+    write(b, 2, {"gamma_0.8": 12}, test_seeds=(2000, 2024))
+    with pytest.raises(ValueError, match="seed_002.json: test starts"):
+        compare_experiments(a, b)

@@ -638,3 +638,30 @@ def run_experiment(cfg: ExperimentConfig, made_by: str | None = None) -> dict:
     print(md)
     print(f"results: {out}")
     return summary
+
+
+def compare_experiments(a_dir: Path, b_dir: Path) -> dict:
+    """Two experiments on the same seeds (e.g. Table II with SAFARI's gate and with ZERO), run by run: for
+    every run name both hold, on the seeds both finished, the paired difference a − b in points and the share
+    of seeds in which a solved more test instances. The seeds must have the same test starts."""
+    a = {p.name: json.loads(p.read_text()) for p in sorted(Path(a_dir).glob("seed_*.json"))}
+    b = {p.name: json.loads(p.read_text()) for p in sorted(Path(b_dir).glob("seed_*.json"))}
+    shared = sorted(set(a) & set(b))
+    for name in shared:
+        if a[name]["test_seeds"] != b[name]["test_seeds"]:
+            raise ValueError(
+                f"{name}: test starts {a[name]['test_seeds']} vs {b[name]['test_seeds']}: not paired"
+            )
+    runs = sorted({r for n in shared for r in a[n]["methods"]} & {r for n in shared for r in b[n]["methods"]})
+    out = {}
+    for run in runs:
+        seeds = [n for n in shared if run in a[n]["methods"] and run in b[n]["methods"]]
+        sa = [a[n]["methods"][run]["solved"] for n in seeds]
+        sb = [b[n]["methods"][run]["solved"] for n in seeds]
+        pa = [100 * a[n]["methods"][run]["success"] for n in seeds]
+        pb = [100 * b[n]["methods"][run]["success"] for n in seeds]
+        out[run] = {
+            "seeds": seeds, "solved_a": sa, "solved_b": sb,
+            "a_wins_pct": win_share(sa, sb), "a_losses_pct": win_share(sb, sa), **paired_summary(pa, pb),
+        }  # fmt: skip
+    return out

@@ -1,0 +1,45 @@
+"""Pair two experiments seed by seed, run by run (e.g. Table II with SAFARI's gate vs the ZERO control).
+
+python scripts/compare_experiments.py A_DIR B_DIR [--output OUT.md]   # writes OUT.md and OUT.json
+"""
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from lerobot_safari.experiments.table1 import compare_experiments
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__)
+    parser.add_argument("a_dir", type=Path)
+    parser.add_argument("b_dir", type=Path)
+    parser.add_argument("--output", type=Path, default=None)
+    args = parser.parse_args()
+    result = compare_experiments(args.a_dir, args.b_dir)
+    command = " ".join(["python scripts/compare_experiments.py", *sys.argv[1:]])
+    lines = [
+        f"A = `{args.a_dir}`, B = `{args.b_dir}`, paired by seed (same test starts).",
+        "",
+        "| run | seeds | solved A | solved B | A wins | A loses | A − B, points (± SE) | 95% t-CI |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for run, c in result.items():
+        lines.append(
+            f"| {run} | {len(c['seeds'])} | {c['solved_a']} | {c['solved_b']} | {c['a_wins_pct']:.0f} % | "
+            f"{c['a_losses_pct']:.0f} % | {c['mean_diff']:+.1f} ± {c['se']:.1f} | "
+            f"{c['ci95_low']:+.1f} .. {c['ci95_high']:+.1f} |"
+        )
+    md = "\n".join(lines) + f"\n\nMade by: `{command}`\n"
+    print(md)
+    if args.output:
+        args.output.parent.mkdir(parents=True, exist_ok=True)
+        args.output.write_text(md)
+        args.output.with_suffix(".json").write_text(
+            json.dumps({"command": command, "runs": result}, indent=2)
+        )
+
+
+if __name__ == "__main__":
+    main()
