@@ -27,8 +27,8 @@ def main() -> None:
     ]
     for run, c in result.items():
         lines.append(
-            f"| {run} | {len(c['seeds'])} | {c['solved_a']} | {c['solved_b']} | {c['a_wins_pct']:.0f} % | "
-            f"{c['a_losses_pct']:.0f} % | {c['mean_diff']:+.1f} ± {c['se']:.1f} | "
+            f"| {run} | {len(c['seeds'])} | {c['solved_a']} | {c['solved_b']} | {c['wins_pct']:.0f} % | "
+            f"{c['losses_pct']:.0f} % | {c['mean_diff']:+.1f} ± {c['se']:.1f} | "
             f"{c['ci95_low']:+.1f} .. {c['ci95_high']:+.1f} |"
         )
     md = "\n".join(lines) + f"\n\nMade by: `{command}`\n"

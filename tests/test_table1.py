@@ -242,7 +242,7 @@ def test_compare_experiments_pairs_runs_by_seed_and_refuses_other_test_starts(tm
     write(a, 3, {"gamma_0.8": 20})  # a seed only A has: not paired
     c = compare_experiments(a, b)["gamma_0.8"]
     assert c["seeds"] == ["seed_000.json", "seed_001.json", "seed_002.json"]
-    assert c["a_wins_pct"] == pytest.approx(200 / 3) and c["ties"] == 1
+    assert c["wins_pct"] == pytest.approx(200 / 3) and c["ties"] == 1
     assert c["mean_diff"] == pytest.approx(100 * (4 + 5 + 0) / 25 / 3)
     write(b, 2, {"gamma_0.8": 12}, test_seeds=(2000, 2024))
     with pytest.raises(ValueError, match="seed_002.json: test starts"):

@@ -415,6 +415,25 @@ def win_share(a: list[float], b: list[float]) -> float:
     return 100.0 * float(np.mean(np.asarray(a) > np.asarray(b)))
 
 
+def seed_by_seed(solved_a, solved_b, success_a, success_b) -> dict:
+    """a against b on the same seeds: % of seeds in which a solved more test instances (the paper's Table I
+    entry) and fewer (ties count for neither), and the paired difference a - b in points."""
+    return {
+        "wins_pct": win_share(solved_a, solved_b),
+        "losses_pct": win_share(solved_b, solved_a),
+        **paired_summary(success_a, success_b),
+    }
+
+
+def comparison_rows(comparisons: dict) -> list[str]:
+    """Markdown rows of `seed_by_seed` results: name | wins | losses | difference ± SE | 95% CI."""
+    return [
+        f"| {n} | {c['wins_pct']:.0f} % | {c['losses_pct']:.0f} % | {c['mean_diff']:+.1f} ± {c['se']:.1f} | "
+        f"{c['ci95_low']:+.1f} .. {c['ci95_high']:+.1f} |"
+        for n, c in comparisons.items()
+    ]
+
+
 def summarize(cfg: ExperimentConfig, seeds: list[dict]) -> dict:
     names = [name for name, _, _ in seed_runs(cfg)]
     solved = {n: [s["methods"][n]["solved"] for s in seeds] for n in names}
@@ -433,26 +452,16 @@ def summarize(cfg: ExperimentConfig, seeds: list[dict]) -> dict:
             "query_at_step0": share_at_step0(steps),
             "query_step_median": float(np.median(steps)) if steps else None,
         }  # fmt: skip
-    reference = "al" if cfg.experiment == "table1" else None
-    comparisons = {}
-    if reference in names:
+    # Table I: AL against each baseline; Fig. 5A: each share of robot-requested demos against all-passive.
+    comparisons, vs_passive = {}, {}
+    if cfg.experiment == "table1" and "al" in names:
         for n in names:
-            if n != reference:
-                comparisons[n] = {
-                    "al_wins_pct": win_share(solved[reference], solved[n]),
-                    "al_losses_pct": win_share(solved[n], solved[reference]),
-                    **paired_summary(success[reference], success[n]),
-                }
-    # Fig. 5A: does each share of robot-requested demos beat all-passive (gamma = 0), seed by seed?
-    vs_passive = {}
+            if n != "al":
+                comparisons[n] = seed_by_seed(solved["al"], solved[n], success["al"], success[n])
     if cfg.experiment == "fig5a" and names and len(seeds) > 1:
         base = names[0]
         for n in names[1:]:
-            vs_passive[n] = {
-                "wins_pct": win_share(solved[n], solved[base]),
-                "losses_pct": win_share(solved[base], solved[n]),
-                **paired_summary(success[n], success[base]),
-            }
+            vs_passive[n] = seed_by_seed(solved[n], solved[base], success[n], success[base])
     return {"n_seeds": len(seeds), "methods": per_method, "al_vs": comparisons, "vs_gamma_0": vs_passive}
 
 
@@ -491,12 +500,8 @@ def markdown(cfg: ExperimentConfig, summary: dict, seeds: list[dict]) -> str:
             "",
             "| AL vs | AL wins | AL loses | AL − baseline (± SE) | 95% CI |",
             "|---|---|---|---|---|",
+            *comparison_rows(summary["al_vs"]),
         ]
-        for n, c in summary["al_vs"].items():
-            lines.append(
-                f"| {n} | {c['al_wins_pct']:.0f} % | {c['al_losses_pct']:.0f} % | {c['mean_diff']:+.1f} ± {c['se']:.1f} | "
-                f"{c['ci95_low']:+.1f} .. {c['ci95_high']:+.1f} |"
-            )
     if summary.get("vs_gamma_0"):
         lines += [
             "",
@@ -505,12 +510,8 @@ def markdown(cfg: ExperimentConfig, summary: dict, seeds: list[dict]) -> str:
             "",
             "| run vs gamma_0 | wins | losses | difference (± SE) | 95% CI |",
             "|---|---|---|---|---|",
+            *comparison_rows(summary["vs_gamma_0"]),
         ]
-        for n, c in summary["vs_gamma_0"].items():
-            lines.append(
-                f"| {n} | {c['wins_pct']:.0f} % | {c['losses_pct']:.0f} % | {c['mean_diff']:+.1f} ± {c['se']:.1f} | "
-                f"{c['ci95_low']:+.1f} .. {c['ci95_high']:+.1f} |"
-            )
     if summary.get("excluded_seeds"):
         lines += ["", f"Excluded (a method could not collect its N demos): {summary['excluded_seeds']}"]
     walls = [s["wall_s"] for s in seeds]
@@ -660,8 +661,5 @@ def compare_experiments(a_dir: Path, b_dir: Path) -> dict:
         sb = [b[n]["methods"][run]["solved"] for n in seeds]
         pa = [100 * a[n]["methods"][run]["success"] for n in seeds]
         pb = [100 * b[n]["methods"][run]["success"] for n in seeds]
-        out[run] = {
-            "seeds": seeds, "solved_a": sa, "solved_b": sb,
-            "a_wins_pct": win_share(sa, sb), "a_losses_pct": win_share(sb, sa), **paired_summary(pa, pb),
-        }  # fmt: skip
+        out[run] = {"seeds": seeds, "solved_a": sa, "solved_b": sb, **seed_by_seed(sa, sb, pa, pb)}
     return out
