@@ -1,6 +1,15 @@
-import numpy as np
+import shutil
 
-from lerobot_safari.experiments.fig5b import Fig5BConfig, prediction_scores, run_fig5b
+import numpy as np
+import pytest
+
+from lerobot_safari.experiments.fig5b import (
+    Fig5BConfig,
+    normalize_by_step,
+    prediction_scores,
+    run_fig5b,
+    step_scale,
+)
 
 
 def test_prediction_scores_known_values():
@@ -20,3 +29,20 @@ def test_fig5b_smoke(tmp_path):
     conformal = seeds[0]["T"]["0"]["conformal"]
     assert conformal["validation_successes"] >= 0 and conformal["threshold"] > 0
     assert "Conformal threshold" in (tmp_path / "out" / "results.md").read_text()
+    assert seeds[0]["T"]["2"]["conformal_normalized"]["threshold"] > 0
+    # The traces are kept: scoring again needs neither the policy nor the simulator.
+    first = (tmp_path / "out" / "seed0.json").read_text()
+    shutil.rmtree(tmp_path / "work")
+    run_fig5b(cfg)
+    assert (tmp_path / "out" / "seed0.json").read_text() == first and not (tmp_path / "work").exists()
+
+
+def test_step_scale_is_the_per_step_median_and_carries_its_last_value():
+    scale = step_scale([np.array([2.0, 4.0, 6.0]), np.array([4.0, 8.0])])
+    assert scale.tolist() == [3.0, 6.0, 6.0]
+    assert normalize_by_step(np.array([3.0, 12.0, 6.0, 12.0]), scale).tolist() == [1.0, 2.0, 1.0, 2.0]
+
+
+def test_fig5b_rejects_a_false_stop_rate_outside_0_1():
+    with pytest.raises(ValueError, match="false_stop_rate must be in"):
+        Fig5BConfig(false_stop_rate=1.5)

@@ -8,6 +8,12 @@ F1 of "predicted" against "failed", the mean step at which failures are predicte
 A second rule, the conformal threshold, fixes the false-stop rate instead: per T, the threshold that at most
 `false_stop_rate` of successful *validation* episodes (own starts, outside the test range) would cross
 (`calibration.conformal_threshold`), so that the T's are compared at the same rate of stopped successes.
+A third rule, the step-normalized conformal threshold, divides u_t by its median at step t over all validation
+episodes (outcomes not used) before the same conformal calibration: u is high early in every episode (the
+perturbed start), so one constant threshold either fires early on successes or late on failures.
+
+The u traces of every episode are kept (`traces_seed<k>.npz`), so the rules are scored again from them without
+simulating (`analyze_seed`); `--tune=true` moves demos, test and validation starts outside the reported ones.
 """
 
 import dataclasses
@@ -31,6 +37,7 @@ from lerobot_safari.training import load_frames
 VALIDATION_SEED_START = (
     3000  # outside the test starts (1000-1999) and the tuning starts (2000+) of the studies
 )
+TUNING_OFFSET = 1_000_000  # --tune=true: every seed of the run far from the reported ones
 
 
 @dataclass
@@ -46,8 +53,20 @@ class Fig5BConfig:
     n_validation: int = 50
     false_stop_rate: float = 0.1
     train_steps: int = 5000
-    output_dir: Path = Path("docs/results/fig5b")
+    # Choose rules here: demo, test and validation starts outside everything the reported figure uses.
+    tune: bool = False
+    output_dir: Path | None = None  # default: docs/results/fig5b (tune: docs/results/fig5b_tune)
     work_dir: Path = Path("outputs/fig5b")
+
+    def __post_init__(self):
+        if self.output_dir is None:
+            self.output_dir = Path("docs/results/fig5b_tune" if self.tune else "docs/results/fig5b")
+        if not 0 < self.false_stop_rate < 1:
+            raise ValueError(f"false_stop_rate must be in (0, 1), got {self.false_stop_rate}")
+
+    @property
+    def offset(self) -> int:
+        return TUNING_OFFSET if self.tune else 0
 
 
 def prediction_scores(first_steps: list[int | None], failed: list[bool]) -> dict:
@@ -81,47 +100,109 @@ def first_crossing(u: np.ndarray, threshold: float) -> int | None:
     return int(over[0]) if len(over) else None
 
 
-def run_seed(cfg: Fig5BConfig, k: int) -> dict:
-    root = cfg.work_dir / f"seed{k}"
+def step_scale(validation_traces: list[np.ndarray]) -> np.ndarray:
+    """Median u at each step over the validation episodes (all outcomes), the last value carried on."""
+    longest = max(len(u) for u in validation_traces)
+    padded = np.full((len(validation_traces), longest), np.nan)
+    for i, u in enumerate(validation_traces):
+        padded[i, : len(u)] = u
+    return np.nanmedian(padded, axis=0)
+
+
+def normalize_by_step(u: np.ndarray, scale: np.ndarray) -> np.ndarray:
+    """u_t / scale_t (steps past the scale's end use its last value)."""
+    steps = np.minimum(np.arange(len(u)), len(scale) - 1)
+    return u / np.maximum(scale[steps], 1e-12)
+
+
+def rollout_traces(cfg: Fig5BConfig, k: int) -> dict:
+    """Train seed k's policy, run it on the test and validation starts, and return the u traces per T."""
+    root = cfg.work_dir / (f"tune_seed{k}" if cfg.tune else f"seed{k}")
     nominal = dataclasses.replace(cfg.env, perturb_steps=0)
+    demo_seeds = range(cfg.offset + k * 100 + 20_000, 2**31 - 1)
     trained = seed_policy(
-        nominal, cfg.policy, root, "local/fig5b", cfg.n_demos, cfg.n_heldout, range(k * 100 + 20_000, 2**31 - 1),
-        cfg.train_steps, seed=k,
-    )  # fmt: skip
+        nominal,
+        cfg.policy,
+        root,
+        "local/fig5b",
+        cfg.n_demos,
+        cfg.n_heldout,
+        demo_seeds,
+        cfg.train_steps,
+        seed=k,
+    )
     policy, pre = trained.policy, trained.preprocessor
-    starts = list(range(TEST_SEED_START + k * cfg.n_test, TEST_SEED_START + (k + 1) * cfg.n_test))
+    first_test = cfg.offset + TEST_SEED_START + k * cfg.n_test
+    starts = list(range(first_test, first_test + cfg.n_test))
     results = rollout_policy(
         policy, pre, trained.postprocessor, cfg.env, starts, progress=False, record_states=True
     )
     heldout = load_frames("local/fig5b", root, trained.heldout_episodes, policy.config, pre)
-    first_validation = VALIDATION_SEED_START + k * cfg.n_validation
+    first_validation = cfg.offset + VALIDATION_SEED_START + k * cfg.n_validation
     validation = rollout_policy(
         policy, pre, trained.postprocessor, cfg.env, list(range(first_validation, first_validation + cfg.n_validation)),
         progress=False, record_states=True,
     )  # fmt: skip
-    failed = [not r.success for r in results]
-    per_t = {}
+    out = {
+        "starts": np.array([starts[0], starts[-1]]),
+        "failed": np.array([not r.success for r in results]),
+        "validation_success": np.array([r.success for r in validation]),
+    }
     for horizon in cfg.horizons:
         u_heldout = policy.imagined_uncertainty(heldout, horizon=horizon)
         reference = interpolate_quantile(heldout_quantiles(u_heldout), policy.config.heldout_quantile)
-        threshold = float(policy.config.failure_factor * reference)
-        traces = [uncertainty_trace(policy, r, horizon) for r in results]
-        max_u = [float(u.max()) for u in traces]
+        out[f"threshold_T{horizon}"] = np.array(float(policy.config.failure_factor * reference))
+        out[f"test_T{horizon}"] = padded([uncertainty_trace(policy, r, horizon) for r in results])
+        out[f"validation_T{horizon}"] = padded([uncertainty_trace(policy, r, horizon) for r in validation])
+    return out
+
+
+def padded(traces: list[np.ndarray]) -> np.ndarray:
+    """Episodes of different lengths as one (episodes, longest) array, NaN past each episode's end."""
+    out = np.full((len(traces), max(len(u) for u in traces)), np.nan, dtype=np.float32)
+    for i, u in enumerate(traces):
+        out[i, : len(u)] = u
+    return out
+
+
+def unpadded(array: np.ndarray) -> list[np.ndarray]:
+    return [row[~np.isnan(row)].astype(float) for row in array]
+
+
+def analyze_seed(cfg: Fig5BConfig, k: int, traces: dict) -> dict:
+    """Every rule's scores per T, from the stored traces of seed k (no simulation)."""
+    failed = [bool(f) for f in traces["failed"]]
+    ok = np.asarray(traces["validation_success"], dtype=bool)
+    per_t = {}
+    for horizon in cfg.horizons:
+        tests = unpadded(traces[f"test_T{horizon}"])
+        validation = unpadded(traces[f"validation_T{horizon}"])
+        threshold = float(traces[f"threshold_T{horizon}"])
         conformal = conformal_threshold(
-            [uncertainty_trace(policy, r, horizon).max() for r in validation if r.success],
-            cfg.false_stop_rate,
+            [u.max() for u, s in zip(validation, ok, strict=True) if s], cfg.false_stop_rate
         )
+        scale = step_scale(validation)
+        z_tests = [normalize_by_step(u, scale) for u in tests]
+        z_validation = [normalize_by_step(u, scale) for u, s in zip(validation, ok, strict=True) if s]
+        normalized = conformal_threshold([z.max() for z in z_validation], cfg.false_stop_rate)
         per_t[str(horizon)] = {
             "threshold": threshold,
-            **prediction_scores([first_crossing(u, threshold) for u in traces], failed),
-            "auroc_max_u": auroc(max_u, failed),
+            **prediction_scores([first_crossing(u, threshold) for u in tests], failed),
+            "auroc_max_u": auroc([float(u.max()) for u in tests], failed),
+            "auroc_max_normalized_u": auroc([float(z.max()) for z in z_tests], failed),
             "conformal": {
                 "threshold": conformal,
-                "validation_successes": int(sum(r.success for r in validation)),
-                **prediction_scores([first_crossing(u, conformal) for u in traces], failed),
+                "validation_successes": int(ok.sum()),
+                **prediction_scores([first_crossing(u, conformal) for u in tests], failed),
+            },
+            "conformal_normalized": {
+                "threshold": normalized,
+                "validation_successes": int(ok.sum()),
+                **prediction_scores([first_crossing(z, normalized) for z in z_tests], failed),
             },
         }
-    return {"seed": k, "starts": [starts[0], starts[-1]], "failure_rate": float(np.mean(failed)), "T": per_t}
+    starts = [int(v) for v in traces["starts"]]
+    return {"seed": k, "starts": starts, "failure_rate": float(np.mean(failed)), "T": per_t}
 
 
 def plot(seeds: list[dict], horizons: list[int], path: Path) -> None:
@@ -132,9 +213,9 @@ def plot(seeds: list[dict], horizons: list[int], path: Path) -> None:
 
     fig, ax = plt.subplots(figsize=(6, 3.8))
     twin = ax.twinx()
-    for rule, style in (("calibrated", "-"), ("conformal", "--")):
+    for rule, style in (("calibrated", "-"), ("conformal", "--"), ("conformal_normalized", ":")):
         rows = [
-            [s["T"][str(t)] if rule == "calibrated" else s["T"][str(t)]["conformal"] for t in horizons]
+            [s["T"][str(t)] if rule == "calibrated" else s["T"][str(t)][rule] for t in horizons]
             for s in seeds
         ]
         f1 = np.array([[r["f1"] for r in row] for row in rows])
@@ -156,20 +237,25 @@ def plot(seeds: list[dict], horizons: list[int], path: Path) -> None:
 
 
 def run_fig5b(cfg: Fig5BConfig) -> list[dict]:
+    """Per seed: simulate once (the traces are kept; a seed with a traces file is not simulated again), then
+    score every rule from the traces; write results.md and fig5b.png."""
     cfg.output_dir.mkdir(parents=True, exist_ok=True)
     seeds = []
     for k in tqdm(range(cfg.n_seeds), desc="Fig. 5B seeds"):
-        path = cfg.output_dir / f"seed{k}.json"
-        done = json.loads(path.read_text()) if path.exists() else None
-        if done is not None and all("conformal" in done["T"].get(str(t), {}) for t in cfg.horizons):
-            seeds.append(done)
-            continue
-        result = run_seed(cfg, k)
-        path.write_text(json.dumps(result, indent=2))
+        path = cfg.output_dir / f"traces_seed{k}.npz"
+        if not path.exists():
+            traces = rollout_traces(cfg, k)
+            tmp = path.with_name(path.stem + ".tmp.npz")
+            np.savez_compressed(tmp, **traces)
+            tmp.replace(path)
+        with np.load(path) as stored:
+            result = analyze_seed(cfg, k, dict(stored))
+        (cfg.output_dir / f"seed{k}.json").write_text(json.dumps(result, indent=2))
         seeds.append(result)
     lines = [
-        "| T | precision | recall | F1 (95% t-CI) | always-fail F1 | mean step to predict | AUROC max-u |",
-        "|---|---|---|---|---|---|---|",
+        "| T | precision | recall | F1 (95% t-CI) | always-fail F1 | mean step to predict | AUROC max-u | AUROC max "
+        "normalized u |",
+        "|---|---|---|---|---|---|---|---|",
     ]
     for t in cfg.horizons:
         rows = [s["T"][str(t)] for s in seeds]
@@ -180,27 +266,22 @@ def run_fig5b(cfg: Fig5BConfig) -> list[dict]:
             f"| {t} | {np.nanmean([r['precision'] for r in rows]):.2f} | {np.nanmean([r['recall'] for r in rows]):.2f}"
             f" | {mean_f1:.2f} ({low:.2f}..{high:.2f}) | {np.nanmean([r['always_fail_f1'] for r in rows]):.2f}"
             f" | {np.nanmean([r['mean_step_to_predict'] for r in rows]):.1f}"
-            f" | {np.nanmean([r['auroc_max_u'] for r in rows]):.2f} |"
+            f" | {np.nanmean([r['auroc_max_u'] for r in rows]):.2f}"
+            f" | {np.nanmean([r['auroc_max_normalized_u'] for r in rows]):.2f} |"
         )
-    lines += [
-        "",
-        f"Conformal threshold (at most {cfg.false_stop_rate:g} of successful validation episodes stopped):",
-        "",
-        "| T | precision | recall | F1 (95% t-CI) | mean step to predict | false stops on test successes |",
-        "|---|---|---|---|---|---|",
-    ]
-    for t in cfg.horizons:
-        rows = [s["T"][str(t)]["conformal"] for s in seeds]
-        f1 = [r["f1"] for r in rows]
-        low, high = t_interval(f1)
-        false_stops = [
-            (r["precision_den"] - r["tp"]) / r["successes"] if r["successes"] else float("nan") for r in rows
+    titles = {
+        "conformal": "Conformal threshold on u",
+        "conformal_normalized": "Conformal threshold on u_t / (median u at step t over validation episodes)",
+    }
+    for rule, title in titles.items():
+        lines += [
+            "",
+            f"{title} (at most {cfg.false_stop_rate:g} of successful validation episodes stopped):",
+            "",
+            "| T | precision | recall | F1 (95% t-CI) | mean step to predict | false stops on test successes |",
+            "|---|---|---|---|---|---|",
+            *[conformal_row(t, [s["T"][str(t)][rule] for s in seeds]) for t in cfg.horizons],
         ]
-        lines.append(
-            f"| {t} | {np.nanmean([r['precision'] for r in rows]):.2f} | {np.nanmean([r['recall'] for r in rows]):.2f}"
-            f" | {np.nanmean(f1):.2f} ({low:.2f}..{high:.2f}) | {np.nanmean([r['mean_step_to_predict'] for r in rows]):.1f}"
-            f" | {np.nanmean(false_stops):.2f} |"
-        )
     command = " ".join(["python scripts/fig5b.py", *sys.argv[1:]])
     md = (
         "\n".join(lines)
@@ -210,3 +291,16 @@ def run_fig5b(cfg: Fig5BConfig) -> list[dict]:
     plot(seeds, cfg.horizons, cfg.output_dir / "fig5b.png")
     print(md)
     return seeds
+
+
+def conformal_row(t: int, rows: list[dict]) -> str:
+    f1 = [r["f1"] for r in rows]
+    low, high = t_interval(f1)
+    false_stops = [
+        (r["precision_den"] - r["tp"]) / r["successes"] if r["successes"] else float("nan") for r in rows
+    ]
+    return (
+        f"| {t} | {np.nanmean([r['precision'] for r in rows]):.2f} | {np.nanmean([r['recall'] for r in rows]):.2f}"
+        f" | {np.nanmean(f1):.2f} ({low:.2f}..{high:.2f}) | {np.nanmean([r['mean_step_to_predict'] for r in rows]):.1f}"
+        f" | {np.nanmean(false_stops):.2f} |"
+    )
