@@ -247,3 +247,19 @@ def test_compare_experiments_pairs_runs_by_seed_and_refuses_other_test_starts(tm
     write(b, 2, {"gamma_0.8": 12}, test_seeds=(2000, 2024))
     with pytest.raises(ValueError, match="seed_002.json: test starts"):
         compare_experiments(a, b)
+
+
+def test_a_gate_that_never_asks_is_kept_marked_incomplete_and_its_seed_excluded(tmp_path):
+    from lerobot_safari.experiments.table1 import run_experiment
+
+    cfg = ExperimentConfig(
+        quick=True, methods=["pl", "al"], output_dir=tmp_path / "out", work_dir=tmp_path / "work"
+    )
+    cfg.policy.u_thr = 1e12  # the gate never fires: no robot-requested demo in 20 x 2 tries
+    with pytest.raises(
+        RuntimeError, match=r"no complete experiment seed .*al: only 0 of 2 demos after 40 tries"
+    ):
+        run_experiment(cfg, made_by="test")
+    al = json.loads((tmp_path / "out" / "seed_000.json").read_text())["methods"]["al"]
+    assert al["incomplete"] == "al: only 0 of 2 demos after 40 tries" and al["demos"] == 3
+    assert al["n_test"] == cfg.n_test and al["no_query"] == 40
