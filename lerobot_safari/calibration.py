@@ -54,6 +54,18 @@ def failure_threshold(config: SafariConfig, err_train_value: Tensor, quantiles: 
     return config.failure_factor * reference_level(config, err_train_value, quantiles)
 
 
+# A held-out state this many training standard deviations from the training mean means a dimension that barely
+# varied in the training episodes (e.g. the goal, constant within an episode, with one training demo).
+OUT_OF_SCALE_STD = 100.0
+
+
+def out_of_scale_dims(normalized_states: Tensor, limit: float = OUT_OF_SCALE_STD) -> list[int]:
+    """State dimensions whose normalized held-out values exceed `limit` training standard deviations. Their
+    squared errors dwarf every other dimension's, so u (and any threshold calibrated on it) measures only them."""
+    flat = normalized_states.reshape(-1, normalized_states.shape[-1])
+    return torch.nonzero(flat.abs().amax(dim=0) > limit).flatten().tolist()
+
+
 def conformal_threshold(max_u_successes, alpha: float) -> float:
     """Split-conformal stop threshold: the k-th smallest episode-max u of n successful validation episodes,
     k = ceil((n + 1)(1 - alpha)), so that a new successful episode exceeds it with probability <= alpha.

@@ -23,6 +23,7 @@ from lerobot.utils.feature_utils import dataset_to_policy_features
 from torch import Tensor
 from tqdm import trange
 
+from lerobot_safari.calibration import OUT_OF_SCALE_STD, out_of_scale_dims
 from lerobot_safari.configuration_safari import SafariConfig
 from lerobot_safari.modeling_safari import OBS_STATE_IS_PAD, SAFARI_STATE, SafariPolicy
 from lerobot_safari.processor_safari import make_safari_pre_post_processors
@@ -249,12 +250,18 @@ def calibrate_policy(
     the held-out quantiles in the policy."""
     policy.eval()
 
-    def uncertainty(frames: dict[str, Tensor]) -> Tensor:
+    def states(frames: dict[str, Tensor]) -> Tensor:
         n = next(iter(frames.values())).shape[0]
         chunks = [{k: v[i : i + batch_size] for k, v in frames.items()} for i in range(0, n, batch_size)]
-        return torch.cat([policy.imagined_uncertainty(chunk) for chunk in chunks])
+        return torch.cat([policy.policy_state(chunk) for chunk in chunks])
 
-    u_train, u_heldout = uncertainty(train_frames), uncertainty(heldout_frames)
+    def uncertainty(s: Tensor) -> Tensor:
+        return torch.cat(
+            [policy.imagined_uncertainty(s[i : i + batch_size]) for i in range(0, len(s), batch_size)]
+        )
+
+    heldout_states = states(heldout_frames)
+    u_train, u_heldout = uncertainty(states(train_frames)), uncertainty(heldout_states)
     policy.set_calibration(u_train, u_heldout)
     summary = {
         "err_train": float(policy.err_train),
@@ -262,8 +269,17 @@ def calibrate_policy(
         "heldout_over_train": float(u_heldout.median() / policy.err_train),
         "query_threshold": policy.query_threshold,
         "failure_threshold": policy.failure_threshold,
+        "out_of_scale_dims": out_of_scale_dims(heldout_states),
     }
     logging.info("calibration: %s", summary)
+    if summary["out_of_scale_dims"]:
+        logging.warning(
+            "calibration is dominated by SAFARI state dims %s (config.state_layout order): held-out values lie "
+            "over %g training standard deviations from the training mean (those dims barely varied in the "
+            "training episodes), so u and its thresholds measure only them (held-out median u %.3g vs err_train "
+            "%.3g). Train on more varied episodes.",
+            summary["out_of_scale_dims"], OUT_OF_SCALE_STD, summary["heldout_median"], summary["err_train"],
+        )  # fmt: skip
     return summary
 
 

@@ -22,3 +22,32 @@ def test_conformal_threshold_keeps_false_stops_at_most_alpha():
     # Exact coverage gives P(exceed) = 1 - ceil((n+1)(1-alpha)) / (n+1) = 3/31 = 0.097; 3 standard errors.
     assert rate <= 3 / 31 + 3 * np.sqrt(0.1 * 0.9 / trials)
     assert rate > 0.05  # and it is not needlessly loose
+
+
+def test_out_of_scale_dims_names_the_dims_beyond_the_limit():
+    import torch
+
+    from lerobot_safari.calibration import out_of_scale_dims
+
+    states = torch.zeros(3, 5, 4)
+    states[1, 2, 3] = -1e7
+    states[0, 0, 1] = 99.0
+    assert out_of_scale_dims(states) == [3]
+
+
+def test_calibration_on_one_training_episode_warns_of_the_goal_dims(demo_root, caplog):
+    from lerobot_safari import SafariConfig
+    from lerobot_safari.training import train_and_calibrate
+    from tests.conftest import REPO_ID
+
+    with caplog.at_level("WARNING"):
+        one = train_and_calibrate(
+            SafariConfig(device="cpu"), REPO_ID, demo_root, [0], [1], 20, progress=False
+        )
+    # The goal (last 3 state dims) is constant within an episode: with one training episode its std is 0.
+    assert {25, 26, 27} <= set(one.calibration["out_of_scale_dims"])
+    assert "calibration is dominated by SAFARI state dims" in caplog.text
+    ten = train_and_calibrate(
+        SafariConfig(device="cpu"), REPO_ID, demo_root, list(range(10)), [10, 11], 20, progress=False
+    )
+    assert ten.calibration["out_of_scale_dims"] == []

@@ -299,7 +299,9 @@ def run_method(cfg: ExperimentConfig, k: int, method: str, initial: Path, n_init
         if summary.demos_added < extra:
             # The gate asked too rarely (e.g. a threshold calibrated on one held-out demo). The run is still
             # trained and tested on what it has and kept, marked: the summary excludes its seed, by name.
-            out["incomplete"] = f"{method}: only {summary.demos_added} of {extra} demos after {summary.tries} tries"
+            out["incomplete"] = (
+                f"{method}: only {summary.demos_added} of {extra} demos after {summary.tries} tries"
+            )
             logging.warning("seed %d: %s", k, out["incomplete"])
         meta = LeRobotDatasetMetadata(REPO_ID, root=root)
         steps = [e.query_step for e in summary.episodes if e.query_step is not None]
