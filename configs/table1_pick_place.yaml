@@ -3,11 +3,13 @@
 # passive BC succeeds ~30 % at N = 20 from perturbed starts (docs/results/active_gates, method.md).
 # The gate's policy is retrained after every 2 new demos for 2000 steps (the final policies: 3000), so
 # that a seed with every method fits ~5 min of one core.
+# al_restart (the gate picks the instance, the expert demonstrates it from its start) was added after
+# two tuning seeds (docs/results/table1_tune/al_restart_pick_place); its seeds ran after the others.
 experiment: table1
 env:
   type: safari_fetch_pick_place
   perturb_steps: 10
-methods: [pl, dart, zero, al, al_grace5, random, oracle]
+methods: [pl, dart, zero, al, al_grace5, random, oracle, al_restart]
 n_demos: 20
 initial_demos: 10
 n_heldout: 2

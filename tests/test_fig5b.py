@@ -37,6 +37,15 @@ def test_fig5b_smoke(tmp_path):
     assert (tmp_path / "out" / "seed0.json").read_text() == first and not (tmp_path / "work").exists()
 
 
+def test_best_f1_is_the_best_threshold_on_the_same_episodes():
+    from lerobot_safari.experiments.fig5b import best_f1
+
+    # c = 0.5 separates them perfectly; no threshold does better than F1 = 1.
+    assert best_f1([0.9, 0.8, 0.2, 0.1], [True, True, False, False]) == 1.0
+    # reversed scores: the best is predicting failure always (F1 = 2 * 0.5 / 1.5).
+    assert abs(best_f1([0.1, 0.2, 0.8, 0.9], [True, True, False, False]) - 2 / 3) < 1e-12
+
+
 def test_step_scale_is_the_per_step_median_and_carries_its_last_value():
     scale = step_scale([np.array([2.0, 4.0, 6.0]), np.array([4.0, 8.0])])
     assert scale.tolist() == [3.0, 6.0, 6.0]

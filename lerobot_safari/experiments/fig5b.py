@@ -94,6 +94,16 @@ def uncertainty_trace(policy, result, horizon: int) -> np.ndarray:
         return policy.imagined_uncertainty(torch.tensor(result.states), horizon=horizon).numpy()
 
 
+def best_f1(max_u: list[float], failed: list[bool]) -> float:
+    """The best F1 of "max u > c" over every threshold c, chosen on these same episodes: an upper bound for any
+    threshold rule on episode-max u (calibrated ones must choose c without the outcomes)."""
+    scores, failed = np.asarray(max_u), np.asarray(failed, dtype=bool)
+    never = 2 * failed.mean() / (1 + failed.mean())  # c below every score: always predict failure
+    return max(
+        [never] + [2 * np.sum((scores > c) & failed) / (np.sum(scores > c) + failed.sum()) for c in scores]
+    )
+
+
 def first_crossing(u: np.ndarray, threshold: float) -> int | None:
     """The first step with u above the threshold (the predicted failure), or None."""
     over = np.flatnonzero(u > threshold)
@@ -190,6 +200,7 @@ def analyze_seed(cfg: Fig5BConfig, k: int, traces: dict) -> dict:
             **prediction_scores([first_crossing(u, threshold) for u in tests], failed),
             "auroc_max_u": auroc([float(u.max()) for u in tests], failed),
             "auroc_max_normalized_u": auroc([float(z.max()) for z in z_tests], failed),
+            "best_f1_max_u": float(best_f1([float(u.max()) for u in tests], failed)),
             "conformal": {
                 "threshold": conformal,
                 "validation_successes": int(ok.sum()),
@@ -253,9 +264,9 @@ def run_fig5b(cfg: Fig5BConfig) -> list[dict]:
         (cfg.output_dir / f"seed{k}.json").write_text(json.dumps(result, indent=2))
         seeds.append(result)
     lines = [
-        "| T | precision | recall | F1 (95% t-CI) | always-fail F1 | mean step to predict | AUROC max-u | AUROC max "
-        "normalized u |",
-        "|---|---|---|---|---|---|---|---|",
+        "| T | precision | recall | F1 (95% t-CI) | always-fail F1 | best F1, threshold chosen on the test episodes "
+        "| mean step to predict | AUROC max-u | AUROC max normalized u |",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
     for t in cfg.horizons:
         rows = [s["T"][str(t)] for s in seeds]
@@ -265,6 +276,7 @@ def run_fig5b(cfg: Fig5BConfig) -> list[dict]:
         lines.append(
             f"| {t} | {np.nanmean([r['precision'] for r in rows]):.2f} | {np.nanmean([r['recall'] for r in rows]):.2f}"
             f" | {mean_f1:.2f} ({low:.2f}..{high:.2f}) | {np.nanmean([r['always_fail_f1'] for r in rows]):.2f}"
+            f" | {np.nanmean([r['best_f1_max_u'] for r in rows]):.2f}"
             f" | {np.nanmean([r['mean_step_to_predict'] for r in rows]):.1f}"
             f" | {np.nanmean([r['auroc_max_u'] for r in rows]):.2f}"
             f" | {np.nanmean([r['auroc_max_normalized_u'] for r in rows]):.2f} |"
