@@ -1,6 +1,7 @@
 """Pair two experiments seed by seed, run by run (e.g. Table II with SAFARI's gate vs the ZERO control).
 
 python scripts/compare_experiments.py A_DIR B_DIR [--output OUT.md]   # writes OUT.md and OUT.json
+python scripts/compare_experiments.py A_DIR B_DIR --pair al_restart:zero   # A's al_restart vs B's zero
 """
 
 import argparse
@@ -16,8 +17,18 @@ def main() -> None:
     parser.add_argument("a_dir", type=Path)
     parser.add_argument("b_dir", type=Path)
     parser.add_argument("--output", type=Path, default=None)
+    parser.add_argument(
+        "--pair", action="append", default=None, metavar="A_RUN:B_RUN",
+        help="pair A's run A_RUN with B's run B_RUN (repeatable); default: every run name both hold",
+    )  # fmt: skip
     args = parser.parse_args()
-    result = compare_experiments(args.a_dir, args.b_dir)
+    pairs = None
+    if args.pair:
+        bad = [p for p in args.pair if p.count(":") != 1 or "" in p.split(":")]
+        if bad:
+            parser.error(f"--pair expects A_RUN:B_RUN, got {bad}")
+        pairs = [tuple(p.split(":")) for p in args.pair]
+    result = compare_experiments(args.a_dir, args.b_dir, pairs)
     command = " ".join(["python scripts/compare_experiments.py", *sys.argv[1:]])
     lines = [
         f"A = `{args.a_dir}`, B = `{args.b_dir}`, paired by seed (same test starts).",

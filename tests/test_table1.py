@@ -244,6 +244,11 @@ def test_compare_experiments_pairs_runs_by_seed_and_refuses_other_test_starts(tm
     assert c["seeds"] == ["seed_000.json", "seed_001.json", "seed_002.json"]
     assert c["wins_pct"] == pytest.approx(200 / 3) and c["ties"] == 1
     assert c["mean_diff"] == pytest.approx(100 * (4 + 5 + 0) / 25 / 3)
+    # Runs of different names: A's gamma_0.8 against B's gamma_0 (10 solved in every seed).
+    c = compare_experiments(a, b, [("gamma_0.8", "gamma_0")])["gamma_0.8 vs gamma_0"]
+    assert c["solved_b"] == [10, 10, 10] and c["wins_pct"] == 100.0
+    with pytest.raises(ValueError, match="no seed of .* has run 'bogus'"):
+        compare_experiments(a, b, [("bogus", "gamma_0")])
     write(b, 2, {"gamma_0.8": 12}, test_seeds=(2000, 2024))
     with pytest.raises(ValueError, match="seed_002.json: test starts"):
         compare_experiments(a, b)
