@@ -111,12 +111,8 @@ def first_crossing(u: np.ndarray, threshold: float) -> int | None:
 
 
 def step_scale(validation_traces: list[np.ndarray]) -> np.ndarray:
-    """Median u at each step over the validation episodes (all outcomes), the last value carried on."""
-    longest = max(len(u) for u in validation_traces)
-    padded = np.full((len(validation_traces), longest), np.nan)
-    for i, u in enumerate(validation_traces):
-        padded[i, : len(u)] = u
-    return np.nanmedian(padded, axis=0)
+    """Median u at each step over the validation episodes (all outcomes), (longest episode,)."""
+    return np.nanmedian(padded(validation_traces).astype(float), axis=0)
 
 
 def normalize_by_step(u: np.ndarray, scale: np.ndarray) -> np.ndarray:
