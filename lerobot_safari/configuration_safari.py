@@ -42,6 +42,12 @@ class SafariConfig(PreTrainedConfig):
         }
     )
 
+    # A state dim that barely varied in the training episodes (std below this fraction of the median std of its
+    # feature's varying dims: the goal or a resting object with one demo, a joint that never moved) is scaled
+    # by that median instead. Otherwise any change of it at test time reads as 100-1e15 training stds to the
+    # networks, the gate and the stop, and u measures only that dim. 0 = LeRobot's plain mean/std.
+    state_std_floor: float = 0.05
+
     # Policy. f_theta(s) -> a, trained with behaviour cloning (MSE).
     policy_hidden_dims: list[int] = field(default_factory=lambda: [128, 128, 128])
     policy_loss_weight: float = 1.0
@@ -210,6 +216,8 @@ class SafariConfig(PreTrainedConfig):
                 "planner_action_familiarity must be >= 0, and > 0 only with state_action_dae=true; got "
                 f"planner_action_familiarity={self.planner_action_familiarity}, state_action_dae={self.state_action_dae}"
             )
+        if not 0.0 <= self.state_std_floor <= 1.0:
+            raise ValueError(f"state_std_floor must be in [0, 1], got {self.state_std_floor}")
         if self.u_thr <= 0 or self.failure_factor <= 0:
             raise ValueError(f"u_thr and failure_factor must be > 0, got {self.u_thr}, {self.failure_factor}")
 

@@ -26,6 +26,7 @@ from lerobot_safari.configuration_safari import SafariConfig
 from lerobot_safari.imagination import imagined_uncertainty
 from lerobot_safari.networks import SafariDenoisingAutoencoder, SafariDynamicsNet, SafariPolicyNet
 from lerobot_safari.planner import plan_familiar_actions, shift_plan
+from lerobot_safari.processor_safari import floored_state_stats
 from lerobot_safari.vision import ENCODER_WEIGHTS, SafariConvAutoencoder
 
 OBS_STATE_IS_PAD = f"{OBS_STATE}_is_pad"
@@ -66,7 +67,7 @@ class SafariPolicy(PreTrainedPolicy):
         for name, size in (("action_shift", a), ("action_scale", a), ("state_shift", d), ("state_scale", d)):
             self.register_buffer(name, torch.full((size,), float("nan")))
         if dataset_stats is not None:
-            self.set_normalization(dataset_stats)
+            self.set_normalization(floored_state_stats(config, dataset_stats))
         if config.safe_action == "hold" and a > d:
             raise ValueError(
                 f"safe_action='hold' sends the current position as the action: it needs action_dim <= the "

@@ -13,8 +13,9 @@ actions (per dimension, from the dataset statistics), never NaN, never beyond wh
 from dataclasses import dataclass, field
 from typing import Any
 
+import numpy as np
 import torch
-from lerobot.configs import FeatureType
+from lerobot.configs import FeatureType, NormalizationMode
 from lerobot.configs.types import PipelineFeatureType, PolicyFeature
 from lerobot.processor import (
     ObservationProcessorStep,
@@ -179,6 +180,37 @@ def action_bounds(dataset_stats: dict | None) -> tuple[list[float] | None, list[
     return low, high
 
 
+def floored_state_stats(config: SafariConfig, dataset_stats: dict | None) -> dict | None:
+    """The statistics with every state dim that barely varied in training (std below `config.state_std_floor`
+    x the median std of its feature's varying dims; constant dims included) scaled by that median instead
+    (observation.state, observation.environment_state; mean/std normalization only).
+
+    The policy and its processors both normalize with the result, so they agree. Idempotent: a saved policy's
+    statistics come back unchanged.
+    """
+    if not dataset_stats or config.state_std_floor == 0:
+        return dataset_stats
+    out = dict(dataset_stats)
+    for key, ft in (config.input_features or {}).items():
+        mode = config.normalization_mapping.get(ft.type.value)
+        if ft.type not in (FeatureType.STATE, FeatureType.ENV) or mode is not NormalizationMode.MEAN_STD:
+            continue
+        if "std" not in dataset_stats.get(key, {}):
+            continue
+        std = torch.as_tensor(dataset_stats[key]["std"], dtype=torch.float64)
+        if not (std > 0).any():
+            continue
+        typical = std[std > 0].median()
+        floored = torch.where(std < config.state_std_floor * typical, typical, std)
+        original = dataset_stats[key]["std"]
+        if isinstance(original, torch.Tensor):
+            floored = floored.to(original.dtype)
+        else:
+            floored = floored.numpy().astype(np.asarray(original).dtype)
+        out[key] = {**dataset_stats[key], "std": floored}
+    return out
+
+
 def make_safari_pre_post_processors(
     config: SafariConfig,
     dataset_stats: dict[str, dict[str, torch.Tensor]] | None = None,
@@ -189,6 +221,7 @@ def make_safari_pre_post_processors(
     """LeRobot's default steps (whose names lerobot-eval and fine-tuning override: `device_processor`,
     `rename_observations_processor`, `normalizer_processor`, `unnormalizer_processor`) plus the input check
     and the action bounds."""
+    dataset_stats = floored_state_stats(config, dataset_stats)
     s = make_default_policy_processor_steps(config, dataset_stats)
     check = SafariInputCheckStep(
         shapes={k: list(ft.shape) for k, ft in config.input_features.items()},

@@ -40,13 +40,20 @@ def test_calibration_on_one_training_episode_warns_of_the_goal_dims(demo_root, c
     from lerobot_safari.training import train_and_calibrate
     from tests.conftest import REPO_ID
 
+    # LeRobot's plain mean/std (state_std_floor=0): the goal's 0 std makes u measure the goal alone.
     with caplog.at_level("WARNING"):
         one = train_and_calibrate(
-            SafariConfig(device="cpu"), REPO_ID, demo_root, [0], [1], 20, progress=False
+            SafariConfig(device="cpu", state_std_floor=0.0), REPO_ID, demo_root, [0], [1], 20, progress=False
         )
     # The goal (last 3 state dims) is constant within an episode: with one training episode its std is 0.
     assert {25, 26, 27} <= set(one.calibration["out_of_scale_dims"])
     assert "calibration is dominated by SAFARI state dims" in caplog.text
+    # The default floor scales the dims that barely varied like a typical dim: none is out of scale.
+    floored = train_and_calibrate(
+        SafariConfig(device="cpu"), REPO_ID, demo_root, [0], [1], 20, progress=False
+    )
+    assert floored.calibration["out_of_scale_dims"] == []
+    assert floored.calibration["heldout_median"] < one.calibration["heldout_median"] / 1e6
     ten = train_and_calibrate(
         SafariConfig(device="cpu"), REPO_ID, demo_root, list(range(10)), [10, 11], 20, progress=False
     )
