@@ -5,6 +5,7 @@ few demonstrations the autoencoder memorizes those states, so held-out episodes 
 scale that a fresh episode actually sees; thresholds can be set on either (`SafariConfig.threshold_reference`).
 """
 
+import numpy as np
 import torch
 from torch import Tensor
 
@@ -77,3 +78,75 @@ def conformal_threshold(max_u_successes, alpha: float) -> float:
     scores = sorted(float(v) for v in max_u_successes)
     k = math.ceil((len(scores) + 1) * (1 - alpha))
     return scores[k - 1] if 0 < k <= len(scores) else float("inf")
+
+
+# A learned failure predictor (Fig. 5B): logistic regression on features of the u trace so far, fitted on
+# validation rollouts of both outcomes. "step" lets it weigh u against how far the episode is.
+FAILURE_FEATURES = ("log_u", "running_max_log_u", "running_mean_log_u", "step")
+
+
+def failure_features(u, columns: tuple[str, ...] = FAILURE_FEATURES):
+    """The features at every step of one episode's u trace, (steps, len(columns)); each uses u_0..u_t only,
+    so the predictor can run online."""
+    log_u = np.log(np.maximum(np.asarray(u, dtype=np.float64), 1e-12))
+    step = np.arange(len(log_u), dtype=np.float64)
+    every = {
+        "log_u": log_u,
+        "running_max_log_u": np.maximum.accumulate(log_u),
+        "running_mean_log_u": np.cumsum(log_u) / (step + 1),
+        "step": step,
+    }
+    unknown = set(columns) - set(every)
+    if unknown:
+        raise ValueError(f"unknown failure features {sorted(unknown)}; known: {list(every)}")
+    return np.stack([every[c] for c in columns], axis=1)
+
+
+def fit_failure_model(traces, failed, columns: tuple[str, ...] = FAILURE_FEATURES, l2: float = 1e-3) -> dict:
+    """P(episode fails | u trace up to t): logistic regression on every step of every episode, labelled with
+    its episode's outcome; standardized features, L2 penalty, L-BFGS from zero (deterministic)."""
+    if len(traces) != len(failed) or not len(traces):
+        raise ValueError(f"need one outcome per trace, got {len(traces)} traces and {len(failed)} outcomes")
+    if len({bool(f) for f in failed}) < 2:
+        raise ValueError("fitting a failure model needs validation episodes of both outcomes, got one")
+    x = np.concatenate([failure_features(u, columns) for u in traces])
+    y = np.concatenate([np.full(len(u), float(f)) for u, f in zip(traces, failed, strict=True)])
+    mean, std = x.mean(0), x.std(0) + 1e-6
+    xt = torch.tensor((x - mean) / std)
+    yt = torch.tensor(y)
+    w = torch.zeros(xt.shape[1], dtype=torch.float64, requires_grad=True)
+    b = torch.zeros(1, dtype=torch.float64, requires_grad=True)
+    opt = torch.optim.LBFGS([w, b], max_iter=500, line_search_fn="strong_wolfe")
+
+    def closure():
+        opt.zero_grad()
+        loss = torch.nn.functional.binary_cross_entropy_with_logits(xt @ w + b, yt) + l2 * w.pow(2).sum()
+        loss.backward()
+        return loss
+
+    opt.step(closure)
+    return {
+        "columns": list(columns),
+        "mean": mean.tolist(),
+        "std": std.tolist(),
+        "weights": w.detach().tolist(),
+        "bias": float(b.detach()),
+    }
+
+
+def failure_logits(model: dict, u):
+    """The model's log-odds of failure at every step of a u trace, (steps,)."""
+    x = (failure_features(u, tuple(model["columns"])) - np.asarray(model["mean"])) / np.asarray(model["std"])
+    return x @ np.asarray(model["weights"]) + model["bias"]
+
+
+def best_alarm_threshold(scores, failed) -> float:
+    """The alarm level c maximizing the F1 of "some step's score > c" against the outcomes, over these
+    (validation) episodes; ties go to the highest c (fewest alarms)."""
+    failed = np.asarray(failed, dtype=bool)
+    peaks = np.array([float(np.max(s)) for s in scores])
+    candidates = np.unique(np.concatenate([peaks, [peaks.min() - 1.0]]))
+    # "some step > c" is "peak > c": F1 over every distinct peak (just below it, the episode alarms).
+    f1 = [2 * np.sum((peaks > c) & failed) / max(np.sum(peaks > c) + failed.sum(), 1) for c in candidates]
+    best = max(range(len(candidates)), key=lambda i: (f1[i], candidates[i]))
+    return float(candidates[best])

@@ -1,4 +1,5 @@
 import numpy as np
+import pytest
 
 from lerobot_safari.calibration import conformal_threshold
 
@@ -58,3 +59,36 @@ def test_calibration_on_one_training_episode_warns_of_the_goal_dims(demo_root, c
         SafariConfig(device="cpu"), REPO_ID, demo_root, list(range(10)), [10, 11], 20, progress=False
     )
     assert ten.calibration["out_of_scale_dims"] == []
+
+
+def test_the_learned_failure_model_separates_rising_from_flat_traces():
+    from lerobot_safari.calibration import (
+        best_alarm_threshold,
+        failure_features,
+        failure_logits,
+        fit_failure_model,
+    )
+
+    rng = np.random.default_rng(0)
+    flat = [np.exp(rng.normal(0.0, 0.3, 30)) for _ in range(20)]  # successes: u stays near 1
+    rising = [np.exp(np.linspace(0, 3, 30) + rng.normal(0.0, 0.3, 30)) for _ in range(20)]  # failures
+    traces, failed = flat + rising, [False] * 20 + [True] * 20
+    features = failure_features(rising[0])
+    assert features.shape == (30, 4)
+    np.testing.assert_allclose(
+        features[:, 1], np.maximum.accumulate(np.log(rising[0]))
+    )  # online: prefix only
+    model = fit_failure_model(traces, failed)
+    assert model == fit_failure_model(traces, failed)  # deterministic
+    logits = [failure_logits(model, u) for u in traces]
+    level = best_alarm_threshold(logits, failed)
+    alarms = [bool((s > level).any()) for s in logits]
+    assert sum(a == f for a, f in zip(alarms, failed, strict=True)) >= 38
+    # The best level on given peaks: ties broken towards fewer alarms.
+    assert (
+        best_alarm_threshold([np.array([0.0]), np.array([1.0]), np.array([2.0])], [False, True, True]) == 0.0
+    )
+    with pytest.raises(ValueError, match="both outcomes"):
+        fit_failure_model(flat, [False] * 20)
+    with pytest.raises(ValueError, match="unknown failure features"):
+        failure_features(flat[0], ("speed",))

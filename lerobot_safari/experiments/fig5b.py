@@ -11,6 +11,10 @@ A second rule, the conformal threshold, fixes the false-stop rate instead: per T
 A third rule, the step-normalized conformal threshold, divides u_t by its median at step t over all validation
 episodes (outcomes not used) before the same conformal calibration: u is high early in every episode (the
 perturbed start), so one constant threshold either fires early on successes or late on failures.
+A fourth rule is learned: a logistic regression on the u trace so far (log u_t, its running max and mean, and
+the step) fitted on the validation episodes of both outcomes, alarming at the first step whose log-odds exceed
+the level with the best F1 on those validation episodes (`calibration.fit_failure_model`). The same fit on the
+step alone is its control: it alarms when an episode runs long (successes end early), so it scores F1 late.
 
 The u traces of every episode are kept (`traces_seed<k>.npz`), so the rules are scored again from them without
 simulating (`analyze_seed`); `--tune=true` moves demos, test and validation starts outside the reported ones.
@@ -26,7 +30,14 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
-from lerobot_safari.calibration import conformal_threshold, heldout_quantiles, interpolate_quantile
+from lerobot_safari.calibration import (
+    best_alarm_threshold,
+    conformal_threshold,
+    failure_logits,
+    fit_failure_model,
+    heldout_quantiles,
+    interpolate_quantile,
+)
 from lerobot_safari.configuration_safari import SafariConfig
 from lerobot_safari.envs.configs import TEST_SEED_START, SafariFetchPickPlaceEnv
 from lerobot_safari.evaluation import rollout_policy
@@ -191,6 +202,10 @@ def analyze_seed(cfg: Fig5BConfig, k: int, traces: dict) -> dict:
         z_tests = [normalize_by_step(u, scale) for u in tests]
         z_validation = [normalize_by_step(u, scale) for u, s in zip(validation, ok, strict=True) if s]
         normalized = conformal_threshold([z.max() for z in z_validation], cfg.false_stop_rate)
+        learned = {
+            name: learned_rule(validation, ~ok, tests, failed, columns)
+            for name, columns in (("learned", None), ("learned_step_only", ("step",)))
+        }
         per_t[str(horizon)] = {
             "threshold": threshold,
             **prediction_scores([first_crossing(u, threshold) for u in tests], failed),
@@ -207,9 +222,27 @@ def analyze_seed(cfg: Fig5BConfig, k: int, traces: dict) -> dict:
                 "validation_successes": int(ok.sum()),
                 **prediction_scores([first_crossing(z, normalized) for z in z_tests], failed),
             },
+            **learned,
         }
     starts = [int(v) for v in traces["starts"]]
     return {"seed": k, "starts": starts, "failure_rate": float(np.mean(failed)), "T": per_t}
+
+
+def learned_rule(validation, validation_failed, tests, failed, columns=None) -> dict:
+    """Fit the failure model on the validation traces, choose its alarm level on them, score the test traces."""
+    n_ok = int((~np.asarray(validation_failed, dtype=bool)).sum())
+    if n_ok in (0, len(validation)):  # one outcome only: nothing to fit, the rule never alarms
+        return {"model": None, "threshold": float("nan"), "validation_successes": n_ok,
+                **prediction_scores([None] * len(tests), failed)}  # fmt: skip
+    kwargs = {} if columns is None else {"columns": tuple(columns)}
+    model = fit_failure_model(validation, [bool(f) for f in validation_failed], **kwargs)
+    level = best_alarm_threshold([failure_logits(model, u) for u in validation], validation_failed)
+    return {
+        "model": model,
+        "threshold": level,
+        "validation_successes": n_ok,
+        **prediction_scores([first_crossing(failure_logits(model, u), level) for u in tests], failed),
+    }
 
 
 def plot(seeds: list[dict], horizons: list[int], path: Path) -> None:
@@ -220,7 +253,7 @@ def plot(seeds: list[dict], horizons: list[int], path: Path) -> None:
 
     fig, ax = plt.subplots(figsize=(6, 3.8))
     twin = ax.twinx()
-    for rule, style in (("calibrated", "-"), ("conformal", "--"), ("conformal_normalized", ":")):
+    for rule, style in (("calibrated", "-"), ("conformal", "--"), ("learned", "-.")):
         rows = [
             [s["T"][str(t)] if rule == "calibrated" else s["T"][str(t)][rule] for t in horizons]
             for s in seeds
@@ -281,10 +314,18 @@ def run_fig5b(cfg: Fig5BConfig) -> list[dict]:
         "conformal": "Conformal threshold on u",
         "conformal_normalized": "Conformal threshold on u_t / (median u at step t over validation episodes)",
     }
+    titles["learned"] = (
+        "Learned predictor: logistic regression on (log u_t, running max, running mean, step), fitted on the "
+        "validation episodes, alarm level with the best validation F1"
+    )
+    titles["learned_step_only"] = (
+        "Its control: the same fit on the step alone (alarms when an episode runs long)"
+    )
     for rule, title in titles.items():
+        rate = f" (at most {cfg.false_stop_rate:g} of successful validation episodes stopped)"
         lines += [
             "",
-            f"{title} (at most {cfg.false_stop_rate:g} of successful validation episodes stopped):",
+            f"{title}{rate if rule.startswith('conformal') else ''}:",
             "",
             "| T | precision | recall | F1 (95% t-CI) | mean step to predict | false stops on test successes |",
             "|---|---|---|---|---|---|",
