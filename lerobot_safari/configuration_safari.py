@@ -119,6 +119,10 @@ class SafariConfig(PreTrainedConfig):
     planner_action_familiarity: float = 0.0
     # planner="gradient": Adam step size on the plan (normalized action units); planner_iterations steps.
     planner_lr: float = 0.1
+    # Apply the plan's correction only where u(s_t) > hybrid_gate x the thresholds' reference (the held-out q90
+    # of u by default; needs calibration), i.e. steer only where the state is unfamiliar and act as BC
+    # elsewhere. 0 = always (eq. 1).
+    hybrid_gate: float = 0.0
     # One flag for the paper's planner: sets planner_mode="paper", planner_objective="final" and the wide
     # sampling (init std 1.0, min std 0.05, clip 2.0), overriding those five fields.
     paper_planner: bool = False
@@ -218,6 +222,8 @@ class SafariConfig(PreTrainedConfig):
             )
         if not 0.0 <= self.state_std_floor <= 1.0:
             raise ValueError(f"state_std_floor must be in [0, 1], got {self.state_std_floor}")
+        if self.hybrid_gate < 0:
+            raise ValueError(f"hybrid_gate must be >= 0 (0 = correct at every step), got {self.hybrid_gate}")
         if self.u_thr <= 0 or self.failure_factor <= 0:
             raise ValueError(f"u_thr and failure_factor must be > 0, got {self.u_thr}, {self.failure_factor}")
 

@@ -21,6 +21,7 @@ from lerobot_safari.calibration import (
     failure_threshold,
     heldout_quantiles,
     query_threshold,
+    reference_level,
 )
 from lerobot_safari.configuration_safari import SafariConfig
 from lerobot_safari.imagination import imagined_uncertainty
@@ -334,11 +335,17 @@ class SafariPolicy(PreTrainedPolicy):
                 policy_action=action,
                 pair_dae=m.pair_dae,
             )
-            action = action + self.config.beta * plan[:, 0]
         if uncertainty is None:
             uncertainty = imagined_uncertainty(
                 m.policy, m.dynamics, m.dae, state, self.config.imagination_horizon
             )  # (B,)
+        if plan is not None:
+            correction = self.config.beta * plan[:, 0]  # (B, action_dim)
+            if self.config.hybrid_gate > 0:  # steer only where the state is unfamiliar
+                self.require_calibration("gate the plan's correction (hybrid_gate > 0)")
+                reference = reference_level(self.config, self.err_train, self.heldout_u_quantiles)
+                correction = correction * (uncertainty > self.config.hybrid_gate * reference)[:, None]
+            action = action + correction
         if not torch.isfinite(action).all():
             raise FloatingPointError(
                 "SAFARI produced a non-finite action from a finite state (an observation far outside the training range, or corrupt weights); refusing to act"

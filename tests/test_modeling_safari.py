@@ -225,3 +225,33 @@ def test_ensemble_and_state_action_dae_train_and_flag_the_unfamiliar(demo_root, 
     assert loaded.model.pair_dae is not None
     for key, value in policy.state_dict().items():
         torch.testing.assert_close(loaded.state_dict()[key], value, rtol=0, atol=0, equal_nan=True)
+
+
+def test_hybrid_gate_corrects_only_unfamiliar_states(trained):
+    """hybrid_gate > 0: familiar states get the BC action exactly, unfamiliar ones BC + beta * plan."""
+    import dataclasses
+
+    policy = trained["policy"]
+    familiar = trained["train_states"][:4]
+    unfamiliar = familiar + 3.0 * torch.randn(familiar.shape, generator=torch.Generator().manual_seed(0))
+    batch = {OBS_STATE: torch.cat([familiar, unfamiliar])}
+    original = policy.config
+    try:
+        policy.config = dataclasses.replace(original, hybrid_gate=1.0)
+        reference = policy.query_threshold / policy.config.u_thr
+        policy.reset()
+        torch.manual_seed(0)
+        gated = policy.select_action(batch)
+        u = policy.last_uncertainty
+        policy.config = dataclasses.replace(original, hybrid_gate=0.0)
+        policy.reset()
+        torch.manual_seed(0)
+        always = policy.select_action(batch)
+    finally:
+        policy.config = original
+    bc = policy.model.policy(batch[OBS_STATE])
+    steer = u > reference
+    assert steer[4:].all() and not steer[:4].all(), "the test needs both kinds of state"
+    torch.testing.assert_close(gated[~steer], bc[~steer], rtol=0, atol=0)
+    torch.testing.assert_close(gated[steer], always[steer], rtol=0, atol=0)
+    assert not torch.allclose(always[~steer], bc[~steer])

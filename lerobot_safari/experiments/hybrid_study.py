@@ -60,6 +60,13 @@ VARIANTS = {
         }
         for w in (0.1, 0.3, 1.0)
     },
+    # The default plan, its correction applied only where u(s_t) > g x the held-out q90 (BC elsewhere).
+    **{
+        f"shoot32_gate{g:g}": {
+            **RESIDUAL_TRAJ, "beta": 0.2, **TRUST, **SHOOT, "planner_samples": 32, "hybrid_gate": g,
+        }
+        for g in (0.5, 1.0, 2.0)
+    },
     "gradient_residual_traj_b0.2_trust": {
         "planner": "gradient", **RESIDUAL_TRAJ, "beta": 0.2, "planner_iterations": 5, "planner_lr": 0.05, **TRUST,
     },
