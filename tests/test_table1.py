@@ -53,6 +53,15 @@ def test_stored_results_are_reused_only_under_the_settings_they_depend_on(tmp_pa
     cfg.policy.dynamics_ensemble_size = 5
     with pytest.raises(ValueError, match=r"other settings \(policy\)"):
         check_reusable(old, cfg, "al", tmp_path)
+    # ... unless the field's default changed the code: a result from before state_std_floor was made without
+    # the floor, so it is reused with --policy.state_std_floor=0 and refused under today's default.
+    cfg = ExperimentConfig()
+    old = {"method": "al", "settings": json.loads(json.dumps(run_settings(cfg, "al"), default=str))}
+    del old["settings"]["policy"]["state_std_floor"]
+    with pytest.raises(ValueError, match=r"other settings \(policy\)"):
+        check_reusable(old, cfg, "al", tmp_path)
+    cfg.policy.state_std_floor = 0.0
+    assert check_reusable(old, cfg, "al", tmp_path) is old
     # The gate's threshold enters the active methods' results only.
     cfg = ExperimentConfig()
     passive = {"method": "pl", "settings": json.loads(json.dumps(run_settings(cfg, "pl"), default=str))}

@@ -236,15 +236,20 @@ def run_settings(cfg: ExperimentConfig, method: str) -> dict:
     }  # fmt: skip
 
 
+# Policy fields whose default changed what the code does when they were added: the value that reproduces the
+# code before them. A result stored without the field was made with this value, not with today's default.
+PRE_FIELD_VALUES = {"state_std_floor": 0.0}
+
+
 def check_reusable(result: dict, cfg: ExperimentConfig, name: str, where: Path) -> dict:
     expected = comparable(json.loads(json.dumps(run_settings(cfg, result["method"]), default=str)))
     stored = comparable(result.get("settings"))
     if stored and isinstance(stored.get("policy"), dict):
-        # A policy field added after the result was made, at its default, is what the result was made with.
+        # A policy field added after the result was made is what the result was made with at the value that
+        # reproduces the code before it (its default, unless PRE_FIELD_VALUES says otherwise).
         default = json.loads(json.dumps(dataclasses.asdict(SafariConfig()), default=str))
-        added = {
-            k for k, v in expected["policy"].items() if k not in stored["policy"] and default.get(k) == v
-        }
+        before = {**default, **PRE_FIELD_VALUES}
+        added = {k for k, v in expected["policy"].items() if k not in stored["policy"] and before.get(k) == v}
         expected = {**expected, "policy": {k: v for k, v in expected["policy"].items() if k not in added}}
     if stored != expected:
         differ = sorted(k for k in expected if (stored or {}).get(k) != expected[k])
