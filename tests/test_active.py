@@ -138,9 +138,49 @@ def test_demo_from_start_records_the_asked_instance_from_its_start(trained, demo
         ]
 
 
+def test_prefix_relabel_saves_the_whole_episode_with_expert_labels(trained, demo_root, tmp_path):
+    """prefix="relabel": the saved demo is the policy's frames before the takeover, each labelled with the
+    expert's action at that state (not the policy's), then the takeover; the full episode keeps what ran."""
+    root = tmp_path / "demos"
+    shutil.copytree(demo_root, root)
+    env_cfg = SafariFetchPickPlaceEnv(perturb_steps=10)
+    active = ActiveConfig(gate="random", prefix="relabel", train_steps=300, retrain_every=0, max_tries=8)
+    bundle = SafariBundle(trained["policy"], trained["pre"], trained["post"])
+    config = trained["policy"].config
+    summary = run_sim_active(
+        config, active, env_cfg, REPO_ID, root, tmp_path / "active", 2, 400, pretrained=bundle
+    )
+    assert summary.demos_added == 2
+    logs = list(map(json.loads, (tmp_path / "active" / "episodes.jsonl").read_text().splitlines()))
+    saved = [e for e in logs if e["demo_saved"]]
+    assert [e["labeled_frames"] for e in saved] == [e["query_step"] for e in saved]
+    assert summary.labeled_frames == sum(e["query_step"] for e in saved) > 0
+    data = LeRobotDataset(REPO_ID, root=root).hf_dataset.with_format("numpy")
+    rollouts = LeRobotDataset(f"{REPO_ID}_rollouts", root=tmp_path / "active" / "rollouts").hf_dataset
+    rollouts = rollouts.with_format("numpy")
+    expert = make_expert(env_cfg.type)
+    executed, relabeled = [], []
+    for episode, log in zip(range(12, 14), saved, strict=True):
+        demo = np.asarray(data["episode_index"]) == episode
+        ran = np.asarray(rollouts[EPISODE_SEED]).ravel() == log["seed"]
+        states, actions = np.asarray(data[OBS_STATE])[demo], np.asarray(data[ACTION])[demo]
+        # Every frame of the episode, in order, from its start: the demo covers the drift too.
+        np.testing.assert_allclose(states, np.asarray(rollouts[OBS_STATE])[ran], atol=1e-6)
+        assert demo.sum() == log["labeled_frames"] + log["expert_frames"]
+        # Every label is the expert's action at that state; before the query, not what the policy did.
+        np.testing.assert_allclose(actions, np.stack([expert(s) for s in states]), atol=1e-6)
+        executed.append(np.asarray(rollouts[ACTION])[ran][: log["query_step"]])
+        relabeled.append(actions[: log["query_step"]])
+    assert not np.allclose(np.concatenate(executed), np.concatenate(relabeled), atol=1e-3)
+
+
 def test_demo_from_names_its_choices():
     with pytest.raises(ValueError, match=r"active.demo_from must be one of \('query', 'start'\)"):
         ActiveConfig(demo_from="midway")
+    with pytest.raises(ValueError, match=r"active.prefix must be one of \('drop', 'relabel'\)"):
+        ActiveConfig(prefix="keep")
+    with pytest.raises(ValueError, match="active.prefix='relabel' keeps the frames before a takeover"):
+        ActiveConfig(prefix="relabel", demo_from="start")
 
 
 def test_ensemble_disagreement_is_zero_for_identical_members_only(trained):

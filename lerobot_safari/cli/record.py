@@ -284,6 +284,7 @@ def record_active(cfg: SafariRecordConfig) -> Path:
         "no_query_episodes": summary.no_query,
         "failed_takeovers": summary.failed_takeovers,
         "expert_frames": summary.expert_frames,
+        "labeled_frames": summary.labeled_frames,
         "timings_s": summary.timings,
         "query_steps": [e.query_step for e in summary.episodes if e.query_step is not None],
     }
@@ -292,13 +293,20 @@ def record_active(cfg: SafariRecordConfig) -> Path:
         f"Active ({cfg.active.gate}): {summary.demos_added} robot-requested demos added to {root} "
         f"({demos.num_episodes} in total) over {summary.tries} episodes; {summary.no_query} never asked "
         f"(no demo spent), {summary.failed_takeovers} takeovers the expert did not finish; "
-        f"{summary.expert_frames} expert frames. Full episodes: {output_dir / 'rollouts'}"
+        f"{summary.expert_frames} expert frames"
+        + (
+            f" (+ {summary.labeled_frames} policy frames relabelled)"
+            if cfg.active.prefix == "relabel"
+            else ""
+        )
+        + f". Full episodes: {output_dir / 'rollouts'}"
     )
     details = {
         "gate": cfg.active.gate, "acting": cfg.active.actor, "initial (passive) demos": demos.num_episodes - summary.demos_added,
         "robot-requested demos": summary.demos_added, "active episodes": summary.tries,
         "episodes without a query": summary.no_query, "takeovers the expert did not finish": summary.failed_takeovers,
         "expert frames": summary.expert_frames, "retrain every": f"{cfg.active.retrain_every} demos",
+        "frames before a takeover": "relabelled by the expert" if cfg.active.prefix == "relabel" else "dropped",
         "held-out (calibration) episodes": cfg.active.n_heldout, "full episodes": "<dataset>_rollouts (intervention, uncertainty)",
     }  # fmt: skip
     description = dataset_description("active", details)

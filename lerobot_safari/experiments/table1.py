@@ -57,6 +57,8 @@ METHODS = {
     "al_start_x2": ("active", {"gate": "uncertainty", "start_relative": 2.0}),
     # The robot picks the instance (the gate), the expert demonstrates it whole from its start.
     "al_restart": ("active", {"gate": "uncertainty", "demo_from": "start"}),
+    # DAgger's relabelling: the policy's frames before the takeover join the demo, labelled by the expert.
+    "al_relabel": ("active", {"gate": "uncertainty", "prefix": "relabel"}),
     "random": ("active", {"gate": "random"}),
     "ensemble": ("active", {"gate": "ensemble"}),
     "oracle": ("active", {"gate": "oracle"}),
@@ -319,6 +321,8 @@ def run_method(cfg: ExperimentConfig, k: int, method: str, initial: Path, n_init
             tries=summary.tries,
             no_query=summary.no_query,
             failed_takeovers=summary.failed_takeovers,
+            # policy frames the expert labelled into the demos (active.prefix="relabel"), not controlled
+            labeled_frames=summary.labeled_frames,
             query_steps=steps,
         )
     out["demos"] = LeRobotDatasetMetadata(REPO_ID, root=root).total_episodes

@@ -7,8 +7,9 @@ instance, let the policy act while the gate watches; when it fires, the expert t
 state and finishes the task. Retrain every `retrain_every` new demos.
 
 Two datasets come out:
-- the demonstrations (`--dataset.root`): expert-labelled frames only (the takeover segments), so that
-  `lerobot-train` on it trains on expert actions and nothing else;
+- the demonstrations (`--dataset.root`): expert-labelled frames only (the takeover segments; with
+  `--active.prefix=relabel` also the policy's frames before the takeover, labelled with the expert's action
+  there), so that `lerobot-train` on it trains on expert actions and nothing else;
 - the full active episodes (`<output_dir>/rollouts`): policy and expert frames, with per-frame
   `intervention` (bool) and `uncertainty` (float32) columns, for inspection (`lerobot-dataset-viz`).
 
@@ -58,6 +59,7 @@ from lerobot_safari.training import load_frames, train_and_calibrate
 STATE_FILE = "active_state.json"
 ACTORS = ("bc", "hybrid")
 DEMO_FROM = ("query", "start")
+PREFIXES = ("drop", "relabel")
 
 
 @dataclass
@@ -81,6 +83,12 @@ class ActiveConfig:
     # asked; "start" a full expert demo of the same task instance from its start (the episode stops at the
     # query; sim only: the env resets to the episode's seed). The robot still chooses which instances to ask.
     demo_from: str = "query"
+    # With demo_from="query", the policy's frames before the query: "drop" (the paper: the demo is the
+    # expert's takeover alone) or "relabel" (DAgger: they join the demo with the expert's action at each of
+    # those states as the label, so the demo covers the whole episode, drift included; sim only: the scripted
+    # expert labels states it does not control). The dynamics head then learns those transitions with the
+    # label in place of the executed action.
+    prefix: str = "drop"
     # Retrain after every this many new demos (1 = the paper); 0 = never retrain (keep the first policy).
     retrain_every: int = 1
     # Training of each SAFARI policy (gradient steps, minibatch size).
@@ -102,6 +110,13 @@ class ActiveConfig:
             raise ValueError(f"active.actor must be one of {ACTORS}, got {self.actor!r}")
         if self.demo_from not in DEMO_FROM:
             raise ValueError(f"active.demo_from must be one of {DEMO_FROM}, got {self.demo_from!r}")
+        if self.prefix not in PREFIXES:
+            raise ValueError(f"active.prefix must be one of {PREFIXES}, got {self.prefix!r}")
+        if self.prefix == "relabel" and self.demo_from != "query":
+            raise ValueError(
+                f"active.prefix='relabel' keeps the frames before a takeover; with active.demo_from="
+                f"{self.demo_from!r} there is no takeover: use active.demo_from='query'"
+            )
         for name in ("grace_steps", "retrain_every", "n_heldout", "initial_demos", "max_tries"):
             if getattr(self, name) < 0:
                 raise ValueError(f"active.{name} must be >= 0, got {getattr(self, name)}")
@@ -129,6 +144,7 @@ class ActiveEpisodeLog:
     demo_saved: bool
     policy_demos: int  # demo episodes the acting policy was trained on (incl. held-out)
     seconds: float
+    labeled_frames: int = 0  # policy frames relabelled by the expert into the demo (active.prefix="relabel")
 
 
 @dataclass
@@ -138,6 +154,7 @@ class ActiveSummary:
     no_query: int = 0
     failed_takeovers: int = 0
     expert_frames: int = 0
+    labeled_frames: int = 0
     timings: dict = field(default_factory=lambda: {"train_s": 0.0, "episodes_s": 0.0})
     episodes: list[ActiveEpisodeLog] = field(default_factory=list)
 
@@ -335,6 +352,7 @@ def resumed_summary(rollouts: DurableRecorder, log_path: Path, state: dict) -> A
         : summary.tries
     ]
     summary.failed_takeovers = sum(e.query_step is not None and not e.demo_saved for e in summary.episodes)
+    summary.labeled_frames = sum(e.labeled_frames for e in summary.episodes)
     if len(summary.episodes) == summary.tries:
         summary.expert_frames = sum(e.expert_frames for e in summary.episodes)
     else:
@@ -360,6 +378,7 @@ def run_active(session: ActiveSession) -> ActiveSummary:
             "target_demos": s.num_demos,
             "heldout_episodes": default_heldout(n_initial, active.n_heldout),
             "gate": active.gate,
+            "prefix": active.prefix,
         }
         if (out / "rollouts").exists():
             raise FileExistsError(
@@ -370,6 +389,11 @@ def run_active(session: ActiveSession) -> ActiveSummary:
     elif state["gate"] != active.gate:
         raise ValueError(
             f"{out} holds an active phase with gate {state['gate']!r}; cannot resume it with gate {active.gate!r}"
+        )
+    elif state.get("prefix", "drop") != active.prefix:
+        raise ValueError(
+            f"{out} holds an active phase with active.prefix={state.get('prefix', 'drop')!r}; cannot resume it "
+            f"with active.prefix={active.prefix!r}"
         )
     n_initial, heldout = state["initial_demos"], state["heldout_episodes"]
     target = state["target_demos"]
@@ -396,6 +420,11 @@ def run_active(session: ActiveSession) -> ActiveSummary:
             "active.demo_from='start' needs a simulator that resets to an episode's seed; on a real robot use "
             "active.demo_from='query' (the expert takes over where the robot asked)"
         )
+    if active.prefix == "relabel" and EPISODE_SEED not in s.frames.features:
+        raise ValueError(
+            "active.prefix='relabel' needs an expert that labels the states the policy acted in (the sims' "
+            "scripted experts); a teleoperator cannot: use active.prefix='drop'"
+        )
     max_tries = active.max_tries or 20 * target
     bundle, bundle_demos = None, -1
     try:
@@ -421,6 +450,7 @@ def run_active(session: ActiveSession) -> ActiveSummary:
                 record = run_episode(
                     s.robot, s.teleop, s.episodes, gate, s.frames, seed, s.task, actor, judge, fps=s.fps,
                     on_query=on_query, live=s.live, stop_at_query=restart,
+                    label_prefix=active.prefix == "relabel",
                 )  # fmt: skip
                 demo = None
                 if restart and record.query is not None:  # the expert shows this instance from its start
@@ -483,12 +513,15 @@ def commit_active_episode(
     source = record if demo is None else demo
     expert = source.expert_frames
     saved = record.query is not None and source.success and len(expert) > 0
+    demo_frames = record.relabeled_demo() if saved and s.active.prefix == "relabel" else expert
     if saved:
-        write_episode(s.demos, expert, [k for k in s.frames.features if k in expert[0]])
+        write_episode(s.demos, demo_frames, [k for k in s.frames.features if k in expert[0]])
     summary.tries += 1
     summary.no_query += int(record.query is None)
     summary.failed_takeovers += int(record.query is not None and not saved)
     summary.expert_frames += len(expert)
+    labeled = len(demo_frames) - len(expert) if saved else 0
+    summary.labeled_frames += labeled
     summary.demos_added += int(saved)
     q = record.query
     return ActiveEpisodeLog(
@@ -503,6 +536,7 @@ def commit_active_episode(
         demo_saved=saved,
         policy_demos=policy_demos,
         seconds=0.0,
+        labeled_frames=labeled,
     )
 
 

@@ -39,6 +39,8 @@ Expert = Callable[[np.ndarray], np.ndarray]
 RECORD_MODES = ("passive", "dart")
 INTERVENTION = "intervention"  # per-frame bool (1,): the expert acted (LeRobot's DAgger rollout column)
 UNCERTAINTY = "uncertainty"  # per-frame float32 (1,): the judge's u(s_t)
+# In memory only (never written): the expert's action at a state the policy acted in (`label_prefix`).
+EXPERT_LABEL = "expert_label"
 
 
 def record_features(env_cfg: EnvConfig, use_videos: bool = False) -> dict[str, dict]:
@@ -170,6 +172,16 @@ class EpisodeRecord:
     def expert_frames(self) -> list[dict]:
         return [f for f in self.frames if bool(f[INTERVENTION][0])]
 
+    def relabeled_demo(self) -> list[dict]:
+        """The frames before the query with the expert's label as their action (DAgger's relabelling),
+        then the expert's frames: the whole episode as a demo. Needs `run_episode(..., label_prefix=True)`."""
+        prefix = [f for f in self.frames if not bool(f[INTERVENTION][0])]
+        if any(EXPERT_LABEL not in f for f in prefix):
+            raise ValueError(
+                "the episode's policy frames carry no expert label: run it with label_prefix=True"
+            )
+        return [{**f, ACTION: f[EXPERT_LABEL]} for f in prefix] + self.expert_frames
+
 
 def run_episode(
     robot,
@@ -186,6 +198,7 @@ def run_episode(
     on_query: Callable[[Query], None] | None = None,
     live=None,
     stop_at_query: bool = False,
+    label_prefix: bool = False,
 ) -> EpisodeRecord:
     """Run one episode: the actor acts until the gate fires, then the teleoperator (the expert) acts from the
     current state until the episode is over.
@@ -200,6 +213,9 @@ def run_episode(
         live: a `live_view.LiveView` (--display_data): frames, u, thresholds and the query, step by step.
         stop_at_query: end the episode when the gate fires, before the expert acts (the frames are the
             policy's; the demo is recorded separately, e.g. from the episode's start).
+        label_prefix: also ask the expert for its action at every state the policy acts in (kept in memory
+            as `EXPERT_LABEL`, for `EpisodeRecord.relabeled_demo`); needs an expert that can label states it
+            does not control (the sims' scripted experts).
     """
     if actor is None and not isinstance(gate, ZeroGate):
         raise ValueError(f"the {gate.name!r} gate lets a policy act first: pass an actor")
@@ -239,6 +255,8 @@ def run_episode(
         u = judge.uncertainty(frame) if judge is not None else float("nan")
         if record.query is None:
             policy_action = actor.action(frame) if actor is not None else None
+            if label_prefix:
+                frame[EXPERT_LABEL] = np.asarray(expert_action(), dtype=np.float32)
             ctx = StepContext(step, u, policy_action, expert_action)
             if gate.needs_ensemble:
                 ctx.disagreement = judge.disagreement(frame)
