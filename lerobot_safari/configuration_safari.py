@@ -12,6 +12,7 @@ PLANNER_MODES = ("paper", "residual")
 PLANNER_OBJECTIVES = ("final", "trajectory")
 THRESHOLD_REFERENCES = ("err_train", "heldout_quantile")
 SAFE_ACTIONS = ("zero", "hold")
+FAILURE_RULES = ("auto", "factor", "conformal")
 # The vector features of SAFARI's state, in this order after the camera codes.
 VECTOR_FEATURES = (OBS_STATE, OBS_ENV_STATE)
 
@@ -132,6 +133,13 @@ class SafariConfig(PreTrainedConfig):
     heldout_quantile: float = 0.9
     u_thr: float = 1.5
     failure_factor: float = 3.0
+    # Which threshold predicts a failure (and stops, with stop_on_failure): "factor" = failure_factor x the
+    # reference (the paper's form; needs only held-out demos); "conformal" = the quantile of episode-max u on
+    # successful validation rollouts that bounds the rate of stopped successes (`safari-calibrate
+    # --env.type=... --validation_episodes=50 --false_stop_rate=0.1`); "auto" = conformal when the policy was
+    # calibrated with validation rollouts, else factor. Measured on pick-place (fault study): factor stops
+    # 45 % of nominal successes, conformal at 10 % stops 6 %.
+    failure_rule: str = "auto"
     # Once a failure is predicted, output the safe action for the rest of the episode (until reset()):
     # "zero" = the zero action (delta actions, as in the SAFARI sims), "hold" = the current position
     # (absolute joint-position actions, as LeRobot's arms: action = observation.state, same dims).
@@ -204,6 +212,8 @@ class SafariConfig(PreTrainedConfig):
                 f"vision_latent_dim and vision_channels must be >= 1, got {self.vision_latent_dim}, "
                 f"{self.vision_channels}"
             )
+        if self.failure_rule not in FAILURE_RULES:
+            raise ValueError(f"failure_rule must be one of {FAILURE_RULES}, got {self.failure_rule!r}")
         if self.safe_action not in SAFE_ACTIONS:
             raise ValueError(f"safe_action must be one of {SAFE_ACTIONS}, got {self.safe_action!r}")
         if self.dynamics_ensemble_size < 1:

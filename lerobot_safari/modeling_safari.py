@@ -7,6 +7,7 @@ module works on normalized tensors; normalization lives in `processor_safari.py`
 import hashlib
 import json
 import logging
+import math
 from pathlib import Path
 
 import torch
@@ -37,6 +38,10 @@ SAFARI_STATE = "observation.safari_state"
 WEIGHTS_DIGEST = "model.safetensors.sha256.json"  # written next to the weights by save_pretrained
 
 
+# Calibration tensors newer than some saved checkpoints: loaded as "not calibrated" when absent.
+OPTIONAL_TENSORS = ("conformal_stop_u",)
+
+
 class SafariPolicy(PreTrainedPolicy):
     """SAFARI as a LeRobot policy.
 
@@ -62,6 +67,8 @@ class SafariPolicy(PreTrainedPolicy):
         # Calibration (lerobot_safari.calibration), saved with the weights. NaN = not calibrated.
         self.register_buffer("err_train", torch.tensor(float("nan")))
         self.register_buffer("heldout_u_quantiles", torch.full((N_QUANTILE_LEVELS,), float("nan")))
+        # The conformal stop threshold from validation rollouts (`set_conformal_stop`); NaN = none.
+        self.register_buffer("conformal_stop_u", torch.tensor(float("nan")))
         # Raw -> normalized maps (norm = (raw - shift) / scale) of the action and state, from the dataset
         # statistics the policy is built with: the safe action of a stop is defined in raw units.
         a, d = config.action_dim, config.input_features[OBS_STATE].shape[0]
@@ -106,6 +113,9 @@ class SafariPolicy(PreTrainedPolicy):
                 f"{model_file} is not a readable safetensors file (truncated or corrupt?): {e}"
             ) from e
         expected = model.state_dict()
+        for key in OPTIONAL_TENSORS:  # absent from checkpoints saved before it existed: not calibrated
+            if key in expected and key not in state:
+                state[key] = expected[key].clone()
         missing = sorted(set(expected) - set(state))
         unexpected = sorted(set(state) - set(expected))
         if missing or unexpected:
@@ -119,7 +129,8 @@ class SafariPolicy(PreTrainedPolicy):
                     f"{model_file}: tensor '{key}' has shape {tuple(value.shape)}, the config expects "
                     f"{tuple(expected[key].shape)} (network sizes in config.json do not match the weights)"
                 )
-            calibration = key in ("err_train", "heldout_u_quantiles")  # NaN there means "not calibrated"
+            # NaN there means "not calibrated" (and an inf conformal stop, "never stop")
+            calibration = key in ("err_train", "heldout_u_quantiles", *OPTIONAL_TENSORS)
             if value.is_floating_point() and not calibration and not torch.isfinite(value).all():
                 raise ValueError(
                     f"{model_file}: tensor '{key}' holds NaN or inf (a corrupt or tampered file)"
@@ -246,10 +257,38 @@ class SafariPolicy(PreTrainedPolicy):
         self.require_calibration("gate on uncertainty")
         return float(query_threshold(self.config, self.err_train, self.heldout_u_quantiles))
 
+    @torch.no_grad()
+    def set_conformal_stop(self, threshold: float) -> None:
+        """Store the conformal stop threshold (`calibration.conformal_threshold` of validation rollouts)."""
+        if math.isnan(threshold) or threshold < 0:
+            raise ValueError(
+                f"a conformal stop threshold is a u level >= 0 (inf = never stop), got {threshold}"
+            )
+        self.conformal_stop_u.fill_(threshold)
+
+    @property
+    def has_conformal_stop(self) -> bool:
+        return not bool(torch.isnan(self.conformal_stop_u))
+
+    @property
+    def failure_rule(self) -> str:
+        """The rule in use: "conformal" or "factor" (failure_rule="auto" picks conformal when calibrated)."""
+        rule = self.config.failure_rule
+        if rule == "auto":
+            return "conformal" if self.has_conformal_stop else "factor"
+        if rule == "conformal" and not self.has_conformal_stop:
+            raise RuntimeError(
+                "failure_rule='conformal' needs a stop threshold from validation rollouts: run `safari-calibrate "
+                "--policy_path=... --env.type=<task> --validation_episodes=50` (or set failure_rule='factor')"
+            )
+        return rule
+
     @property
     def failure_threshold(self) -> float:
         """u above which a failure is predicted and execution should stop."""
         self.require_calibration("predict failures")
+        if self.failure_rule == "conformal":
+            return float(self.conformal_stop_u)
         return float(failure_threshold(self.config, self.err_train, self.heldout_u_quantiles))
 
     def needs_expert(self, uncertainty: Tensor) -> Tensor:
@@ -257,7 +296,7 @@ class SafariPolicy(PreTrainedPolicy):
         return uncertainty > self.query_threshold
 
     def predicts_failure(self, uncertainty: Tensor) -> Tensor:
-        """Failure prediction: u > failure_factor x reference, elementwise (bool)."""
+        """Failure prediction: u > the failure threshold (`failure_rule`), elementwise (bool)."""
         return uncertainty > self.failure_threshold
 
     @property

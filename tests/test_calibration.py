@@ -92,3 +92,67 @@ def test_the_learned_failure_model_separates_rising_from_flat_traces():
         fit_failure_model(flat, [False] * 20)
     with pytest.raises(ValueError, match="unknown failure features"):
         failure_features(flat[0], ("speed",))
+
+
+def test_calibrate_with_validation_rollouts_stores_a_conformal_stop(trained, demo_root, tmp_path):
+    """safari-calibrate's validation rollouts: the stored stop threshold is the conformal order statistic
+    of the successful episodes' max u, it survives save/load, and `failure_rule="auto"` stops on it."""
+    import copy
+
+    import torch
+    from lerobot.policies.factory import make_pre_post_processors
+
+    from lerobot_safari import SafariPolicy
+    from lerobot_safari.cli.calibrate import CalibrateConfig, calibrate
+    from lerobot_safari.envs.configs import SafariFetchPickPlaceEnv
+    from lerobot_safari.evaluation import rollout_policy
+    from tests.conftest import REPO_ID
+
+    folder = tmp_path / "policy"
+    bc = copy.deepcopy(trained["policy"])
+    bc.config.beta = 0.0  # BC acting: more validation successes from this small fixture policy
+    bc.save_pretrained(folder)
+    trained["pre"].save_pretrained(folder)
+    trained["post"].save_pretrained(folder)
+    env_cfg = SafariFetchPickPlaceEnv()  # nominal starts: enough successes to calibrate on
+    cfg = CalibrateConfig(
+        policy_path=folder, dataset_repo_id=REPO_ID, dataset_root=demo_root, train_episodes=list(range(10)),
+        heldout_episodes=[10, 11], env=env_cfg, validation_episodes=30, false_stop_rate=0.2,
+    )  # fmt: skip
+    summary = calibrate(cfg)
+    policy = SafariPolicy.from_pretrained(folder)
+    pre, post = make_pre_post_processors(policy.config, pretrained_path=str(folder))
+    assert policy.failure_rule == "conformal" and policy.failure_threshold == pytest.approx(
+        summary["conformal_stop_u"]
+    )
+    # Recomputed from a fresh rollout of the loaded policy on the same validation starts (same planner seed).
+    torch.manual_seed(3000)
+    results = rollout_policy(policy, pre, post, env_cfg, list(range(3000, 3030)), progress=False)
+    solved = [max(r.uncertainty) for r in results if r.success]
+    assert len(solved) == summary["validation_successes"] >= 4
+    assert summary["conformal_stop_u"] == pytest.approx(conformal_threshold(solved, 0.2))
+    # By construction at most floor(0.2 (n + 1)) of those successes exceed it; the factor rule stops more.
+    stopped = sum(u > policy.failure_threshold for u in solved)
+    assert stopped <= int(0.2 * (len(solved) + 1))
+    assert summary["factor_failure_threshold"] != summary["conformal_stop_u"]
+    policy.config.failure_rule = "factor"
+    assert policy.failure_threshold == pytest.approx(summary["factor_failure_threshold"])
+    # A policy without validation rollouts: "auto" is the factor rule, "conformal" says what to run.
+    bare = SafariPolicy.from_pretrained(folder)
+    bare.conformal_stop_u.fill_(float("nan"))
+    assert bare.failure_rule == "factor"
+    bare.config.failure_rule = "conformal"
+    with pytest.raises(RuntimeError, match="--validation_episodes"):
+        _ = bare.failure_threshold
+
+
+def test_calibrate_validation_seeds_must_avoid_the_test_seeds(tmp_path):
+    from lerobot_safari.cli.calibrate import CalibrateConfig
+    from lerobot_safari.envs.configs import SafariFetchPickPlaceEnv
+
+    with pytest.raises(ValueError, match="overlaps the reserved test seeds 1000-1999"):
+        CalibrateConfig(
+            policy_path=tmp_path, env=SafariFetchPickPlaceEnv(), validation_episodes=10, validation_seed=995
+        )
+    with pytest.raises(ValueError, match="--validation_episodes needs a simulator"):
+        CalibrateConfig(policy_path=tmp_path, validation_episodes=10)

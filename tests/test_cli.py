@@ -99,6 +99,30 @@ def test_model_card_states_data_calibration_and_measured_results(pipeline, tmp_p
 
 
 @pytest.mark.slow
+def test_safari_calibrate_with_validation_rollouts_writes_the_conformal_stop(pipeline, tmp_path):
+    from lerobot_safari import SafariPolicy
+
+    out = tmp_path / "conformal"
+    proc = run(
+        "safari-calibrate",
+        f"--policy_path={pipeline['model']}",
+        "--env.type=safari_fetch_pick_place",
+        "--validation_episodes=6",
+        "--false_stop_rate=0.1",
+        f"--output_dir={out}",
+        cwd=tmp_path,
+    )
+    summary = json.loads(proc.stdout[proc.stdout.index("{") : proc.stdout.rindex("}") + 1])
+    assert summary["validation_seeds"] == [3000, 3005] and summary["false_stop_rate"] == 0.1
+    policy = SafariPolicy.from_pretrained(out)  # the folder that would be uploaded
+    assert policy.failure_rule == "conformal"
+    assert policy.failure_threshold == pytest.approx(summary["conformal_stop_u"])
+    # 6 episodes cannot bound false stops at 10 % (it needs >= 9 successes): the stop never fires, and says so.
+    assert summary["conformal_stop_u"] == float("inf") and "too few" in proc.stderr
+    assert "conformal stop: u > inf" in (out / "README.md").read_text()
+
+
+@pytest.mark.slow
 def test_lerobot_train_then_calibrate_uses_lerobots_held_out_split(pipeline):
     from lerobot_safari import SafariPolicy
 

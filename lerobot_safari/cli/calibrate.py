@@ -6,24 +6,40 @@ lerobot-train held out (recomputed with LeRobot's own split from the checkpoint'
     safari-calibrate --policy_path=outputs/train/safari/checkpoints/last/pretrained_model
 
 Episodes can also be given explicitly: --train_episodes='[0,1,2]' --heldout_episodes='[3]'.
+
+With a simulator, also a conformal stop threshold from the policy's own validation rollouts (starts 3000+,
+outside the reserved test seeds): the episode-max u that at most `false_stop_rate` of successful episodes
+exceed (`calibration.conformal_threshold`). The policy's default failure_rule="auto" then stops on it:
+
+    safari-calibrate --policy_path=... --env.type=safari_fetch_pick_place --env.perturb_steps=10 \
+        --validation_episodes=50 --false_stop_rate=0.1
 """
 
 import json
 import logging
+import math
 from dataclasses import dataclass
 from pathlib import Path
 
+import torch
 from lerobot.configs import parser
 from lerobot.configs.train import TrainPipelineConfig
 from lerobot.datasets import LeRobotDatasetMetadata
 from lerobot.datasets.factory import make_train_eval_datasets
+from lerobot.envs.configs import EnvConfig
 from lerobot.policies.factory import make_pre_post_processors
 from lerobot.utils.constants import OBS_STATE
 
+from lerobot_safari.calibration import conformal_threshold, failure_threshold
 from lerobot_safari.cli.errors import run_with_clean_errors
+from lerobot_safari.envs.configs import TEST_SEEDS
 from lerobot_safari.hub import push_policy_to_hub, write_policy_folder
 from lerobot_safari.modeling_safari import SafariPolicy
 from lerobot_safari.training import calibrate_policy, check_dataset_matches, check_same_dataset, load_frames
+
+VALIDATION_SEED = (
+    3000  # validation rollouts start here: outside the test (1000-1999) and tuning (2000+) starts
+)
 
 
 @dataclass
@@ -43,10 +59,27 @@ class CalibrateConfig:
     results_path: Path | None = None
     push_to_hub: bool = False
     repo_id: str | None = None
+    # A conformal stop threshold from validation rollouts in this simulator (--env.type=...; 0 episodes: none).
+    env: EnvConfig | None = None
+    validation_episodes: int = 0
+    validation_seed: int = VALIDATION_SEED
+    false_stop_rate: float = 0.1
 
     def __post_init__(self):
         if self.policy_path is None:
             raise ValueError("--policy_path is required (a pretrained_model folder)")
+        if self.validation_episodes < 0:
+            raise ValueError(f"--validation_episodes must be >= 0, got {self.validation_episodes}")
+        if self.validation_episodes and self.env is None:
+            raise ValueError("--validation_episodes needs a simulator to roll out in: pass --env.type=...")
+        if not 0 < self.false_stop_rate < 1:
+            raise ValueError(f"--false_stop_rate must be in (0, 1), got {self.false_stop_rate}")
+        seeds = range(self.validation_seed, self.validation_seed + self.validation_episodes)
+        if self.validation_episodes and (set(seeds) & set(TEST_SEEDS)):
+            raise ValueError(
+                f"--validation_seed={self.validation_seed} with {self.validation_episodes} episodes overlaps the "
+                f"reserved test seeds {TEST_SEEDS.start}-{TEST_SEEDS.stop - 1}: choose starts outside them"
+            )
         if self.push_to_hub and not self.repo_id:
             raise ValueError("--push_to_hub=true needs --repo_id")
 
@@ -111,8 +144,15 @@ def calibrate(cfg: CalibrateConfig) -> dict:
         load_frames(repo_id, root, heldout_eps, policy.config, pre),
     )
     summary.update(train_episodes=len(train_eps), heldout_episodes=heldout_eps)
-    out = Path(cfg.output_dir) if cfg.output_dir else path
     training = {"train_episodes": len(train_eps), "held-out (calibration) episodes": heldout_eps}
+    if cfg.validation_episodes:
+        stop = calibrate_conformal_stop(policy, pre, post, cfg)
+        summary.update(stop)
+        training["conformal stop"] = (
+            f"u > {stop['conformal_stop_u']:.4g}: at most {cfg.false_stop_rate:.0%} of successes stopped "
+            f"({stop['validation_successes']} of {cfg.validation_episodes} validation episodes solved)"
+        )
+    out = Path(cfg.output_dir) if cfg.output_dir else path
     results = eval_results(cfg.results_path) if cfg.results_path else None
     write_policy_folder(policy, pre, post, out, repo_id, training, results)
     if out != path and (path / "train_config.json").is_file():
@@ -122,6 +162,40 @@ def calibrate(cfg: CalibrateConfig) -> dict:
     if cfg.push_to_hub:
         print(push_policy_to_hub(policy, pre, post, cfg.repo_id, None, repo_id, training, results))
     return summary
+
+
+def calibrate_conformal_stop(policy: SafariPolicy, pre, post, cfg: CalibrateConfig) -> dict:
+    """Roll the policy out (as configured: BC or hybrid, no stop) on the validation starts and store the
+    conformal stop threshold of its successful episodes."""
+    from lerobot_safari.evaluation import rollout_policy
+
+    seeds = list(range(cfg.validation_seed, cfg.validation_seed + cfg.validation_episodes))
+    stops, policy.config.stop_on_failure = policy.config.stop_on_failure, False  # episodes run to their end
+    try:
+        torch.manual_seed(cfg.validation_seed)  # the planner samples: reproducible validation rollouts
+        results = rollout_policy(policy, pre, post, cfg.env, seeds, stop_on_failure=False)
+    finally:
+        policy.config.stop_on_failure = stops
+    solved = [max(r.uncertainty) for r in results if r.success and r.uncertainty]
+    threshold = conformal_threshold(solved, cfg.false_stop_rate)
+    if math.isinf(threshold):
+        logging.warning(
+            "%d successful validation episodes of %d are too few for a %.0f%% false-stop bound: the conformal "
+            "stop never fires (threshold inf); roll out more (--validation_episodes)",
+            len(solved),
+            len(results),
+            100 * cfg.false_stop_rate,
+        )
+    policy.set_conformal_stop(threshold)
+    return {
+        "conformal_stop_u": threshold,
+        "false_stop_rate": cfg.false_stop_rate,
+        "validation_seeds": [seeds[0], seeds[-1]],
+        "validation_successes": len(solved),
+        "factor_failure_threshold": float(
+            failure_threshold(policy.config, policy.err_train, policy.heldout_u_quantiles)
+        ),
+    }
 
 
 @parser.wrap()
