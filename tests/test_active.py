@@ -174,6 +174,32 @@ def test_prefix_relabel_saves_the_whole_episode_with_expert_labels(trained, demo
     assert not np.allclose(np.concatenate(executed), np.concatenate(relabeled), atol=1e-3)
 
 
+def test_miss_decay_lowers_a_threshold_the_policy_never_reaches_until_the_gate_asks(
+    trained, demo_root, tmp_path
+):
+    """A threshold far above every u (as a calibration on one held-out demo can give) never asks; with
+    miss_decay each failed episode without a query lowers it, so the phase gets its demo instead of stalling."""
+    import copy
+
+    root = tmp_path / "demos"
+    shutil.copytree(demo_root, root)
+    env_cfg = SafariFetchPickPlaceEnv(perturb_steps=10)
+    policy = copy.deepcopy(trained["policy"])
+    policy.config.u_thr = 1e6
+    calibrated = policy.query_threshold
+    active = ActiveConfig(gate="uncertainty", miss_decay=0.5, train_steps=300, retrain_every=0, max_tries=40)
+    bundle = SafariBundle(policy, trained["pre"], trained["post"])
+    summary = run_sim_active(
+        policy.config, active, env_cfg, REPO_ID, root, tmp_path / "active", 1, 500, pretrained=bundle
+    )
+    logs = list(map(json.loads, (tmp_path / "active" / "episodes.jsonl").read_text().splitlines()))
+    first = next(i for i, e in enumerate(logs) if e["query_step"] is not None)
+    misses = sum(e["query_step"] is None and not e["success"] for e in logs[:first])
+    assert misses >= 3  # it did not ask at the calibrated threshold
+    assert logs[first]["threshold"] == pytest.approx(calibrated * 0.5**misses, rel=1e-5)
+    assert summary.demos_added == 1 or summary.failed_takeovers > 0
+
+
 def test_demo_from_names_its_choices():
     with pytest.raises(ValueError, match=r"active.demo_from must be one of \('query', 'start'\)"):
         ActiveConfig(demo_from="midway")
@@ -181,6 +207,8 @@ def test_demo_from_names_its_choices():
         ActiveConfig(prefix="keep")
     with pytest.raises(ValueError, match="active.prefix='relabel' keeps the frames before a takeover"):
         ActiveConfig(prefix="relabel", demo_from="start")
+    with pytest.raises(ValueError, match=r"active.miss_decay must be in \(0, 1\]"):
+        ActiveConfig(miss_decay=1.5)
 
 
 def test_ensemble_disagreement_is_zero_for_identical_members_only(trained):

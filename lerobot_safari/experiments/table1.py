@@ -59,6 +59,8 @@ METHODS = {
     "al_restart": ("active", {"gate": "uncertainty", "demo_from": "start"}),
     # DAgger's relabelling: the policy's frames before the takeover join the demo, labelled by the expert.
     "al_relabel": ("active", {"gate": "uncertainty", "prefix": "relabel"}),
+    # Each failed episode without a query lowers the query threshold by 20 % (a stalled gate recovers).
+    "al_miss": ("active", {"gate": "uncertainty", "miss_decay": 0.8}),
     "random": ("active", {"gate": "random"}),
     "ensemble": ("active", {"gate": "ensemble"}),
     "oracle": ("active", {"gate": "oracle"}),

@@ -72,6 +72,11 @@ class ActiveConfig:
     # Uncertainty gate: if set (r > 1), also require u(s_t) > r * u(s_0), so that an unfamiliar start alone
     # does not trigger a query but a drifting policy does.
     start_relative: float | None = None
+    # Uncertainty gate: after every active episode that failed without asking (a miss the operator sees), the
+    # query threshold is multiplied by this for the rest of the phase (1 = off, the paper). A threshold
+    # calibrated on one or two held-out demos can sit above every u the policy reaches (Fig. 5A, gamma >= 0.75):
+    # the gate then never asks and the phase stalls; each miss lowers it until the gate does ask.
+    miss_decay: float = 1.0
     # Oracle gate: take over when the policy's action differs from the expert's by more than this (inf-norm,
     # action units).
     oracle_epsilon: float = 0.5
@@ -123,6 +128,8 @@ class ActiveConfig:
         for name in ("train_steps", "batch_size", "ensemble_size", "n_heldout"):
             if getattr(self, name) < 1:
                 raise ValueError(f"active.{name} must be >= 1, got {getattr(self, name)}")
+        if not 0 < self.miss_decay <= 1:
+            raise ValueError(f"active.miss_decay must be in (0, 1] (1 = off), got {self.miss_decay}")
         if self.oracle_epsilon <= 0:
             raise ValueError(f"active.oracle_epsilon must be > 0, got {self.oracle_epsilon}")
         if self.start_relative is not None and self.start_relative <= 0:
@@ -264,9 +271,17 @@ def train_bundle(
     return bundle
 
 
-def make_gate(active: ActiveConfig, bundle: SafariBundle) -> Gate:
+def threshold_scale(active: ActiveConfig, episodes: list["ActiveEpisodeLog"]) -> float:
+    """The uncertainty gate's threshold multiplier after these episodes: miss_decay ** (failed episodes
+    without a query). Recomputed from the log, so a resumed phase continues with the same threshold."""
+    misses = sum(e.query_step is None and not e.success for e in episodes)
+    return active.miss_decay**misses
+
+
+def make_gate(active: ActiveConfig, bundle: SafariBundle, scale: float = 1.0) -> Gate:
     if active.gate == "uncertainty":
-        return UncertaintyGate(bundle.policy.query_threshold, active.grace_steps, active.start_relative)
+        threshold = scale * bundle.policy.query_threshold
+        return UncertaintyGate(threshold, active.grace_steps, active.start_relative)
     if active.gate == "zero":
         return ZeroGate()
     if active.gate == "random":
@@ -438,7 +453,7 @@ def run_active(session: ActiveSession) -> ActiveSummary:
                     bundle = acting_bundle(s, want, n_initial, heldout)
                     summary.timings["train_s"] += time.perf_counter() - started
                     bundle_demos = want
-                gate = make_gate(active, bundle)
+                gate = make_gate(active, bundle, threshold_scale(active, summary.episodes))
                 judge = Judge(bundle.policy, bundle.preprocessor, bundle.ensemble)
                 actor_cls = BCHeadActor if active.actor == "bc" else Actor
                 actor = actor_cls(bundle.policy, bundle.preprocessor, bundle.postprocessor)

@@ -2,7 +2,9 @@
 
 The operator resets the scene between episodes (and presses the right arrow, or `n`, when ready); when the
 robot asks for help the operator is told on the console and aloud (LeRobot's `log_say`), takes over with
-the teleoperator, and presses the right arrow (or `n`) when the task is done. `Esc` (or `q`) stops.
+the teleoperator, and presses the right arrow (or `n`) when the task is done. The same key while the robot
+still acts says that the robot solved the task by itself; an episode that times out without it is a failure
+(with `--active.miss_decay` < 1, a failure without a query lowers the query threshold). `Esc` (or `q`) stops.
 """
 
 import logging
@@ -84,9 +86,9 @@ class HardwareEpisodes:
 
     def over(self, expert_acting: bool) -> bool:
         self._check_stop()
-        if expert_acting and self.events["exit_early"]:
+        if self.events["exit_early"]:  # the right arrow: the task is done, by the operator or by the robot
             self.events["exit_early"] = False
-            self._success = True  # the operator finished the task
+            self._success = True
             return True
         return time.perf_counter() - self._started > self.episode_time_s
 
