@@ -110,3 +110,24 @@ def test_calibrating_on_another_dataset_is_refused(trained, demo_root, tmp_path)
 
 def test_safari_config_itself_still_loads(folder):
     assert isinstance(SafariPolicy.from_pretrained(folder).config, SafariConfig)
+
+
+def test_a_checkpoint_saved_before_the_conformal_stop_loads_without_one(folder):
+    """Weights written before `conformal_stop_u` existed load as "no conformal stop" (failure_rule auto:
+    the factor threshold); every other missing tensor is still refused."""
+    import json
+
+    from lerobot_safari.modeling_safari import file_sha256
+
+    weights = folder / "model.safetensors"
+    state = load_file(weights)
+    del state["conformal_stop_u"]
+    save_file(state, weights)
+    (folder / WEIGHTS_DIGEST).write_text(json.dumps({"sha256": file_sha256(weights)}))
+    policy = SafariPolicy.from_pretrained(folder)
+    assert not policy.has_conformal_stop and policy.failure_rule == "factor" and policy.is_calibrated
+    del state["err_train"]
+    save_file(state, weights)
+    (folder / WEIGHTS_DIGEST).write_text(json.dumps({"sha256": file_sha256(weights)}))
+    with pytest.raises(ValueError, match="missing tensors \\['err_train'\\]"):
+        SafariPolicy.from_pretrained(folder)

@@ -36,7 +36,7 @@ def test_save_load_round_trip_is_exact_with_calibration_and_processors(trained, 
     loaded = SafariPolicy.from_pretrained(folder)
     assert loaded.is_calibrated
     for key, value in policy.state_dict().items():
-        torch.testing.assert_close(loaded.state_dict()[key], value, rtol=0, atol=0)
+        torch.testing.assert_close(loaded.state_dict()[key], value, rtol=0, atol=0, equal_nan=True)
     assert loaded.query_threshold == policy.query_threshold
     assert loaded.failure_threshold == policy.failure_threshold
     assert loaded.config.beta == policy.config.beta
