@@ -119,7 +119,8 @@ def test_safari_calibrate_with_validation_rollouts_writes_the_conformal_stop(pip
     assert policy.failure_threshold == pytest.approx(summary["conformal_stop_u"])
     # 6 episodes cannot bound false stops at 10 % (it needs >= 9 successes): the stop never fires, and says so.
     assert summary["conformal_stop_u"] == float("inf") and "too few" in proc.stderr
-    assert "conformal stop: u > inf" in (out / "README.md").read_text()
+    card = (out / "README.md").read_text()
+    assert "conformal stop: u > inf" in card and "(the conformal stop from validation rollouts)" in card
 
 
 @pytest.mark.slow
