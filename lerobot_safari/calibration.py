@@ -147,6 +147,7 @@ def best_alarm_threshold(scores, failed) -> float:
     peaks = np.array([float(np.max(s)) for s in scores])
     candidates = np.unique(np.concatenate([peaks, [peaks.min() - 1.0]]))
     # "some step > c" is "peak > c": F1 over every distinct peak (just below it, the episode alarms).
-    f1 = [2 * np.sum((peaks > c) & failed) / max(np.sum(peaks > c) + failed.sum(), 1) for c in candidates]
-    best = max(range(len(candidates)), key=lambda i: (f1[i], candidates[i]))
+    alarms = peaks[None, :] > candidates[:, None]  # (candidates, episodes)
+    f1 = 2 * (alarms & failed).sum(1) / np.maximum(alarms.sum(1) + failed.sum(), 1)
+    best = np.flatnonzero(f1 == f1.max())[-1]  # candidates ascend: ties go to the highest c
     return float(candidates[best])
