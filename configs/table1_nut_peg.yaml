@@ -17,3 +17,9 @@ train_steps: 2000
 final_train_steps: 3000
 n_seeds: 12
 n_test: 50
+# The table was made before the std floor and before held-out frames far outside the training data were left
+# out of calibration; later runs added to it (al_relabel) use the settings its seeds were made with.
+policy:
+  device: cpu
+  state_std_floor: 0.0
+  calibration_outlier_std: 0.0

@@ -20,3 +20,8 @@ train_steps: 3000
 final_train_steps: 30000
 n_seeds: 12
 n_test: 50
+# The table was started before held-out frames far outside the training data were left out of calibration
+# (--policy.calibration_outlier_std, default 100 since); its seeds keep the setting they were made with.
+policy:
+  device: cpu
+  calibration_outlier_std: 0.0

@@ -67,6 +67,14 @@ def out_of_scale_dims(normalized_states: Tensor, limit: float = OUT_OF_SCALE_STD
     return torch.nonzero(flat.abs().amax(dim=0) > limit).flatten().tolist()
 
 
+def in_scale_frames(normalized_states: Tensor, limit: float) -> Tensor:
+    """Which frames (..., state_dim) -> (...,) have every state dim within `limit` training stds; limit 0
+    keeps every frame."""
+    if limit <= 0:
+        return torch.ones(normalized_states.shape[:-1], dtype=torch.bool)
+    return normalized_states.abs().amax(dim=-1) <= limit
+
+
 def conformal_threshold(max_u_successes, alpha: float) -> float:
     """Split-conformal stop threshold: the k-th smallest episode-max u of n successful validation episodes,
     k = ceil((n + 1)(1 - alpha)), so that a new successful episode exceeds it with probability <= alpha.

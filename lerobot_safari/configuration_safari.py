@@ -133,6 +133,11 @@ class SafariConfig(PreTrainedConfig):
     heldout_quantile: float = 0.9
     u_thr: float = 1.5
     failure_factor: float = 3.0
+    # Held-out frames with a state dim beyond this many training stds (a demo unlike every training one: a
+    # tipped cube, a dropped nut) are left out of the held-out quantiles, so one odd held-out demo cannot lift
+    # the thresholds above every u the policy reaches (measured: stack Table I seed 6, threshold 3.2e4 instead
+    # of ~3; the gate never asked). If every held-out frame is that far out, all are kept. 0 = keep every frame.
+    calibration_outlier_std: float = 100.0
     # Which threshold predicts a failure (and stops, with stop_on_failure): "factor" = failure_factor x the
     # reference (the paper's form; needs only held-out demos); "conformal" = the quantile of episode-max u on
     # successful validation rollouts that bounds the rate of stopped successes (`safari-calibrate
@@ -229,6 +234,10 @@ class SafariConfig(PreTrainedConfig):
             raise ValueError(
                 "planner_action_familiarity must be >= 0, and > 0 only with state_action_dae=true; got "
                 f"planner_action_familiarity={self.planner_action_familiarity}, state_action_dae={self.state_action_dae}"
+            )
+        if not self.calibration_outlier_std >= 0:
+            raise ValueError(
+                f"calibration_outlier_std must be >= 0 (0 = keep every frame), got {self.calibration_outlier_std}"
             )
         if not 0.0 <= self.state_std_floor <= 1.0:
             raise ValueError(f"state_std_floor must be in [0, 1], got {self.state_std_floor}")

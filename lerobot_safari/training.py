@@ -23,7 +23,7 @@ from lerobot.utils.feature_utils import dataset_to_policy_features
 from torch import Tensor
 from tqdm import trange
 
-from lerobot_safari.calibration import OUT_OF_SCALE_STD, out_of_scale_dims
+from lerobot_safari.calibration import OUT_OF_SCALE_STD, in_scale_frames, out_of_scale_dims
 from lerobot_safari.configuration_safari import SafariConfig
 from lerobot_safari.modeling_safari import OBS_STATE_IS_PAD, SAFARI_STATE, SafariPolicy
 from lerobot_safari.processor_safari import make_safari_pre_post_processors
@@ -262,6 +262,15 @@ def calibrate_policy(
 
     heldout_states = states(heldout_frames)
     u_train, u_heldout = uncertainty(states(train_frames)), uncertainty(heldout_states)
+    keep = in_scale_frames(heldout_states, policy.config.calibration_outlier_std)
+    if keep.any() and not keep.all():
+        logging.warning(
+            "calibration leaves out %d of %d held-out frames: a state dim lies over %g training stds out there "
+            "(an odd held-out demo; held-out u q90 with them %.3g, without %.3g)",
+            int((~keep).sum()), len(keep), policy.config.calibration_outlier_std,
+            float(u_heldout.quantile(0.9)), float(u_heldout[keep].quantile(0.9)),
+        )  # fmt: skip
+        u_heldout = u_heldout[keep]
     policy.set_calibration(u_train, u_heldout)
     summary = {
         "err_train": float(policy.err_train),
@@ -270,6 +279,7 @@ def calibrate_policy(
         "query_threshold": policy.query_threshold,
         "failure_threshold": policy.failure_threshold,
         "out_of_scale_dims": out_of_scale_dims(heldout_states),
+        "heldout_frames_left_out": int((~keep).sum()) if keep.any() else 0,
     }
     logging.info("calibration: %s", summary)
     if summary["out_of_scale_dims"]:

@@ -61,6 +61,34 @@ def test_calibration_on_one_training_episode_warns_of_the_goal_dims(demo_root, c
     assert ten.calibration["out_of_scale_dims"] == []
 
 
+def test_an_odd_held_out_demo_does_not_set_the_thresholds(trained, demo_root, caplog):
+    """A held-out demo with a state far outside the training data (as a tipped cube) is left out of the
+    held-out quantiles, so the thresholds are those of the ordinary held-out demos; 0 keeps it (the old way)."""
+    import copy
+
+    import torch
+
+    from lerobot_safari.training import calibrate_policy, load_frames
+    from tests.conftest import REPO_ID
+
+    policy, pre = copy.deepcopy(trained["policy"]), trained["pre"]
+    train = load_frames(REPO_ID, demo_root, list(range(10)), policy.config, pre)
+    heldout = load_frames(REPO_ID, demo_root, [10, 11], policy.config, pre)
+    odd = {k: v.clone() for k, v in heldout.items()}
+    odd["observation.state"][:, 5] += 300.0  # every frame of a third held-out "demo" 300 stds out in dim 5
+    both = {k: torch.cat([heldout[k], odd[k]]) for k in heldout}
+    calibrate_policy(policy, train, heldout)
+    ordinary = policy.query_threshold
+    with caplog.at_level("WARNING"):
+        summary = calibrate_policy(policy, train, both)
+    assert summary["heldout_frames_left_out"] == len(odd["observation.state"])
+    assert "calibration leaves out" in caplog.text
+    assert policy.query_threshold == pytest.approx(ordinary)
+    policy.config.calibration_outlier_std = 0.0
+    calibrate_policy(policy, train, both)
+    assert policy.query_threshold > 10 * ordinary
+
+
 def test_the_learned_failure_model_separates_rising_from_flat_traces():
     from lerobot_safari.calibration import (
         best_alarm_threshold,

@@ -62,6 +62,19 @@ def test_stored_results_are_reused_only_under_the_settings_they_depend_on(tmp_pa
         check_reusable(old, cfg, "al", tmp_path)
     cfg.policy.state_std_floor = 0.0
     assert check_reusable(old, cfg, "al", tmp_path) is old
+    # The same for held-out frames left out of calibration: made with every frame kept (0), and it is only
+    # the gate's, so a passive result stays valid under either value.
+    cfg = ExperimentConfig()
+    for method in ("al", "pl"):
+        old = {"method": method, "settings": json.loads(json.dumps(run_settings(cfg, method), default=str))}
+        del old["settings"]["policy"]["calibration_outlier_std"]
+        if method == "al":
+            with pytest.raises(ValueError, match=r"other settings \(policy\)"):
+                check_reusable(old, cfg, method, tmp_path)
+        else:
+            assert check_reusable(old, cfg, method, tmp_path) is old
+    cfg.policy.calibration_outlier_std = 0.0
+    assert check_reusable(old, cfg, "pl", tmp_path) is old
     # The gate's threshold enters the active methods' results only.
     cfg = ExperimentConfig()
     passive = {"method": "pl", "settings": json.loads(json.dumps(run_settings(cfg, "pl"), default=str))}

@@ -205,7 +205,7 @@ def active_config(cfg: ExperimentConfig, overrides: dict) -> ActiveConfig:
 
 # SafariConfig fields that no run of these experiments reads: gates and tests act with the BC head (beta = 0),
 # so the planner's settings do not enter a result (a change of their defaults keeps stored results valid).
-UNUSED_POLICY_FIELDS = ("beta", "paper_planner", "plan_horizon")
+UNUSED_POLICY_FIELDS = ("beta", "paper_planner", "plan_horizon", "failure_rule")
 
 
 def unused_policy_field(name: str) -> bool:
@@ -214,7 +214,13 @@ def unused_policy_field(name: str) -> bool:
 
 # SafariConfig fields that only the gate reads: a passive method's result does not depend on them, so that
 # a new threshold for the active methods keeps the stored passive results (gamma = 0 of Fig. 5A, pl, dart).
-GATE_POLICY_FIELDS = ("u_thr", "heldout_quantile", "threshold_reference", "failure_factor")
+GATE_POLICY_FIELDS = (
+    "u_thr",
+    "heldout_quantile",
+    "threshold_reference",
+    "failure_factor",
+    "calibration_outlier_std",
+)
 
 
 def comparable(settings: dict | None) -> dict | None:
@@ -242,7 +248,7 @@ def run_settings(cfg: ExperimentConfig, method: str) -> dict:
 
 # Policy fields whose default changed what the code does when they were added: the value that reproduces the
 # code before them. A result stored without the field was made with this value, not with today's default.
-PRE_FIELD_VALUES = {"state_std_floor": 0.0}
+PRE_FIELD_VALUES = {"state_std_floor": 0.0, "calibration_outlier_std": 0.0}
 
 
 def check_reusable(result: dict, cfg: ExperimentConfig, name: str, where: Path) -> dict:
