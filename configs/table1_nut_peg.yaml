@@ -3,12 +3,14 @@
 # (tuning seeds, passive BC from perturbed starts, 2 seeds x 50 tests each; docs/results/table1_tune/choose_n/):
 # N = 10: 49 %, N = 20: 56 %, N = 40: 44 % -> N = 20 sits in the informative 30-70 % band.
 # al_restart (the gate picks the instance, the expert demonstrates it from its start) was added after
-# four tuning seeds (docs/results/table1_tune/al_restart_nut_peg); its seeds ran after the others.
+# four tuning seeds (docs/results/table1_tune/al_restart_nut_peg); its seeds ran after the others. So did
+# al_relabel's (DAgger relabelling of the frames before a takeover), after six tuning seeds
+# (docs/results/table1_tune/al_relabel_nut_peg).
 experiment: table1
 env:
   type: safari_sawyer_nut_peg
   perturb_steps: 10
-methods: [pl, dart, zero, al, al_grace5, random, oracle, al_restart]
+methods: [pl, dart, zero, al, al_grace5, random, oracle, al_restart, al_relabel]
 n_demos: 20
 initial_demos: 10
 n_heldout: 2
