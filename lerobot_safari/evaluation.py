@@ -110,6 +110,24 @@ def rollout_policy(
     return results
 
 
+def validation_stop_threshold(
+    policy: SafariPolicy, preprocessor, postprocessor, env_cfg: EnvConfig, seeds: list[int], alpha: float
+) -> tuple[float, int]:
+    """(conformal stop threshold, successful episodes) from rollouts on validation `seeds`: the policy acts
+    as configured (BC or hybrid) with no stop, the planner seeded by the first seed, and the threshold is
+    `calibration.conformal_threshold` of the successes' episode-max u (inf when they are too few)."""
+    from lerobot_safari.calibration import conformal_threshold
+
+    stops, policy.config.stop_on_failure = policy.config.stop_on_failure, False  # episodes run to their end
+    try:
+        torch.manual_seed(seeds[0])  # the planner samples: reproducible validation rollouts
+        results = rollout_policy(policy, preprocessor, postprocessor, env_cfg, seeds, progress=False)
+    finally:
+        policy.config.stop_on_failure = stops
+    solved = [max(r.uncertainty) for r in results if r.success and r.uncertainty]
+    return conformal_threshold(solved, alpha), len(solved)
+
+
 def log_live(
     live, policy: SafariPolicy, index: int, seed: int, step: int, u: float, observation: dict
 ) -> None:

@@ -21,7 +21,6 @@ import math
 from dataclasses import dataclass
 from pathlib import Path
 
-import torch
 from lerobot.configs import parser
 from lerobot.configs.train import TrainPipelineConfig
 from lerobot.datasets import LeRobotDatasetMetadata
@@ -30,7 +29,7 @@ from lerobot.envs.configs import EnvConfig
 from lerobot.policies.factory import make_pre_post_processors
 from lerobot.utils.constants import OBS_STATE
 
-from lerobot_safari.calibration import conformal_threshold, failure_threshold
+from lerobot_safari.calibration import failure_threshold
 from lerobot_safari.cli.errors import run_with_clean_errors
 from lerobot_safari.envs.configs import TEST_SEEDS
 from lerobot_safari.hub import push_policy_to_hub, write_policy_folder
@@ -167,23 +166,16 @@ def calibrate(cfg: CalibrateConfig) -> dict:
 def calibrate_conformal_stop(policy: SafariPolicy, pre, post, cfg: CalibrateConfig) -> dict:
     """Roll the policy out (as configured: BC or hybrid, no stop) on the validation starts and store the
     conformal stop threshold of its successful episodes."""
-    from lerobot_safari.evaluation import rollout_policy
+    from lerobot_safari.evaluation import validation_stop_threshold
 
     seeds = list(range(cfg.validation_seed, cfg.validation_seed + cfg.validation_episodes))
-    stops, policy.config.stop_on_failure = policy.config.stop_on_failure, False  # episodes run to their end
-    try:
-        torch.manual_seed(cfg.validation_seed)  # the planner samples: reproducible validation rollouts
-        results = rollout_policy(policy, pre, post, cfg.env, seeds, stop_on_failure=False)
-    finally:
-        policy.config.stop_on_failure = stops
-    solved = [max(r.uncertainty) for r in results if r.success and r.uncertainty]
-    threshold = conformal_threshold(solved, cfg.false_stop_rate)
+    threshold, n_solved = validation_stop_threshold(policy, pre, post, cfg.env, seeds, cfg.false_stop_rate)
     if math.isinf(threshold):
         logging.warning(
             "%d successful validation episodes of %d are too few for a %.0f%% false-stop bound: the conformal "
             "stop never fires (threshold inf); roll out more (--validation_episodes)",
-            len(solved),
-            len(results),
+            n_solved,
+            len(seeds),
             100 * cfg.false_stop_rate,
         )
     policy.set_conformal_stop(threshold)
@@ -191,7 +183,7 @@ def calibrate_conformal_stop(policy: SafariPolicy, pre, post, cfg: CalibrateConf
         "conformal_stop_u": threshold,
         "false_stop_rate": cfg.false_stop_rate,
         "validation_seeds": [seeds[0], seeds[-1]],
-        "validation_successes": len(solved),
+        "validation_successes": n_solved,
         "factor_failure_threshold": float(
             failure_threshold(policy.config, policy.err_train, policy.heldout_u_quantiles)
         ),

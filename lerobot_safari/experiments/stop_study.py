@@ -16,9 +16,8 @@ import torch
 from lerobot.envs.configs import EnvConfig
 from lerobot.policies.factory import make_pre_post_processors
 
-from lerobot_safari.calibration import conformal_threshold
 from lerobot_safari.envs.configs import TEST_SEED_START
-from lerobot_safari.evaluation import rollout_policy
+from lerobot_safari.evaluation import rollout_policy, validation_stop_threshold
 from lerobot_safari.experiments.stats import t_interval
 from lerobot_safari.modeling_safari import SafariPolicy
 
@@ -48,16 +47,8 @@ def study_policy(
     policy.require_calibration("be scored as a stop")
     pre, post = make_pre_post_processors(policy.config, pretrained_path=str(path))
     first_validation = VALIDATION_SEED_START + k * n_validation
-    torch.manual_seed(first_validation)
-    validation = rollout_policy(
-        policy,
-        pre,
-        post,
-        env_cfg,
-        list(range(first_validation, first_validation + n_validation)),
-        progress=False,
-    )
-    conformal = conformal_threshold([max(r.uncertainty) for r in validation if r.success], alpha)
+    validation = list(range(first_validation, first_validation + n_validation))
+    conformal, n_solved = validation_stop_threshold(policy, pre, post, env_cfg, validation, alpha)
     first_test = TEST_SEED_START + k * n_test
     torch.manual_seed(first_test)
     test = rollout_policy(
@@ -69,7 +60,7 @@ def study_policy(
         "policy": str(path),
         "beta": policy.config.beta,
         "test_seeds": [first_test, first_test + n_test - 1],
-        "validation_successes": int(sum(r.success for r in validation)),
+        "validation_successes": n_solved,
         "test_success": float(np.mean(success)),
         "factor": stop_scores(traces, success, policy.failure_threshold),
         "conformal": stop_scores(traces, success, conformal),
