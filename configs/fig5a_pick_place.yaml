@@ -15,3 +15,10 @@ train_steps: 2000
 final_train_steps: 3000
 n_seeds: 13
 n_test: 50
+# The figure was made before --policy.state_std_floor (default 0.05 since) and
+# --policy.calibration_outlier_std (default 100 since) existed: it pins the 0 that reproduces it.
+# The std-floor and miss-decay checks in docs/results/fig5a/ add --policy.state_std_floor=0.05 (their commands).
+policy:
+  device: cpu
+  state_std_floor: 0.0
+  calibration_outlier_std: 0.0

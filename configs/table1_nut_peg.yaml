@@ -10,7 +10,9 @@ experiment: table1
 env:
   type: safari_sawyer_nut_peg
   perturb_steps: 10
-methods: [pl, dart, zero, al, al_grace5, random, oracle, al_restart, al_relabel]
+# pl_retrain (pl's demos, its final policy trained from another seed) is the noise floor of every paired
+# comparison in the table; it was added after the other methods had run.
+methods: [pl, dart, zero, al, al_grace5, random, oracle, al_restart, al_relabel, pl_retrain]
 n_demos: 20
 initial_demos: 10
 n_heldout: 2

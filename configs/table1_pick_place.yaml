@@ -9,7 +9,9 @@ experiment: table1
 env:
   type: safari_fetch_pick_place
   perturb_steps: 10
-methods: [pl, dart, zero, al, al_grace5, random, oracle, al_restart]
+# pl_retrain (pl's demos, its final policy trained from another seed) is the noise floor of every paired
+# comparison in the table; it was added after the other methods had run.
+methods: [pl, dart, zero, al, al_grace5, random, oracle, al_restart, pl_retrain]
 n_demos: 20
 initial_demos: 10
 n_heldout: 2
@@ -18,3 +20,9 @@ train_steps: 2000
 final_train_steps: 3000
 n_seeds: 20
 n_test: 50
+# The table was made before --policy.state_std_floor (default 0.05 since) and
+# --policy.calibration_outlier_std (default 100 since) existed: it pins the 0 that reproduces it.
+policy:
+  device: cpu
+  state_std_floor: 0.0
+  calibration_outlier_std: 0.0

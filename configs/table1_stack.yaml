@@ -11,7 +11,9 @@ experiment: table1
 env:
   type: safari_fetch_stack
   perturb_steps: 0
-methods: [pl, dart, zero, al, al_restart, random, oracle]
+# pl_retrain (pl's demos, its final policy trained from another seed) is the noise floor of every paired
+# comparison in the table; it was added after the other methods had run.
+methods: [pl, dart, zero, al, al_restart, random, oracle, pl_retrain]
 n_demos: 80
 initial_demos: 60
 n_heldout: 2

@@ -18,6 +18,10 @@ env:
 policy:
   vision_encoder_path: docs/results/table2/encoder
   u_thr: 0.9
+  # The table was made before --policy.state_std_floor (default 0.05 since) and
+  # --policy.calibration_outlier_std (default 100 since) existed: it pins the 0 that reproduces it.
+  state_std_floor: 0.0
+  calibration_outlier_std: 0.0
 gammas: [0.0, 0.5, 0.8]
 gamma_method: al_restart
 n_demos: 50

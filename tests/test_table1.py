@@ -1,5 +1,6 @@
 import json
 import os
+import shlex
 import subprocess
 import sys
 from pathlib import Path
@@ -7,7 +8,15 @@ from pathlib import Path
 import pytest
 
 from lerobot_safari.envs.configs import TEST_SEEDS
-from lerobot_safari.experiments.table1 import ExperimentConfig, own_test_seeds, seed_runs, win_share
+from lerobot_safari.experiments.table1 import (
+    METHODS,
+    ExperimentConfig,
+    check_reusable,
+    final_train_seed,
+    own_test_seeds,
+    seed_runs,
+    win_share,
+)
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -135,11 +144,32 @@ def test_safari_experiment_quick_table1_from_the_config_file_and_resume(tmp_path
     before = (out / "seed_000.json").stat().st_mtime_ns
     again = run_cli(*args)
     assert again.returncode == 0 and (out / "seed_000.json").stat().st_mtime_ns == before
-    # A method added later runs alone and joins the seed's file.
-    more = run_cli(*args[:2], "--methods=[pl,zero,al,random]", *args[3:])
+    # A finished table is not remade under settings its results were not made with: one clear error.
+    table = (out / "results.md").read_text()
+    other = run_cli(*args, "--policy.imagination_horizon=3")
+    assert other.returncode != 0 and "Traceback" not in other.stderr
+    assert "holds a result of 'al' made with other settings (policy)" in other.stderr
+    assert (out / "results.md").read_text() == table
+    # Methods added later run alone and join the seed's file.
+    more = run_cli(*args[:2], "--methods=[pl,zero,al,random,pl_retrain]", *args[3:])
     assert more.returncode == 0, more.stderr[-3000:]
     seed2 = json.loads((out / "seed_000.json").read_text())
-    assert set(seed2["methods"]) == {"pl", "zero", "al", "random"} and seed2["methods"]["pl"] == methods["pl"]
+    assert set(seed2["methods"]) == {"pl", "zero", "al", "random", "pl_retrain"}
+    assert seed2["methods"]["pl"] == methods["pl"]
+    # The noise-floor control trains on exactly pl's demos; the summary pairs it with pl.
+    retrain = seed2["methods"]["pl_retrain"]
+    pl = methods["pl"]
+    assert (retrain["demos"], retrain["expert_frames"]) == (pl["demos"], pl["expert_frames"])
+    floor = json.loads((out / "summary.json").read_text())["noise_floor"]
+    assert floor["n"] == 1 and floor["mean_diff"] == pytest.approx(100 * (retrain["success"] - pl["success"]))
+    assert "Noise floor: pl_retrain" in (out / "results.md").read_text()
+
+
+def test_only_the_noise_floor_control_changes_the_final_training_seed():
+    seeds = {m: final_train_seed(3, m) for m in METHODS}
+    assert seeds["pl_retrain"] != seeds["pl"]
+    assert {s for m, s in seeds.items() if m != "pl_retrain"} == {final_train_seed(3, "pl")}
+    assert final_train_seed(4, "pl") != final_train_seed(3, "pl")
 
 
 def test_safari_experiment_bad_method_is_one_clear_line(tmp_path):
@@ -290,3 +320,45 @@ def test_a_gate_that_never_asks_is_kept_marked_incomplete_and_its_seed_excluded(
     al = json.loads((tmp_path / "out" / "seed_000.json").read_text())["methods"]["al"]
     assert al["incomplete"] == "al: only 0 of 2 demos after 40 tries" and al["demos"] == 3
     assert al["n_test"] == cfg.n_test and al["no_query"] == 40
+
+
+def recorded_experiments() -> list[tuple[Path, str]]:
+    """Every results folder under docs/results that `safari-experiment` made, with the command it records."""
+    found = []
+    for md in sorted((REPO / "docs" / "results").rglob("results.md")):
+        made_by = [
+            line for line in md.read_text().splitlines() if line.startswith("Made by: `safari-experiment ")
+        ]
+        if made_by:
+            found.append((md.parent, made_by[-1].removeprefix("Made by: `").removesuffix("`")))
+    return found
+
+
+EXPERIMENTS_ON_DISK = recorded_experiments()
+
+
+@pytest.mark.parametrize(
+    ("folder", "made_by"),
+    EXPERIMENTS_ON_DISK,
+    ids=[str(f.relative_to(REPO / "docs")) for f, _ in EXPERIMENTS_ON_DISK],
+)
+def test_every_stored_result_is_reproduced_by_the_command_it_records(folder, made_by, monkeypatch):
+    # Rerunning the recorded command must reuse every stored seed (what "resumable" and "one command per
+    # experiment" promise): a config whose defaults drifted from its results would refuse them instead.
+    import draccus
+
+    monkeypatch.chdir(REPO)
+    args = shlex.split(made_by)[1:]
+    config_path = next((a.split("=", 1)[1] for a in args if a.startswith("--config_path=")), None)
+    args = [a for a in args if not a.startswith("--config_path=")]
+    cfg = draccus.parse(
+        ExperimentConfig, config_path, args=[a for a in args if not a.startswith("--config_path=")]
+    )
+    assert cfg.results_dir.resolve() == folder.resolve()
+    wanted = {name for name, _, _ in seed_runs(cfg)}
+    seeds = sorted(folder.glob("seed_*.json"))
+    assert seeds
+    for path in seeds:
+        for name, result in json.loads(path.read_text())["methods"].items():
+            if name in wanted:
+                check_reusable(result, cfg, name, path)

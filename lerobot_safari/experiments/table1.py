@@ -6,6 +6,8 @@ head, beta = 0, so that only the data differs), and every method of the seed is 
 test starts (perturbed, as in the original experiments). Methods:
 
 - pl: N passive expert demos from the nominal reset (Passive Learning);
+- pl_retrain: pl's demos, its final policy trained from another seed (the noise floor of a paired
+  comparison: how often, and by how much, one training of the same data beats another);
 - dart: the extra demos recorded with DART noise on the executed action (labels stay clean);
 - zero: the expert takes over at step 0 of a perturbed start (the ZERO control: "see the test starts");
 - al: SAFARI's uncertainty gate (Active Learning, Sec. III.C), and its variants (al_grace5, al_start_x2,
@@ -47,9 +49,11 @@ from lerobot_safari.record.durable import DurableRecorder
 from lerobot_safari.record.loop import record_expert_episodes
 from lerobot_safari.training import load_transitions, make_policy_for_dataset, train_policy
 
-# method -> how its extra demos are collected: ("passive" | "dart", {}) or ("active", ActiveConfig overrides)
+# method -> how its extra demos are collected: ("passive" | "dart", {}) or ("active", ActiveConfig overrides);
+# "train_seed_offset" in the dict shifts the final training's seed (default 0: every method of a seed alike).
 METHODS = {
     "pl": ("passive", {}),
+    "pl_retrain": ("passive", {"train_seed_offset": 1}),
     "dart": ("dart", {}),
     "zero": ("active", {"gate": "zero", "retrain_every": 0}),  # the policy never acts: no retraining
     "al": ("active", {"gate": "uncertainty"}),
@@ -65,6 +69,8 @@ METHODS = {
     "ensemble": ("active", {"gate": "ensemble"}),
     "oracle": ("active", {"gate": "oracle"}),
 }
+# (method, baseline) on the same demos with different training seeds: the noise floor of a paired comparison.
+NOISE_FLOOR = ("pl_retrain", "pl")
 EXPERIMENTS = ("table1", "fig5a")
 DEMO_SEED_START = 10_000  # experiment seed k records its demos from seeds 10_000 + 1000 k onwards
 TUNING_SEED_OFFSET = 1_000_000  # tuning experiments: demo and test seeds far from the reported ones
@@ -196,6 +202,12 @@ def train_final(cfg: ExperimentConfig, root: Path, seed: int):
     return policy, pre, post
 
 
+def final_train_seed(k: int, method: str) -> int:
+    """The seed of method's final training in experiment seed k: one per seed, shifted by the method's
+    "train_seed_offset" (the noise-floor control), so that methods of a seed differ only in their demos."""
+    return 1000 * k + 7 + METHODS[method][1].get("train_seed_offset", 0)
+
+
 def active_config(cfg: ExperimentConfig, overrides: dict) -> ActiveConfig:
     settings = {"retrain_every": cfg.retrain_every, **overrides}
     return ActiveConfig(
@@ -277,6 +289,7 @@ def run_method(cfg: ExperimentConfig, k: int, method: str, initial: Path, n_init
     its demos, full episodes, checkpoints and log are durable (`run_active` with resume). Passive runs,
     minutes long, start over."""
     kind, overrides = METHODS[method]
+    overrides = {key: v for key, v in overrides.items() if key != "train_seed_offset"}
     root = work / "demos"
     extra = cfg.n_demos - n_initial
     settings = json.loads(json.dumps(run_settings(cfg, method), default=str))
@@ -335,7 +348,7 @@ def run_method(cfg: ExperimentConfig, k: int, method: str, initial: Path, n_init
         )
     out["demos"] = LeRobotDatasetMetadata(REPO_ID, root=root).total_episodes
     started = time.perf_counter()
-    policy, pre, post = train_final(cfg, root, seed=1000 * k + 7)
+    policy, pre, post = train_final(cfg, root, seed=final_train_seed(k, method))
     timings["final_train_s"] = time.perf_counter() - started
     started = time.perf_counter()
     results = rollout_policy(policy, pre, post, cfg.env, own_test_seeds(cfg, k), progress=False)
@@ -482,7 +495,13 @@ def summarize(cfg: ExperimentConfig, seeds: list[dict]) -> dict:
         base = names[0]
         for n in names[1:]:
             vs_passive[n] = seed_by_seed(solved[n], solved[base], success[n], success[base])
-    return {"n_seeds": len(seeds), "methods": per_method, "al_vs": comparisons, "vs_gamma_0": vs_passive}
+    # The same demos trained twice: what a paired difference and a share of seeds won look like from noise alone.
+    a, b = NOISE_FLOOR
+    floor = seed_by_seed(solved[a], solved[b], success[a], success[b]) if {a, b} <= set(names) else None
+    return {
+        "n_seeds": len(seeds), "methods": per_method, "al_vs": comparisons, "vs_gamma_0": vs_passive,
+        "noise_floor": floor,
+    }  # fmt: skip
 
 
 def share_at_step0(steps: list[int]) -> float | None:
@@ -531,6 +550,16 @@ def markdown(cfg: ExperimentConfig, summary: dict, seeds: list[dict]) -> str:
             "| run vs gamma_0 | wins | losses | difference (± SE) | 95% CI |",
             "|---|---|---|---|---|",
             *comparison_rows(summary["vs_gamma_0"]),
+        ]
+    if summary.get("noise_floor"):
+        a, b = NOISE_FLOOR
+        lines += [
+            "",
+            f"Noise floor: {a} ({b}'s demos, its final policy trained from another seed) against {b}.",
+            "",
+            f"| {a} vs {b} | wins | losses | difference (± SE) | 95% CI |",
+            "|---|---|---|---|---|",
+            *comparison_rows({a: summary["noise_floor"]}),
         ]
     if summary.get("excluded_seeds"):
         lines += ["", f"Excluded (a method could not collect its N demos): {summary['excluded_seeds']}"]
@@ -634,6 +663,9 @@ def run_experiment(cfg: ExperimentConfig, made_by: str | None = None) -> dict:
             raise RuntimeError(f"experiment seeds failed: {failed}")
     seeds = [json.loads(p.read_text()) for p in sorted(out.glob("seed_*.json"))]
     seeds = [s for s in seeds if wanted <= set(s["methods"])]
+    for s in seeds:  # a table is made only from results that this command reproduces
+        for name in wanted:
+            check_reusable(s["methods"][name], cfg, name, seed_file(cfg, s["seed"]))
     incomplete = {
         s["seed"]: {n: m["incomplete"] for n, m in s["methods"].items() if "incomplete" in m} for s in seeds
     }
