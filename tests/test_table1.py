@@ -163,6 +163,14 @@ def test_safari_experiment_quick_table1_from_the_config_file_and_resume(tmp_path
     floor = json.loads((out / "summary.json").read_text())["noise_floor"]
     assert floor["n"] == 1 and floor["mean_diff"] == pytest.approx(100 * (retrain["success"] - pl["success"]))
     assert "Noise floor: pl_retrain" in (out / "results.md").read_text()
+    # AL is also paired with the mean of pl's two trainings.
+    al, both = (
+        seed2["methods"]["al"],
+        json.loads((out / "summary.json").read_text())["al_vs"]["pl, both trainings"],
+    )
+    assert both["mean_diff"] == pytest.approx(
+        100 * (al["success"] - (pl["success"] + retrain["success"]) / 2)
+    )
 
 
 def test_only_the_noise_floor_control_changes_the_final_training_seed():
