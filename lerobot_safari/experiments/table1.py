@@ -606,6 +606,7 @@ def plot(cfg: ExperimentConfig, summary: dict, seeds: list[dict], path: Path) ->
     else:
         ax.bar(names, means, yerr=err, capsize=3, color="tab:blue")
         ax.set_ylabel("normalized test instances solved")
+        plt.setp(ax.get_xticklabels(), rotation=35, ha="right")  # ten method names stay readable
     ax.set_title(
         f"{cfg.env.type}: N = {cfg.n_demos}, {len(seeds)} seeds x {cfg.n_test} tests (95% t-CI)", fontsize=9
     )
