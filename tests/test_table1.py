@@ -148,7 +148,8 @@ def test_safari_experiment_quick_table1_from_the_config_file_and_resume(tmp_path
     table = (out / "results.md").read_text()
     other = run_cli(*args, "--policy.imagination_horizon=3")
     assert other.returncode != 0 and "Traceback" not in other.stderr
-    assert "holds a result of 'al' made with other settings (policy)" in other.stderr
+    # The first run of the seed (in the config's order) that the new settings do not reproduce is named.
+    assert "holds a result of 'pl' made with other settings (policy)" in other.stderr
     assert (out / "results.md").read_text() == table
     # Methods added later run alone and join the seed's file.
     more = run_cli(*args[:2], "--methods=[pl,zero,al,random,pl_retrain]", *args[3:])

@@ -674,7 +674,7 @@ def run_experiment(cfg: ExperimentConfig, made_by: str | None = None) -> dict:
     seeds = [json.loads(p.read_text()) for p in sorted(out.glob("seed_*.json"))]
     seeds = [s for s in seeds if wanted <= set(s["methods"])]
     for s in seeds:  # a table is made only from results that this command reproduces
-        for name in wanted:
+        for name, _, _ in seed_runs(cfg):
             check_reusable(s["methods"][name], cfg, name, seed_file(cfg, s["seed"]))
     incomplete = {
         s["seed"]: {n: m["incomplete"] for n, m in s["methods"].items() if "incomplete" in m} for s in seeds
