@@ -500,12 +500,11 @@ def summarize(cfg: ExperimentConfig, seeds: list[dict]) -> dict:
     floor = seed_by_seed(solved[a], solved[b], success[a], success[b]) if {a, b} <= set(names) else None
     if floor is not None and "al" in names:
         # The baseline's two trainings averaged: half its training noise's variance in every pair.
-        both = {
-            key: (np.asarray(v[a]) + np.asarray(v[b])) / 2
-            for key, v in (("solved", solved), ("success", success))
-        }
+        def both(per_method: dict) -> np.ndarray:
+            return (np.asarray(per_method[a]) + np.asarray(per_method[b])) / 2
+
         comparisons[f"{b}, both trainings"] = seed_by_seed(
-            solved["al"], both["solved"], success["al"], both["success"]
+            solved["al"], both(solved), success["al"], both(success)
         )
     return {
         "n_seeds": len(seeds), "methods": per_method, "al_vs": comparisons, "vs_gamma_0": vs_passive,
