@@ -249,7 +249,8 @@ def test_hybrid_gate_corrects_only_unfamiliar_states(trained):
         always = policy.select_action(batch)
     finally:
         policy.config = original
-    bc = policy.model.policy(batch[OBS_STATE])
+    with torch.no_grad():  # select_action's path: with autograd on, CPU kernels may differ in the last bits
+        bc = policy.model.policy(batch[OBS_STATE])
     steer = u > reference
     assert steer[4:].all() and not steer[:4].all(), "the test needs both kinds of state"
     torch.testing.assert_close(gated[~steer], bc[~steer], rtol=0, atol=0)
