@@ -138,6 +138,52 @@ def test_demo_from_start_records_the_asked_instance_from_its_start(trained, demo
         ]
 
 
+def test_pool_asks_for_the_most_uncertain_of_its_screened_instances_and_resumes(trained, demo_root, tmp_path):
+    """active.pool=2 (the budgeted gate): the policy acts two instances to their end, then the expert
+    demonstrates, from its start, the one with the higher mean u; a phase stopped between the screening and
+    the query asks at once when resumed."""
+    root = tmp_path / "demos"
+    shutil.copytree(demo_root, root)
+    env_cfg = SafariFetchPickPlaceEnv(perturb_steps=10)
+    bundle = SafariBundle(trained["policy"], trained["pre"], trained["post"])
+
+    def phase(max_tries: int, resume: bool):
+        active = ActiveConfig(
+            demo_from="start", pool=2, train_steps=300, retrain_every=0, max_tries=max_tries
+        )
+        args = (trained["policy"].config, active, env_cfg, REPO_ID, root, tmp_path / "active", 2, 300)
+        return run_sim_active(*args, pretrained=bundle, resume=resume)
+
+    first = phase(max_tries=2, resume=False)  # stops after the screening, before the query
+    assert first.tries == 2 and first.demos_added == 0 and first.no_query == 2
+    summary = phase(max_tries=6, resume=True)
+    logs = [json.loads(line) for line in (tmp_path / "active" / "episodes.jsonl").read_text().splitlines()]
+    assert [e["pool_of"] for e in logs] == [0, 0, 2, 0, 0, 2] and summary.tries == 6
+    assert summary.demos_added == sum(e["demo_saved"] for e in logs) == 2  # a demo from the start finishes
+    rollouts = LeRobotDataset(f"{REPO_ID}_rollouts", root=tmp_path / "active" / "rollouts").hf_dataset
+    rollouts = rollouts.with_format("numpy")
+    episode = np.asarray(rollouts["episode_index"])
+    acted = np.asarray(rollouts[INTERVENTION]).ravel()
+    u = np.asarray(rollouts[UNCERTAINTY]).ravel()
+    data = LeRobotDataset(REPO_ID, root=root).hf_dataset.with_format("numpy")
+    for i in (2, 5):
+        screens, query = logs[i - 2 : i], logs[i]
+        for j, log in zip((i - 2, i - 1), screens, strict=True):  # the policy acted each to its end
+            assert log["query_step"] is None and not acted[episode == j].any()
+            np.testing.assert_allclose(log["mean_u"], u[episode == j].mean(), rtol=1e-5)
+        chosen = max(screens, key=lambda e: e["mean_u"])
+        assert query["seed"] == chosen["seed"] and query["query_step"] == 0
+        assert query["query_u"] == chosen["mean_u"] and acted[episode == i].all()
+        # The demo is that instance from its start: the same first state as the policy's screening episode.
+        demo = np.asarray(data[EPISODE_SEED]).ravel() == chosen["seed"]
+        screened = episode == i - 2 + screens.index(chosen)
+        np.testing.assert_allclose(
+            np.asarray(data[OBS_STATE])[demo][0], np.asarray(rollouts[OBS_STATE])[screened][0], atol=1e-6
+        )
+    with pytest.raises(ValueError, match="active.pool=2"):
+        ActiveConfig(pool=2)  # the budgeted gate demonstrates from the start: demo_from must say so
+
+
 def test_prefix_relabel_saves_the_whole_episode_with_expert_labels(trained, demo_root, tmp_path):
     """prefix="relabel": the saved demo is the policy's frames before the takeover, each labelled with the
     expert's action at that state (not the policy's), then the takeover; the full episode keeps what ran."""

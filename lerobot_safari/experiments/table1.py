@@ -11,7 +11,8 @@ test starts (perturbed, as in the original experiments). Methods:
 - dart: the extra demos recorded with DART noise on the executed action (labels stay clean);
 - zero: the expert takes over at step 0 of a perturbed start (the ZERO control: "see the test starts");
 - al: SAFARI's uncertainty gate (Active Learning, Sec. III.C), and its variants (al_grace5, al_start_x2,
-  al_restart: on a query the expert demonstrates the same instance from its start instead of taking over);
+  al_restart: on a query the expert demonstrates the same instance from its start instead of taking over;
+  al_pool: the budgeted gate, which asks for the least certain of every 4 instances the policy acted);
 - random: the expert takes over at a uniformly random step (Random On-Policy);
 - oracle: the expert takes over when |a_policy - a_expert| exceeds a margin (sim only: an upper bound for
   any gate).
@@ -61,6 +62,8 @@ METHODS = {
     "al_start_x2": ("active", {"gate": "uncertainty", "start_relative": 2.0}),
     # The robot picks the instance (the gate), the expert demonstrates it whole from its start.
     "al_restart": ("active", {"gate": "uncertainty", "demo_from": "start"}),
+    # The budgeted gate: the policy acts 4 instances, the expert demonstrates the least certain from its start.
+    "al_pool": ("active", {"gate": "uncertainty", "demo_from": "start", "pool": 4}),
     # DAgger's relabelling: the policy's frames before the takeover join the demo, labelled by the expert.
     "al_relabel": ("active", {"gate": "uncertainty", "prefix": "relabel"}),
     # Each failed episode without a query lowers the query threshold by 20 % (a stalled gate recovers).
@@ -346,6 +349,15 @@ def run_method(cfg: ExperimentConfig, k: int, method: str, initial: Path, n_init
             labeled_frames=summary.labeled_frames,
             query_steps=steps,
         )
+        if overrides.get("pool"):  # did the budgeted gate ask for the instances its policy failed?
+            screened = {e.seed: e for e in summary.episodes if e.query_step is None}
+            chosen = [screened[e.seed] for e in summary.episodes if e.pool_of and e.seed in screened]
+            out.update(
+                screened=len(screened),
+                screened_failed=sum(not e.success for e in screened.values()),
+                asked_failed=sum(not e.success for e in chosen),
+                asked=len(chosen),
+            )
     out["demos"] = LeRobotDatasetMetadata(REPO_ID, root=root).total_episodes
     started = time.perf_counter()
     policy, pre, post = train_final(cfg, root, seed=final_train_seed(k, method))

@@ -6,6 +6,10 @@ timestamps and processors: `lerobot_safari.training`), calibrate it on held-out 
 instance, let the policy act while the gate watches; when it fires, the expert takes over from the current
 state and finishes the task. Retrain every `retrain_every` new demos.
 
+The budgeted gate (`--active.pool=n`, sim only) asks in a fixed share of episodes instead of comparing u with
+a threshold: the policy acts `n` task instances to their end while the judge scores them, then the expert
+demonstrates, from its start, the one with the highest mean u.
+
 Two datasets come out:
 - the demonstrations (`--dataset.root`): expert-labelled frames only (the takeover segments; with
   `--active.prefix=relabel` also the policy's frames before the takeover, labelled with the expert's action
@@ -39,6 +43,7 @@ from lerobot_safari.record.gates import (
     GATES,
     EnsembleGate,
     Gate,
+    NeverGate,
     OracleGate,
     RandomGate,
     UncertaintyGate,
@@ -46,6 +51,7 @@ from lerobot_safari.record.gates import (
 )
 from lerobot_safari.record.loop import (
     INTERVENTION,
+    UNCERTAINTY,
     Actor,
     EpisodeRecord,
     Judge,
@@ -88,6 +94,13 @@ class ActiveConfig:
     # asked; "start" a full expert demo of the same task instance from its start (the episode stops at the
     # query; sim only: the env resets to the episode's seed). The robot still chooses which instances to ask.
     demo_from: str = "query"
+    # The budgeted gate (0 = off: the gate decides in every episode, the paper). With n > 0 the robot asks in 1
+    # of every n episodes, the one it was least sure of: its policy acts n task instances to their end without
+    # asking, the judge scoring every step, and the expert then demonstrates, from its start, the instance with
+    # the highest mean u over the policy's episode (needs demo_from="start": sim only). Mean u, not max: on
+    # nut-peg tuning seeds it ranked the policy's failures above its successes in every pair (AUROC 1.00 on 2
+    # x 40 episodes; max u 0.97 and 0.88), where the max is the grasp's peak that every episode has.
+    pool: int = 0
     # With demo_from="query", the policy's frames before the query: "drop" (the paper: the demo is the
     # expert's takeover alone) or "relabel" (DAgger: they join the demo with the expert's action at each of
     # those states as the label, so the demo covers the whole episode, drift included; sim only: the scripted
@@ -122,7 +135,13 @@ class ActiveConfig:
                 f"active.prefix='relabel' keeps the frames before a takeover; with active.demo_from="
                 f"{self.demo_from!r} there is no takeover: use active.demo_from='query'"
             )
-        for name in ("grace_steps", "retrain_every", "n_heldout", "initial_demos", "max_tries"):
+        if self.pool and (self.demo_from != "start" or self.gate != "uncertainty"):
+            raise ValueError(
+                f"active.pool={self.pool} (the budgeted gate) ranks whole policy episodes by u and asks for the "
+                "most uncertain instance from its start: it needs active.gate='uncertainty' and "
+                f"active.demo_from='start', got active.gate={self.gate!r}, active.demo_from={self.demo_from!r}"
+            )
+        for name in ("grace_steps", "retrain_every", "n_heldout", "initial_demos", "max_tries", "pool"):
             if getattr(self, name) < 0:
                 raise ValueError(f"active.{name} must be >= 0, got {getattr(self, name)}")
         for name in ("train_steps", "batch_size", "ensemble_size", "n_heldout"):
@@ -152,6 +171,8 @@ class ActiveEpisodeLog:
     policy_demos: int  # demo episodes the acting policy was trained on (incl. held-out)
     seconds: float
     labeled_frames: int = 0  # policy frames relabelled by the expert into the demo (active.prefix="relabel")
+    mean_u: float | None = None  # mean u over the policy's frames (None: no policy frame or no judge)
+    pool_of: int = 0  # budgeted gate: this demo is of the most uncertain of the last `pool_of` episodes
 
 
 @dataclass
@@ -394,6 +415,7 @@ def run_active(session: ActiveSession) -> ActiveSummary:
             "heldout_episodes": default_heldout(n_initial, active.n_heldout),
             "gate": active.gate,
             "prefix": active.prefix,
+            "pool": active.pool,
         }
         if (out / "rollouts").exists():
             raise FileExistsError(
@@ -409,6 +431,11 @@ def run_active(session: ActiveSession) -> ActiveSummary:
         raise ValueError(
             f"{out} holds an active phase with active.prefix={state.get('prefix', 'drop')!r}; cannot resume it "
             f"with active.prefix={active.prefix!r}"
+        )
+    elif state.get("pool", 0) != active.pool:
+        raise ValueError(
+            f"{out} holds an active phase with active.pool={state.get('pool', 0)}; cannot resume it with "
+            f"active.pool={active.pool}"
         )
     n_initial, heldout = state["initial_demos"], state["heldout_episodes"]
     target = state["target_demos"]
@@ -443,9 +470,8 @@ def run_active(session: ActiveSession) -> ActiveSummary:
     max_tries = active.max_tries or 20 * target
     bundle, bundle_demos = None, -1
     try:
-        with tqdm(
-            total=target, initial=summary.demos_added, desc=f"active ({active.gate})", unit="demo"
-        ) as bar:
+        name = f"{active.gate}, pool {active.pool}" if active.pool else active.gate
+        with tqdm(total=target, initial=summary.demos_added, desc=f"active ({name})", unit="demo") as bar:
             while summary.demos_added < target and summary.tries < max_tries:
                 want = policies_schedule(n_initial, summary.demos_added, active.retrain_every)
                 if bundle_demos != want:
@@ -458,19 +484,32 @@ def run_active(session: ActiveSession) -> ActiveSummary:
                 actor_cls = BCHeadActor if active.actor == "bc" else Actor
                 actor = actor_cls(bundle.policy, bundle.preprocessor, bundle.postprocessor)
                 started = time.perf_counter()
-                seed = next_seed if next_seed not in TEST_SEEDS else TEST_SEEDS.stop
-                next_seed = seed + 1
-                on_query = getattr(s.episodes, "alert", None)
-                restart = active.demo_from == "start"
-                record = run_episode(
-                    s.robot, s.teleop, s.episodes, gate, s.frames, seed, s.task, actor, judge, fps=s.fps,
-                    on_query=on_query, live=s.live, stop_at_query=restart,
-                    label_prefix=active.prefix == "relabel",
-                )  # fmt: skip
-                demo = None
-                if restart and record.query is not None:  # the expert shows this instance from its start
-                    demo = run_episode(s.robot, s.teleop, s.episodes, ZeroGate(), s.frames, seed, s.task)
-                log = commit_active_episode(s, rollouts, record, rollout_spec, summary, bundle_demos, demo)
+                screened = pool_pending(summary.episodes) if active.pool else []
+                if active.pool and len(screened) >= active.pool:
+                    # The budgeted gate's query: the expert demonstrates the least certain instance from its start.
+                    chosen = most_uncertain(screened[-active.pool :])
+                    record = run_episode(
+                        s.robot, s.teleop, s.episodes, ZeroGate(), s.frames, chosen.seed, s.task, judge=judge,
+                        live=s.live,
+                    )  # fmt: skip
+                    log = commit_active_episode(s, rollouts, record, rollout_spec, summary, bundle_demos)
+                    log.query_u, log.pool_of = chosen.mean_u, active.pool
+                else:
+                    seed = next_seed if next_seed not in TEST_SEEDS else TEST_SEEDS.stop
+                    next_seed = seed + 1
+                    on_query = getattr(s.episodes, "alert", None)
+                    restart = active.demo_from == "start"
+                    record = run_episode(
+                        s.robot, s.teleop, s.episodes, NeverGate() if active.pool else gate, s.frames, seed,
+                        s.task, actor, judge, fps=s.fps, on_query=on_query, live=s.live, stop_at_query=restart,
+                        label_prefix=active.prefix == "relabel",
+                    )  # fmt: skip
+                    demo = None
+                    if restart and record.query is not None:  # the expert shows this instance from its start
+                        demo = run_episode(s.robot, s.teleop, s.episodes, ZeroGate(), s.frames, seed, s.task)
+                    log = commit_active_episode(
+                        s, rollouts, record, rollout_spec, summary, bundle_demos, demo
+                    )
                 log.seconds = time.perf_counter() - started
                 summary.timings["episodes_s"] += log.seconds
                 summary.episodes.append(log)
@@ -490,6 +529,22 @@ def run_active(session: ActiveSession) -> ActiveSummary:
             target,
         )
     return summary
+
+
+def pool_pending(episodes: list[ActiveEpisodeLog]) -> list[ActiveEpisodeLog]:
+    """The budgeted gate's screening episodes since its last query (the trailing episodes without one)."""
+    pending = []
+    for log in reversed(episodes):
+        if log.query_step is not None:
+            break
+        pending.append(log)
+    return pending[::-1]
+
+
+def most_uncertain(screened: list[ActiveEpisodeLog]) -> ActiveEpisodeLog:
+    """The screened episode with the highest mean u over the policy's frames (the first of equals)."""
+    scores = [log.mean_u if log.mean_u is not None else -math.inf for log in screened]
+    return screened[int(np.argmax(scores))]
 
 
 def acting_bundle(s: ActiveSession, n_demos: int, n_initial: int, heldout: list[int]) -> SafariBundle:
@@ -539,6 +594,8 @@ def commit_active_episode(
     summary.labeled_frames += labeled
     summary.demos_added += int(saved)
     q = record.query
+    policy_u = [float(f[UNCERTAINTY][0]) for f in record.frames if not bool(f[INTERVENTION][0])]
+    mean_u = float(np.mean(policy_u)) if policy_u and np.all(np.isfinite(policy_u)) else None
     return ActiveEpisodeLog(
         try_index=summary.tries,
         seed=record.seed,
@@ -552,6 +609,7 @@ def commit_active_episode(
         policy_demos=policy_demos,
         seconds=0.0,
         labeled_frames=labeled,
+        mean_u=mean_u,
     )
 
 
@@ -559,7 +617,8 @@ def format_log(log: ActiveEpisodeLog, summary: ActiveSummary, target: int) -> st
     head = f"[{summary.demos_added}/{target} demos, try {log.try_index}] seed {log.seed}: "
     if log.query_step is None:
         outcome = "solved" if log.success else "failed"
-        return head + f"no query ({log.length} policy steps, {outcome}; no demo spent)"
+        score = f", mean u {log.mean_u:.4g}" if log.mean_u is not None else ""
+        return head + f"no query ({log.length} policy steps, {outcome}{score}; no demo spent)"
     details = []
     if log.query_u is not None:
         details.append(f"u {log.query_u:.4g}")
@@ -567,6 +626,12 @@ def format_log(log: ActiveEpisodeLog, summary: ActiveSummary, target: int) -> st
         details.append(f"gate threshold {log.threshold:.4g}")
     why = f" ({', '.join(details)})" if details else ""
     what = "demo saved" if log.demo_saved else "expert did not finish: no demo"
+    if log.pool_of:
+        score = f" (mean u {log.query_u:.4g})" if log.query_u is not None else ""
+        return head + (
+            f"asked for this instance from its start, the least certain of the last {log.pool_of} episodes"
+            f"{score}; expert {log.expert_frames} frames, {what}"
+        )
     return head + f"asked at step {log.query_step}{why}; expert {log.expert_frames} frames, {what}"
 
 

@@ -8,6 +8,9 @@ Once a gate fires, the expert acts for the rest of the episode (the takeover). M
   grace period and relative to the episode's own start;
 - `ensemble`: disagreement of a policy ensemble above its held-out threshold (ThriftyDAgger's novelty);
 - `oracle` (sim only): the acting policy's action differs from the expert's by more than epsilon.
+
+`NeverGate` lets the policy act the whole episode while the judge scores it: the screening episodes of the
+budgeted gate (`--active.pool`), which asks for the instances it was least sure of afterwards.
 """
 
 from collections.abc import Callable
@@ -50,6 +53,15 @@ class ZeroGate(Gate):
 
     def __call__(self, ctx: StepContext) -> bool:
         return ctx.step == 0
+
+
+class NeverGate(Gate):
+    """The policy acts to the episode's end (the budgeted gate's screening episodes: u is scored, no query)."""
+
+    name = "never"
+
+    def __call__(self, ctx: StepContext) -> bool:
+        return False
 
 
 class RandomGate(Gate):
