@@ -3,6 +3,7 @@ import pytest
 
 from lerobot_safari.record.gates import (
     EnsembleGate,
+    NeverGate,
     OracleGate,
     RandomGate,
     StepContext,
@@ -23,6 +24,10 @@ def first_query(gate, us, **kw):
 def test_zero_gate_fires_at_step_zero_only():
     gate = ZeroGate()
     assert gate(ctx(0)) and not gate(ctx(1))
+
+
+def test_never_gate_lets_the_policy_act_whatever_u_is():
+    assert first_query(NeverGate(), [0.0, 1e30, float("inf"), float("nan")]) is None
 
 
 def test_random_gate_is_seeded_and_uniform():
