@@ -13,7 +13,9 @@ env:
   perturb_steps: 0
 # pl_retrain (pl's demos, its final policy trained from another seed) is the noise floor of every paired
 # comparison in the table; it was added after the other methods had run.
-methods: [pl, dart, zero, al, al_restart, random, oracle, pl_retrain]
+# al_pool (the budgeted gate: the policy acts 4 instances, the expert demonstrates the one with the highest
+# mean u from its start) was added after the other methods had run, with its setting fixed before any stack run.
+methods: [pl, dart, zero, al, al_restart, random, oracle, pl_retrain, al_pool]
 n_demos: 80
 initial_demos: 60
 n_heldout: 2
