@@ -300,6 +300,8 @@ def threshold_scale(active: ActiveConfig, episodes: list["ActiveEpisodeLog"]) ->
 
 
 def make_gate(active: ActiveConfig, bundle: SafariBundle, scale: float = 1.0) -> Gate:
+    if active.pool:  # the budgeted gate's screening episodes: the policy acts to the end, u is scored
+        return NeverGate()
     if active.gate == "uncertainty":
         threshold = scale * bundle.policy.query_threshold
         return UncertaintyGate(threshold, active.grace_steps, active.start_relative)
@@ -500,7 +502,7 @@ def run_active(session: ActiveSession) -> ActiveSummary:
                     on_query = getattr(s.episodes, "alert", None)
                     restart = active.demo_from == "start"
                     record = run_episode(
-                        s.robot, s.teleop, s.episodes, NeverGate() if active.pool else gate, s.frames, seed,
+                        s.robot, s.teleop, s.episodes, gate, s.frames, seed,
                         s.task, actor, judge, fps=s.fps, on_query=on_query, live=s.live, stop_at_query=restart,
                         label_prefix=active.prefix == "relabel",
                     )  # fmt: skip
