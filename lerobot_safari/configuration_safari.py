@@ -7,6 +7,22 @@ from lerobot.configs import FeatureType, NormalizationMode, PreTrainedConfig
 from lerobot.optim import AdamConfig
 from lerobot.utils.constants import ACTION, OBS_ENV_STATE, OBS_STATE
 
+# The planner settings chosen on tuning starts (docs/results/hybrid/): the default of the five fields below.
+MEASURED_PLANNER = {
+    "planner_mode": "residual",
+    "planner_objective": "trajectory",
+    "planner_init_std": 0.1,
+    "planner_min_std": 0.02,
+    "planner_action_clip": 0.3,
+}
+# The paper's planner (eq. 1 read literally, wide sampling): what `paper_planner=true` sets.
+PAPER_PLANNER = {
+    "planner_mode": "paper",
+    "planner_objective": "final",
+    "planner_init_std": 1.0,
+    "planner_min_std": 0.05,
+    "planner_action_clip": 2.0,
+}
 PLANNERS = ("cem", "random_shooting", "gradient")
 PLANNER_MODES = ("paper", "residual")
 PLANNER_OBJECTIVES = ("final", "trajectory")
@@ -101,14 +117,15 @@ class SafariConfig(PreTrainedConfig):
     planner_elites: int = 16
     # Trust region: sampling std at the start and its floor, and planned values clamped to +-planner_action_clip
     # (normalized action units, i.e. standard deviations). Paper-like: 1.0, 0.05, 2.0.
-    planner_init_std: float = 0.1
-    planner_min_std: float = 0.02
-    planner_action_clip: float = 0.3
+    # Unset (None): MEASURED_PLANNER's value, or PAPER_PLANNER's with paper_planner=true.
+    planner_init_std: float | None = None
+    planner_min_std: float | None = None
+    planner_action_clip: float | None = None
     # "final": u of the final planned state (eq. 1); "trajectory": mean DAE error over the planned states.
-    planner_objective: str = "trajectory"
+    planner_objective: str | None = None
     # "paper": plan whole action sequences a_p and roll the dynamics on a_p alone (eq. 1 read literally);
     # "residual": plan residuals delta, imagined actions f(s_k) + beta * delta_k (what the robot will do).
-    planner_mode: str = "residual"
+    planner_mode: str | None = None
     # Pessimism (MOPO, Yu et al. 2020): weight of the ensemble's disagreement (sum over state dimensions of
     # the variance of the members' predicted deltas, normalized units) added to the cost of every planned
     # step, so that the plan avoids actions whose outcome the model cannot agree on. 0 = off; > 0 needs
@@ -124,8 +141,9 @@ class SafariConfig(PreTrainedConfig):
     # of u by default; needs calibration), i.e. steer only where the state is unfamiliar and act as BC
     # elsewhere. 0 = always (eq. 1).
     hybrid_gate: float = 0.0
-    # One flag for the paper's planner: sets planner_mode="paper", planner_objective="final" and the wide
-    # sampling (init std 1.0, min std 0.05, clip 2.0), overriding those five fields.
+    # One flag for the paper's planner: the five fields of PAPER_PLANNER (planner_mode="paper",
+    # planner_objective="final", init std 1.0, min std 0.05, clip 2.0); one of them set to another value as
+    # well is refused, naming it.
     paper_planner: bool = False
 
     # Gating and stop.
@@ -156,11 +174,34 @@ class SafariConfig(PreTrainedConfig):
     optimizer_weight_decay: float = 0.0
     optimizer_grad_clip_norm: float = 10.0
 
+    def _save_pretrained(self, save_directory) -> None:
+        """config.json with the planner fields that `resolve_planner` filled written as unset (null), so that a
+        saved policy loaded with --policy.paper_planner=true (or false) takes that planner's values."""
+        import copy
+
+        source = PAPER_PLANNER if self.paper_planner else MEASURED_PLANNER
+        saved = copy.copy(self)
+        for name, value in source.items():
+            if getattr(saved, name) == value:
+                setattr(saved, name, None)
+        PreTrainedConfig._save_pretrained(saved, save_directory)
+
+    def resolve_planner(self) -> None:
+        """Fill the unset planner fields from MEASURED_PLANNER, or PAPER_PLANNER with paper_planner=true; a
+        field given another value than the paper's together with paper_planner=true is a ValueError naming it."""
+        source = PAPER_PLANNER if self.paper_planner else MEASURED_PLANNER
+        for name, value in source.items():
+            given = getattr(self, name)
+            if given is None:
+                setattr(self, name, value)
+            elif self.paper_planner and given != value:
+                raise ValueError(
+                    f"paper_planner=true sets {name}={value!r}, but {name}={given!r} was given: drop one of the two"
+                )
+
     def __post_init__(self):
         super().__post_init__()
-        if self.paper_planner:
-            self.planner_mode, self.planner_objective = "paper", "final"
-            self.planner_init_std, self.planner_min_std, self.planner_action_clip = 1.0, 0.05, 2.0
+        self.resolve_planner()
         for name in ("beta", "dae_noise_std", "heldout_quantile", "u_thr", "failure_factor", "planner_init_std",
                      "planner_min_std", "planner_action_clip", "optimizer_lr"):  # fmt: skip
             if not math.isfinite(getattr(self, name)):

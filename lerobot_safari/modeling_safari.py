@@ -4,8 +4,6 @@ Di Palo & Johns, "SAFARI: Safe and Active Robot Imitation Learning with Imaginat
 module works on normalized tensors; normalization lives in `processor_safari.py`.
 """
 
-import hashlib
-import json
 import logging
 import math
 from pathlib import Path
@@ -24,22 +22,19 @@ from lerobot_safari.calibration import (
     query_threshold,
     reference_level,
 )
+from lerobot_safari.checkpoint import WEIGHTS_DIGEST, file_sha256, load_checked_state, write_digest  # noqa: F401
 from lerobot_safari.configuration_safari import SafariConfig
 from lerobot_safari.imagination import imagined_uncertainty
+from lerobot_safari.inputs import check_finite, check_input  # noqa: F401  (check_finite: re-exported)
 from lerobot_safari.networks import SafariDenoisingAutoencoder, SafariDynamicsNet, SafariPolicyNet
+from lerobot_safari.normalization import affine_normalization, floored_state_stats
 from lerobot_safari.planner import plan_familiar_actions, shift_plan
-from lerobot_safari.processor_safari import floored_state_stats
 from lerobot_safari.vision import ENCODER_WEIGHTS, SafariConvAutoencoder
 
 OBS_STATE_IS_PAD = f"{OBS_STATE}_is_pad"
 # SAFARI's state s, already computed (camera codes included): with a frozen encoder, in-process training encodes
 # every frame once instead of at every gradient step (`training.train_policy`); policy_state passes it through.
 SAFARI_STATE = "observation.safari_state"
-WEIGHTS_DIGEST = "model.safetensors.sha256.json"  # written next to the weights by save_pretrained
-
-
-# Calibration tensors newer than some saved checkpoints: loaded as "not calibrated" when absent.
-OPTIONAL_TENSORS = ("conformal_stop_u",)
 
 
 class SafariPolicy(PreTrainedPolicy):
@@ -90,52 +85,14 @@ class SafariPolicy(PreTrainedPolicy):
         """LeRobot's folder (config.json, model.safetensors) plus the SHA-256 of the weights file, so that a
         file changed after saving is refused when loaded."""
         super()._save_pretrained(save_directory, state_dict)
-        weights = Path(save_directory) / "model.safetensors"
-        (Path(save_directory) / WEIGHTS_DIGEST).write_text(json.dumps({"sha256": file_sha256(weights)}))
+        write_digest(Path(save_directory) / "model.safetensors")
 
     @classmethod
     def _load_as_safetensor(cls, model, model_file: str, map_location: str, strict: bool):
-        """Load weights from safetensors only (never pickle), strictly: a missing, extra, truncated or
-        non-finite tensor is a clear error instead of a policy with silently random or corrupt weights."""
-        from safetensors import SafetensorError
-        from safetensors.torch import load_file
-
-        digest = Path(model_file).with_name(WEIGHTS_DIGEST)
-        if digest.is_file() and json.loads(digest.read_text())["sha256"] != file_sha256(Path(model_file)):
-            raise ValueError(
-                f"{model_file} was changed after it was saved (its SHA-256 differs from {digest.name}): "
-                "refusing weights that may be truncated or tampered with"
-            )
-        try:
-            state = load_file(model_file, device="cpu")
-        except (SafetensorError, OSError, ValueError) as e:
-            raise ValueError(
-                f"{model_file} is not a readable safetensors file (truncated or corrupt?): {e}"
-            ) from e
-        expected = model.state_dict()
-        for key in OPTIONAL_TENSORS:  # absent from checkpoints saved before it existed: not calibrated
-            if key in expected and key not in state:
-                state[key] = expected[key].clone()
-        missing = sorted(set(expected) - set(state))
-        unexpected = sorted(set(state) - set(expected))
-        if missing or unexpected:
-            raise ValueError(
-                f"{model_file} does not match this SAFARI config: missing tensors {missing[:5]}, unexpected "
-                f"{unexpected[:5]} (was it saved by another policy or with other network sizes?)"
-            )
-        for key, value in state.items():
-            if tuple(value.shape) != tuple(expected[key].shape):
-                raise ValueError(
-                    f"{model_file}: tensor '{key}' has shape {tuple(value.shape)}, the config expects "
-                    f"{tuple(expected[key].shape)} (network sizes in config.json do not match the weights)"
-                )
-            # NaN there means "not calibrated" (and an inf conformal stop, "never stop")
-            calibration = key in ("err_train", "heldout_u_quantiles", *OPTIONAL_TENSORS)
-            if value.is_floating_point() and not calibration and not torch.isfinite(value).all():
-                raise ValueError(
-                    f"{model_file}: tensor '{key}' holds NaN or inf (a corrupt or tampered file)"
-                )
-        model.load_state_dict(state, strict=True)
+        """Load weights from safetensors only (never pickle), strictly (`checkpoint.load_checked_state`): a
+        missing, extra, truncated or corrupt tensor is a clear error, the policy's own "not set yet" markers
+        (uncalibrated, built without dataset statistics) load as they were saved."""
+        model.load_state_dict(load_checked_state(model, model_file), strict=True)
         return model  # from_pretrained moves it to config.device
 
     def get_optim_params(self) -> dict:
@@ -313,7 +270,7 @@ class SafariPolicy(PreTrainedPolicy):
     def predict_action_chunk(self, batch: dict[str, Tensor], **kwargs) -> Tensor:
         """The action eq. (1) would take now, (B, 1, action_dim). Pure: it reads the planner's warm start but
         changes no per-episode state (warm start, last_uncertainty, failure flags); `select_action` does."""
-        action, _, _ = self._act(batch)
+        action, _, _ = self._act(self.current_state(batch))
         return action.unsqueeze(1)  # (B, 1, action_dim)
 
     @torch.no_grad()
@@ -323,7 +280,8 @@ class SafariPolicy(PreTrainedPolicy):
         beta = 0 is plain BC (no planning). Owns the per-episode state: moves the warm start, records u(s_t) in
         `last_uncertainty` and, when calibrated, updates the sticky `failure_predicted` flags.
         """
-        action, plan, uncertainty = self._act(batch)
+        state = self.current_state(batch)  # once per step: the stop's hold action reads it too
+        action, plan, uncertainty = self._act(state)
         self._plan = shift_plan(plan) if plan is not None else None
         self.last_uncertainty = uncertainty  # (B,)
         if self.config.stop_on_failure:
@@ -346,18 +304,18 @@ class SafariPolicy(PreTrainedPolicy):
                     self.config.safe_action,
                 )
             if self.config.stop_on_failure and bool(self._failure_predicted.any()):
-                state = self.policy_state(batch)
-                state = state[:, -1] if state.dim() == 3 else state
                 stopped = self._failure_predicted[:, None]  # (B, 1)
                 action = torch.where(stopped, self.safe_action(state), action)  # (B, action_dim)
         self._steps += 1
         return action
 
-    def _act(self, batch: dict[str, Tensor]) -> tuple[Tensor, Tensor | None, Tensor]:
-        """(action (B, A), plan (B, H, A) or None when beta = 0, u(s_t) (B,)) without touching any state."""
+    def current_state(self, batch: dict[str, Tensor]) -> Tensor:
+        """s_t, (B, state_dim): the latest step of `policy_state` (camera frames encoded once)."""
         state = self.policy_state(batch)
-        if state.dim() == 3:  # (B, n_obs_steps, state_dim)
-            state = state[:, -1]
+        return state[:, -1] if state.dim() == 3 else state  # (B, n_obs_steps, state_dim) -> the last
+
+    def _act(self, state: Tensor) -> tuple[Tensor, Tensor | None, Tensor]:
+        """(action (B, A), plan (B, H, A) or None when beta = 0, u(s_t) (B,)) without touching any state."""
         m = self.model
         action = m.policy(state)  # (B, action_dim)
         plan, uncertainty = None, None
@@ -438,62 +396,9 @@ class SafariModel(nn.Module):
         return {**out, "loss": loss}
 
 
-def affine_normalization(stats: dict, mode, like: Tensor) -> tuple[Tensor, Tensor]:
-    """(shift, scale) with normalized = (raw - shift) / scale, as LeRobot's NormalizerProcessorStep computes
-    for MEAN_STD, MIN_MAX and IDENTITY (eps 1e-8); NaN where the statistics are missing."""
-    nan = torch.full_like(like, float("nan"))
-
-    def get(name):
-        return torch.as_tensor(stats[name], dtype=like.dtype).flatten() if name in stats else nan
-
-    name = getattr(mode, "value", mode)
-    if name == "MEAN_STD":
-        return get("mean"), get("std") + 1e-8
-    if name == "MIN_MAX":
-        low, high = get("min"), get("max")
-        half = (high - low) / 2
-        return (high + low) / 2, torch.where(half == 0, torch.full_like(half, 1e-8), half)
-    if name == "IDENTITY":
-        return torch.zeros_like(like), torch.ones_like(like)
-    return nan, nan
-
-
-def file_sha256(path: Path) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        for block in iter(lambda: f.read(1 << 20), b""):
-            h.update(block)
-    return h.hexdigest()
-
-
 def checked_input(batch: dict[str, Tensor], key: str, shape: tuple[int, ...]) -> Tensor:
-    """batch[key] as a float tensor of shape (B, ..., *shape) with finite values, else a ValueError that
-    names the key and what was expected."""
-    expected = f"(B, {', '.join(map(str, shape))})"
-    if not isinstance(batch, dict) or key not in batch:
-        have = sorted(batch) if isinstance(batch, dict) else type(batch).__name__
-        raise ValueError(f"SAFARI needs '{key}' of shape {expected} in the batch; got {have}")
-    value = batch[key]
-    if not isinstance(value, Tensor) or not value.is_floating_point():
-        what = value.dtype if isinstance(value, Tensor) else type(value).__name__
-        raise ValueError(f"'{key}' must be a floating-point tensor of shape {expected}, got {what}")
-    if value.dim() < len(shape) + 1 or tuple(value.shape[-len(shape) :]) != tuple(shape):
-        raise ValueError(f"'{key}' must have shape {expected}, got {tuple(value.shape)}")
-    if value.shape[0] == 0:
-        raise ValueError(f"'{key}' is an empty batch (shape {tuple(value.shape)}); need B >= 1")
-    check_finite(value, key)
-    return value.float()
-
-
-def check_finite(tensor: Tensor, key: str) -> None:
-    """Raise a ValueError naming the feature and the batch rows that hold NaN or inf."""
-    finite = torch.isfinite(tensor)
-    if not finite.all():
-        bad = ~finite.reshape(tensor.shape[0], -1).all(dim=1) if tensor.dim() > 1 else ~finite
-        rows = bad.nonzero().flatten().tolist()
-        raise ValueError(
-            f"'{key}' contains NaN or inf (batch rows {rows}); refusing to act on a corrupt observation"
-        )
+    """batch[key] checked by the input check the preprocessor runs (`inputs.check_input`), as float32."""
+    return check_input(batch, key, shape).float()
 
 
 def make_frozen_vision_encoder(config: SafariConfig) -> SafariConvAutoencoder:

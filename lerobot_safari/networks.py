@@ -11,7 +11,8 @@ class MLP(nn.Sequential):
     overhead of `nn.Linear` (a transpose per call, module dispatch) costs more than the arithmetic. Without
     gradients the forward pass runs on cached, pre-transposed weights (rebuilt whenever a parameter changes:
     an optimizer step, `load_state_dict`, `.to()`); with gradients (training, the gradient planner) it is the
-    plain layer-by-layer pass. Same parameters and state-dict keys as nn.Sequential.
+    plain layer-by-layer pass. Parameters made under `torch.inference_mode()` carry no version counter, so they
+    are read directly, uncached. Same parameters and state-dict keys as nn.Sequential.
     """
 
     def forward(self, x: Tensor) -> Tensor:
@@ -31,6 +32,8 @@ class MLP(nn.Sequential):
 
     def _acting_layers(self) -> list[tuple[Tensor, Tensor]]:
         first = self._modules["0"]._parameters["weight"]  # plain dict lookups: this runs ~20 times a step
+        if first.is_inference():  # built or loaded under torch.inference_mode(): no version counter to key on
+            return [(m.weight.t(), m.bias) for m in self if isinstance(m, nn.Linear)]
         cache = self.__dict__.get("_acting_cache")
         params = cache[1] if cache is not None and cache[0] is first else list(self.parameters())
         # In-place changes (optimizer steps, load_state_dict) bump a tensor's version; .to() moves the data.

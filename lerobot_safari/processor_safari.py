@@ -13,9 +13,8 @@ actions (per dimension, from the dataset statistics), never NaN, never beyond wh
 from dataclasses import dataclass, field
 from typing import Any
 
-import numpy as np
 import torch
-from lerobot.configs import FeatureType, NormalizationMode
+from lerobot.configs import FeatureType
 from lerobot.configs.types import PipelineFeatureType, PolicyFeature
 from lerobot.processor import (
     ObservationProcessorStep,
@@ -25,10 +24,11 @@ from lerobot.processor import (
     ProcessorStepRegistry,
 )
 from lerobot.processor.factory import make_default_policy_processor_steps, make_policy_processor_pipelines
-from lerobot.utils.constants import ACTION
 from torch.nn import functional
 
 from lerobot_safari.configuration_safari import SafariConfig
+from lerobot_safari.inputs import check_input
+from lerobot_safari.normalization import action_bounds, floored_state_stats  # noqa: F401  (re-exported)
 
 
 @dataclass
@@ -46,41 +46,7 @@ class SafariInputCheckStep(ObservationProcessorStep):
 
     def observation(self, observation: dict) -> dict:
         for key, shape in self.shapes.items():
-            if key not in observation:
-                raise ValueError(
-                    f"observation lacks '{key}' (expected a tensor of shape (B, {', '.join(map(str, shape))})); "
-                    f"it has {sorted(k for k in observation if isinstance(k, str))}"
-                )
-            value = observation[key]
-            expected = f"(B, {', '.join(map(str, shape))})"
-            if not isinstance(value, torch.Tensor):
-                raise ValueError(
-                    f"'{key}' must be a torch.Tensor of shape {expected}, got {type(value).__name__}"
-                )
-            floating = value.is_floating_point() or (key in self.visual and value.dtype == torch.uint8)
-            if not floating:
-                raise ValueError(
-                    f"'{key}' must be a floating-point tensor {expected}, got dtype {value.dtype}"
-                )
-            if key in self.visual:  # any frame size: safari_resize_images brings it to the encoder's
-                if value.dim() < 4 or value.shape[-3] != 3:
-                    raise ValueError(
-                        f"'{key}' must be RGB frames of shape (B, 3, H, W), got {tuple(value.shape)}"
-                    )
-            elif value.dim() < len(shape) + 1 or list(value.shape[-len(shape) :]) != list(shape):
-                raise ValueError(f"'{key}' must have shape {expected}, got {tuple(value.shape)}")
-            if value.shape[0] == 0:
-                raise ValueError(f"'{key}' is an empty batch (shape {tuple(value.shape)}); need B >= 1")
-            if value.is_floating_point() and not torch.isfinite(value).all():
-                bad = (
-                    (~torch.isfinite(value))
-                    .reshape(value.shape[0], -1)
-                    .any(dim=1)
-                    .nonzero()
-                    .flatten()
-                    .tolist()
-                )
-                raise ValueError(f"'{key}' contains NaN or inf (batch rows {bad}); refusing to act on it")
+            check_input(observation, key, tuple(shape), visual=key in self.visual)
         return observation
 
     def get_config(self) -> dict[str, Any]:
@@ -168,47 +134,6 @@ class SafariActionBoundsStep(PolicyActionProcessorStep):
         self, features: dict[PipelineFeatureType, dict[str, PolicyFeature]]
     ) -> dict[PipelineFeatureType, dict[str, PolicyFeature]]:
         return features
-
-
-def action_bounds(dataset_stats: dict | None) -> tuple[list[float] | None, list[float] | None]:
-    """The min and max of the training actions, from the dataset statistics (None without them)."""
-    stats = (dataset_stats or {}).get(ACTION)
-    if not stats or "min" not in stats or "max" not in stats:
-        return None, None
-    low = torch.as_tensor(stats["min"], dtype=torch.float32).flatten().tolist()
-    high = torch.as_tensor(stats["max"], dtype=torch.float32).flatten().tolist()
-    return low, high
-
-
-def floored_state_stats(config: SafariConfig, dataset_stats: dict | None) -> dict | None:
-    """The statistics with every state dim that barely varied in training (std below `config.state_std_floor`
-    x the median std of its feature's varying dims; constant dims included) scaled by that median instead
-    (observation.state, observation.environment_state; mean/std normalization only).
-
-    The policy and its processors both normalize with the result, so they agree. Idempotent: a saved policy's
-    statistics come back unchanged.
-    """
-    if not dataset_stats or config.state_std_floor == 0:
-        return dataset_stats
-    out = dict(dataset_stats)
-    for key, ft in (config.input_features or {}).items():
-        mode = config.normalization_mapping.get(ft.type.value)
-        if ft.type not in (FeatureType.STATE, FeatureType.ENV) or mode is not NormalizationMode.MEAN_STD:
-            continue
-        if "std" not in dataset_stats.get(key, {}):
-            continue
-        std = torch.as_tensor(dataset_stats[key]["std"], dtype=torch.float64)
-        if not (std > 0).any():
-            continue
-        typical = std[std > 0].median()
-        floored = torch.where(std < config.state_std_floor * typical, typical, std)
-        original = dataset_stats[key]["std"]
-        if isinstance(original, torch.Tensor):
-            floored = floored.to(original.dtype)
-        else:
-            floored = floored.numpy().astype(np.asarray(original).dtype)
-        out[key] = {**dataset_stats[key], "std": floored}
-    return out
 
 
 def make_safari_pre_post_processors(

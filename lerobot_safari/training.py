@@ -245,9 +245,10 @@ def calibrate_policy(
     train_frames: dict[str, Tensor],
     heldout_frames: dict[str, Tensor],
     batch_size: int = 2048,
+    state_names: list[str] | None = None,
 ) -> dict[str, float]:
     """Compute u on training and held-out frames (normalized batches, `load_frames`) and store err_train and
-    the held-out quantiles in the policy."""
+    the held-out quantiles in the policy. `state_names` (`state_dim_names`) name the dims the report lists."""
     policy.eval()
 
     def states(frames: dict[str, Tensor]) -> Tensor:
@@ -281,16 +282,34 @@ def calibrate_policy(
         "out_of_scale_dims": out_of_scale_dims(heldout_states),
         "heldout_frames_left_out": int((~keep).sum()) if keep.any() else 0,
     }
+    names = state_names or state_dim_names(policy.config)
+    summary["out_of_scale_dim_names"] = [names[d] for d in summary["out_of_scale_dims"]]
     logging.info("calibration: %s", summary)
     if summary["out_of_scale_dims"]:
         logging.warning(
-            "calibration is dominated by SAFARI state dims %s (config.state_layout order): held-out values lie "
+            "calibration is dominated by SAFARI state dims %s: held-out values lie "
             "over %g training standard deviations from the training mean (those dims barely varied in the "
             "training episodes), so u and its thresholds measure only them (held-out median u %.3g vs err_train "
             "%.3g). Train on more varied episodes.",
-            summary["out_of_scale_dims"], OUT_OF_SCALE_STD, summary["heldout_median"], summary["err_train"],
+            summary["out_of_scale_dim_names"], OUT_OF_SCALE_STD, summary["heldout_median"], summary["err_train"],
         )  # fmt: skip
     return summary
+
+
+def state_dim_names(config: SafariConfig, features: dict | None = None) -> list[str]:
+    """A name for every dim of SAFARI's state s (`config.state_layout` order): the dataset's per-dim names
+    (`features`: meta.features) where it has them (`gripper_pos.x`, `goal.z`), else `<feature>[i]`; camera
+    codes are `<camera>.code[i]`."""
+    names = []
+    for key, width in config.state_layout:
+        given = ((features or {}).get(key) or {}).get("names")
+        if key in config.image_keys:
+            names += [f"{key}.code[{i}]" for i in range(width)]
+        elif isinstance(given, list) and len(given) == width and all(isinstance(n, str) for n in given):
+            names += given
+        else:
+            names += [f"{key}[{i}]" for i in range(width)]
+    return names
 
 
 @dataclass
@@ -331,5 +350,6 @@ def train_and_calibrate(
         policy,
         load_frames(repo_id, root, train_episodes, config, pre),
         load_frames(repo_id, root, heldout_episodes, config, pre),
+        state_names=state_dim_names(policy.config, meta.features),
     )
     return TrainedSafari(policy, pre, post, list(train_episodes), list(heldout_episodes), calibration)

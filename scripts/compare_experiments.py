@@ -9,7 +9,7 @@ import json
 import sys
 from pathlib import Path
 
-from lerobot_safari.experiments.table1 import compare_experiments
+from lerobot_safari.experiments.demos import compare_experiments
 
 
 def main() -> None:

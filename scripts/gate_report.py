@@ -1,4 +1,4 @@
-"""Is the active gate's threshold right? Reads an active phase's folder (record.active.gate_report).
+"""Is the active gate's threshold right? Reads an active phase's folder (experiments.gate_report).
 
 python scripts/gate_report.py DIR_active [--repo_id local/pp] [--output report.json]
 """
@@ -8,7 +8,7 @@ import json
 import sys
 from pathlib import Path
 
-from lerobot_safari.record.active import gate_report
+from lerobot_safari.experiments.gate_report import gate_report
 
 
 def main() -> None:

@@ -17,7 +17,7 @@ def state_config(state_dim: int = 28, action_dim: int = 4, **kwargs) -> SafariCo
 
 
 # The paper's wide planner (unit sampling std, clip 2): the known-answer tests need room to reach the origin.
-WIDE_PLANNER = {
+WIDE_PLANNER = {  # = configuration_safari.PAPER_PLANNER, spelled out: the tests pin it
     "planner_mode": "paper", "planner_objective": "final", "planner_init_std": 1.0, "planner_min_std": 0.05,
     "planner_action_clip": 2.0,
 }  # fmt: skip

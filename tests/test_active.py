@@ -17,8 +17,7 @@ from lerobot_safari.envs.factory import make_safari_env
 from lerobot_safari.record.active import ActiveConfig, BCHeadActor, SafariBundle, run_sim_active
 from lerobot_safari.record.durable import EPISODE_SEED, DurableRecorder, committed_episodes
 from lerobot_safari.record.gates import RandomGate
-from lerobot_safari.record.loop import INTERVENTION, UNCERTAINTY, Judge, SimFrames, run_episode
-from lerobot_safari.record.sim_devices import make_sim_devices
+from lerobot_safari.record.loop import INTERVENTION, UNCERTAINTY, Judge, run_episode, sim_devices
 from tests.conftest import REPO_ID
 from tests.test_cli import BIN, ENV, run
 
@@ -26,14 +25,11 @@ from tests.test_cli import BIN, ENV, run
 def test_expert_takes_over_from_the_state_the_policy_left(trained):
     policy, pre, post = trained["policy"], trained["pre"], trained["post"]
     env_cfg = SafariFetchPickPlaceEnv(perturb_steps=10)
-    robot, teleop, episodes = make_sim_devices(env_cfg)
-    frames = SimFrames(env_cfg)
+    devices = sim_devices(env_cfg, "t")
     expert = make_expert(env_cfg.type)
     seen_query_steps = set()
     for seed in (21, 22, 23):
-        record = run_episode(
-            robot, teleop, episodes, RandomGate(), frames, seed, "t", BCHeadActor(policy, pre, post), Judge(policy, pre)
-        )  # fmt: skip
+        record = run_episode(devices, RandomGate(), seed, BCHeadActor(policy, pre, post), Judge(policy, pre))
         acted = np.array([bool(f[INTERVENTION][0]) for f in record.frames])
         if record.query is None:
             assert not acted.any()
@@ -54,7 +50,7 @@ def test_expert_takes_over_from_the_state_the_policy_left(trained):
             obs, *_ = env.step(actions[t])
         env.close()
     assert len(seen_query_steps) >= 2
-    robot.disconnect()
+    devices.disconnect()
 
 
 @pytest.mark.parametrize("gate", ["ensemble", "oracle", "zero"])
@@ -80,7 +76,7 @@ def test_active_phase_in_process_with_each_control_gate(trained, demo_root, tmp_
         assert all(e["query_step"] == 0 for e in logs) and summary.demos_added == 2
     if gate == "oracle":  # the 12-demo BC policy errs by more than 0.5 somewhere in most episodes
         assert summary.demos_added == 2 and all(e["query_step"] is not None for e in logs if e["demo_saved"])
-    from lerobot_safari.record.active import gate_report
+    from lerobot_safari.experiments.gate_report import gate_report
 
     report = gate_report(tmp_path / "active", REPO_ID)  # read back from the folder the phase left
     assert report["episodes"] == summary.tries and report["no_query"] == summary.no_query

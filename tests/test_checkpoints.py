@@ -131,3 +131,36 @@ def test_a_checkpoint_saved_before_the_conformal_stop_loads_without_one(folder):
     (folder / WEIGHTS_DIGEST).write_text(json.dumps({"sha256": file_sha256(weights)}))
     with pytest.raises(ValueError, match="missing tensors \\['err_train'\\]"):
         SafariPolicy.from_pretrained(folder)
+
+
+def test_a_policy_saved_before_it_has_statistics_or_calibration_round_trips(tmp_path):
+    from tests.helpers import state_config
+
+    fresh = SafariPolicy(state_config())  # no dataset statistics, not calibrated: NaN markers everywhere
+    fresh.save_pretrained(tmp_path / "fresh")
+    loaded = SafariPolicy.from_pretrained(tmp_path / "fresh")
+    assert not loaded.is_calibrated and torch.isnan(loaded.action_scale).all()
+    for key, value in fresh.state_dict().items():
+        torch.testing.assert_close(loaded.state_dict()[key], value, rtol=0, atol=0, equal_nan=True)
+    # A marker is NaN in every entry; one NaN among set values is still corruption.
+    weights = tmp_path / "fresh" / "model.safetensors"
+    (tmp_path / "fresh" / WEIGHTS_DIGEST).unlink()
+    state = load_file(weights)
+    state["action_scale"] = torch.tensor([1.0, float("nan"), 1.0, 1.0])
+    save_file(state, weights)
+    with pytest.raises(ValueError, match="'action_scale' holds NaN"):
+        SafariPolicy.from_pretrained(tmp_path / "fresh")
+
+
+def test_a_policy_built_or_loaded_under_inference_mode_acts(folder):
+    state = {"observation.state": torch.zeros(2, 28)}
+    with torch.inference_mode():
+        policy = SafariPolicy.from_pretrained(folder)  # its parameters are inference tensors
+        hybrid = policy.select_action(state)  # the planner's many network calls
+        policy.config.beta = 0.0
+        bc = policy.select_action(state)
+    assert hybrid.shape == bc.shape == (2, 4) and torch.isfinite(hybrid).all()
+    reference = SafariPolicy.from_pretrained(folder)  # the same weights loaded outside inference mode
+    reference.config.beta = 0.0
+    with torch.no_grad():
+        torch.testing.assert_close(reference.select_action(state), bc)

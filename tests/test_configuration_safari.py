@@ -71,3 +71,26 @@ def test_validate_features_names_missing_and_extra_features():
     cfg.output_features = {}
     with pytest.raises(ValueError, match="action"):
         cfg.validate_features()
+
+
+def test_paper_planner_refuses_a_conflicting_override_naming_the_field():
+    with pytest.raises(ValueError, match="planner_init_std=0.5"):
+        SafariConfig(paper_planner=True, planner_init_std=0.5)
+    with pytest.raises(ValueError, match="planner_objective"):
+        SafariConfig(paper_planner=True, planner_objective="trajectory")
+    agreeing = SafariConfig(paper_planner=True, planner_mode="paper", planner_action_clip=2.0)
+    assert agreeing.planner_objective == "final"
+
+
+def test_a_saved_policy_takes_the_paper_planner_when_loaded_with_it(tmp_path):
+    from tests.helpers import state_config
+
+    SafariPolicy(state_config()).save_pretrained(tmp_path)
+    measured = PreTrainedConfig.from_pretrained(tmp_path)
+    assert (measured.planner_mode, measured.planner_init_std) == ("residual", 0.1)
+    paper = PreTrainedConfig.from_pretrained(tmp_path, cli_overrides=["--paper_planner=true"])
+    assert (paper.planner_mode, paper.planner_objective, paper.planner_action_clip) == ("paper", "final", 2.0)
+    SafariPolicy(state_config(planner_init_std=0.5)).save_pretrained(tmp_path / "own")
+    with pytest.raises(Exception) as refused:  # draccus wraps the config's ValueError (the CLIs unwrap it)
+        PreTrainedConfig.from_pretrained(tmp_path / "own", cli_overrides=["--paper_planner=true"])
+    assert "planner_init_std=0.5 was given" in str(refused.value.__cause__ or refused.value)

@@ -1,5 +1,5 @@
 """SIGKILL at random moments (passive, DART, active incl. training): no finished episode is lost, no file
-blocks loading, and the resumed runs continue the seeds and counts. `scripts/crash_study.py` runs the same
+blocks loading, and the resumed runs continue the seeds and counts. `safari-experiment --config_path=configs/crash.yaml` runs the same
 study with 20 kills per mode."""
 
 import pytest

@@ -161,3 +161,42 @@ def test_episode_length_above_the_class_default_is_honoured(env_cls):
     vec = next(iter(cfg.create_envs(n_envs=1)[cfg.type].values()))
     assert vec.call("_max_episode_steps")[0] == cfg.episode_length
     vec.close()
+
+
+def named(env_cfg, states: np.ndarray, name: str) -> np.ndarray:
+    """The columns of (T, D) states that the env config names `name.*` (x, y, z order)."""
+    names = env_cfg.feature_names["agent_pos"]
+    return states[:, [i for i, n in enumerate(names) if n.rsplit(".", 1)[0] == name]]
+
+
+@pytest.mark.parametrize("env_cfg", ENVS, ids=IDS)
+def test_every_state_and_action_dimension_has_a_name_that_fits_its_values(env_cfg):
+    names = env_cfg.feature_names
+    assert len(names["action"]) == 4 and len(set(names["agent_pos"])) == len(names["agent_pos"])
+    assert len(names["agent_pos"]) == env_cfg.features["agent_pos"].shape[0]
+    env = make_safari_env(env_cfg)
+    obs, _ = env.reset(seed=3)
+    rng, states = np.random.default_rng(3), [obs["agent_pos"]]
+    for _ in range(6):
+        obs, *_ = env.step(rng.uniform(-1, 1, 4).astype(np.float32))
+        states.append(obs["agent_pos"])
+    env.close()
+    s = np.stack(states).astype(np.float64)
+    if env_cfg.type == "safari_fetch_pick_place":
+        rel = named(env_cfg, s, "object0_pos") - named(env_cfg, s, "gripper_pos")
+        np.testing.assert_allclose(named(env_cfg, s, "object0_rel_pos"), rel, atol=1e-5)
+        assert np.ptp(named(env_cfg, s, "goal"), axis=0).max() == 0  # the goal is fixed within an episode
+    elif env_cfg.type == "safari_fetch_stack":
+        for i in (0, 1):
+            rel = named(env_cfg, s, f"object{i}_pos") - named(env_cfg, s, "gripper_pos")
+            np.testing.assert_allclose(named(env_cfg, s, f"object{i}_rel_pos"), rel, atol=1e-5)
+        top = named(env_cfg, s, "goal_top") - named(env_cfg, s, "goal_bottom")
+        np.testing.assert_allclose(top[:, :2], 0, atol=1e-6)  # the top target sits right above the bottom one
+    elif env_cfg.type == "safari_sawyer_nut_peg":
+        np.testing.assert_allclose(
+            named(env_cfg, s, "prev_hand_pos")[1:], named(env_cfg, s, "hand_pos")[:-1], atol=1e-5
+        )
+        assert np.all(named(env_cfg, s, "padding") == 0)
+    else:
+        velocity = np.diff(named(env_cfg, s, "hand_pos"), axis=0) * env_cfg.fps
+        np.testing.assert_allclose(named(env_cfg, s, "hand_vel")[1:], velocity, rtol=0.05, atol=1e-3)

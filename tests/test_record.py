@@ -90,7 +90,7 @@ def test_vision_dataset_stores_32x32_images(tmp_path):
 def test_an_error_while_cleaning_up_after_ctrl_c_is_still_a_stop(tmp_path, capsys):
     import pytest
 
-    from lerobot_safari.cli.errors import run_with_clean_errors
+    from lerobot_safari.cli.common import run_with_clean_errors
 
     def command():
         try:
@@ -118,3 +118,13 @@ def test_close_after_an_interrupted_save_drops_the_half_saved_episode(tmp_path):
     again = DurableRecorder.resume("local/half", tmp_path / "half", SafariFetchPickPlaceEnv())
     assert again.num_episodes == 0 and not again.dataset.has_pending_frames()
     again.close()
+
+
+def test_recorded_datasets_name_every_dimension(demo_root):
+    import json
+
+    info = json.loads((demo_root / "meta" / "info.json").read_text())
+    state_names = info["features"][OBS_STATE]["names"]
+    assert len(state_names) == 28 and state_names[:3] == ["gripper_pos.x", "gripper_pos.y", "gripper_pos.z"]
+    assert state_names[-3:] == ["goal.x", "goal.y", "goal.z"]
+    assert info["features"][ACTION]["names"] == ["dx", "dy", "dz", "gripper"]

@@ -30,11 +30,17 @@ from lerobot.policies.factory import make_pre_post_processors
 from lerobot.utils.constants import OBS_STATE
 
 from lerobot_safari.calibration import failure_threshold
-from lerobot_safari.cli.errors import run_with_clean_errors
+from lerobot_safari.cli.common import run_cli
 from lerobot_safari.envs.configs import TEST_SEEDS
 from lerobot_safari.hub import push_policy_to_hub, write_policy_folder
 from lerobot_safari.modeling_safari import SafariPolicy
-from lerobot_safari.training import calibrate_policy, check_dataset_matches, check_same_dataset, load_frames
+from lerobot_safari.training import (
+    calibrate_policy,
+    check_dataset_matches,
+    check_same_dataset,
+    load_frames,
+    state_dim_names,
+)
 
 VALIDATION_SEED = (
     3000  # validation rollouts start here: outside the test (1000-1999) and tuning (2000+) starts
@@ -141,6 +147,7 @@ def calibrate(cfg: CalibrateConfig) -> dict:
         policy,
         load_frames(repo_id, root, train_eps, policy.config, pre),
         load_frames(repo_id, root, heldout_eps, policy.config, pre),
+        state_names=state_dim_names(policy.config, meta.features),
     )
     summary.update(train_episodes=len(train_eps), heldout_episodes=heldout_eps)
     training = {"train_episodes": len(train_eps), "held-out (calibration) episodes": heldout_eps}
@@ -196,9 +203,7 @@ def calibrate_cli(cfg: CalibrateConfig) -> None:
 
 
 def main() -> None:
-    logging.basicConfig(level=logging.INFO)
-    logging.getLogger("lerobot.utils.import_utils").setLevel(logging.ERROR)
-    run_with_clean_errors("safari-calibrate", calibrate_cli)
+    run_cli("safari-calibrate", calibrate_cli)
 
 
 if __name__ == "__main__":

@@ -8,7 +8,7 @@ import logging
 
 from lerobot.configs import parser
 
-from lerobot_safari.cli.errors import run_with_clean_errors
+from lerobot_safari.cli.common import run_cli
 from lerobot_safari.experiments.quickstart import QuickstartConfig, run_quickstart
 
 
@@ -18,9 +18,7 @@ def quickstart_cli(cfg: QuickstartConfig) -> None:
 
 
 def main() -> None:
-    logging.basicConfig(level=logging.WARNING)
-    logging.getLogger("lerobot.utils.import_utils").setLevel(logging.ERROR)  # torchcodec fallback notice
-    run_with_clean_errors("safari-quickstart", quickstart_cli)
+    run_cli("safari-quickstart", quickstart_cli, logging.WARNING)
 
 
 if __name__ == "__main__":

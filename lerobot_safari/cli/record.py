@@ -28,13 +28,12 @@ import logging
 from dataclasses import dataclass, field
 from pathlib import Path
 
-import datasets
 from lerobot.configs import PreTrainedConfig, parser
 from lerobot.envs.configs import EnvConfig
 from lerobot.robots import RobotConfig
 from lerobot.teleoperators import TeleoperatorConfig
 
-from lerobot_safari.cli.errors import run_with_clean_errors
+from lerobot_safari.cli.common import run_cli
 from lerobot_safari.configuration_safari import SafariConfig
 from lerobot_safari.envs.configs import TEST_SEED_START, SafariFetchPickPlaceEnv
 from lerobot_safari.envs.experts import make_expert
@@ -42,7 +41,13 @@ from lerobot_safari.envs.factory import make_safari_env
 from lerobot_safari.hub import dataset_description, push_dataset, write_dataset_card
 from lerobot_safari.live_view import make_live_view
 from lerobot_safari.record.active import ActiveConfig, ActiveSession, load_bundle_from_policy_path, run_active
-from lerobot_safari.record.loop import RECORD_MODES, DurableRecorder, SimFrames, record_expert_episodes
+from lerobot_safari.record.loop import (
+    RECORD_MODES,
+    Devices,
+    DurableRecorder,
+    SimFrames,
+    record_expert_episodes,
+)
 
 MODES = (*RECORD_MODES, "active")
 
@@ -235,12 +240,12 @@ def record_active(cfg: SafariRecordConfig) -> Path:
         # Initial passive demos (nominal starts; the active episodes start as --env says) when DIR is new.
         # Their number is recorded first, so that a run killed while recording them completes them on resume.
         marker = output_dir / "initial_demos.json"
-        if root.exists():
-            demos = DurableRecorder.resume(cfg.dataset.repo_id, root, features=frames.features)
-        else:
+        if not root.exists():
             output_dir.mkdir(parents=True, exist_ok=True)
             marker.write_text(json.dumps({"initial_demos": cfg.active.initial_demos}))
-            demos = DurableRecorder.create(cfg.dataset.repo_id, root, cfg.env, cfg.dataset.video)
+        demos = DurableRecorder.open(
+            cfg.dataset.repo_id, root, cfg.env, cfg.dataset.video, features=frames.features
+        )
         missing = (
             json.loads(marker.read_text())["initial_demos"] - demos.num_episodes if marker.exists() else 0
         )
@@ -249,30 +254,25 @@ def record_active(cfg: SafariRecordConfig) -> Path:
             used = demos.recorded_seeds()
             seeds = range(max([cfg.seed - 1, *used]) + 1, TEST_SEED_START)
             record_expert_episodes(nominal, demos, make_expert(cfg.env.type), missing, seeds, task)
+        live = make_live_view(cfg.display_data, cfg.display_save_path, "safari_record_active")
         session = ActiveSession(
             config=config,
             active=cfg.active,
             demos=demos,
             repo_id=cfg.dataset.repo_id,
-            robot=robot,
-            teleop=teleop,
-            episodes=episodes,
-            frames=frames,
-            task=task,
+            devices=Devices(robot, teleop, episodes, frames, task, fps, live),
             seed=cfg.seed,
             num_demos=cfg.dataset.num_episodes,
             output_dir=output_dir,
             pretrained=pretrained,
-            fps=fps,
             resume=cfg.resume,
-            live=make_live_view(cfg.display_data, cfg.display_save_path, "safari_record_active"),
         )
         try:
             summary = run_active(session)
         finally:
             demos.close()
-            if session.live is not None:
-                session.live.close()
+            if live is not None:
+                live.close()
     finally:
         robot.disconnect()
         teleop.disconnect()
@@ -330,10 +330,7 @@ def record_cli(cfg: SafariRecordConfig) -> None:
 
 
 def main() -> None:
-    logging.basicConfig(level=logging.INFO)
-    logging.getLogger("lerobot.utils.import_utils").setLevel(logging.ERROR)
-    datasets.disable_progress_bars()  # one "Map" bar per committed episode otherwise
-    run_with_clean_errors("safari-record", record_cli)
+    run_cli("safari-record", record_cli)
 
 
 if __name__ == "__main__":

@@ -11,7 +11,6 @@ reconstructions) and a model card (README.md). It loads offline with `SafariConv
 """
 
 import json
-import logging
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -22,7 +21,7 @@ from lerobot.configs import parser
 from lerobot.envs.configs import EnvConfig
 from torch import nn
 
-from lerobot_safari.cli.errors import run_with_clean_errors
+from lerobot_safari.cli.common import run_cli
 from lerobot_safari.envs.configs import SafariSawyerPushVisionEnv
 from lerobot_safari.processor_safari import resize_frames
 from lerobot_safari.record.random_frames import collect_random_frames
@@ -236,9 +235,7 @@ def train_encoder_cli(cfg: TrainEncoderConfig) -> None:
 
 
 def main() -> None:
-    logging.basicConfig(level=logging.INFO)
-    logging.getLogger("lerobot.utils.import_utils").setLevel(logging.ERROR)
-    run_with_clean_errors("safari-train-encoder", train_encoder_cli)
+    run_cli("safari-train-encoder", train_encoder_cli)
 
 
 if __name__ == "__main__":

@@ -12,6 +12,32 @@ TEST_SEED_COUNT = 1000
 TEST_SEEDS = range(TEST_SEED_START, TEST_SEED_START + TEST_SEED_COUNT)
 
 
+def xyz(name: str) -> list[str]:
+    return [f"{name}.x", f"{name}.y", f"{name}.z"]
+
+
+# The name of every dimension of each task's state (`agent_pos` -> observation.state) and action, written into
+# recorded datasets (`names` in meta/info.json) and used by reports that name a state dimension.
+ACTION_NAMES = ["dx", "dy", "dz", "gripper"]
+FINGERS = ["finger_right.pos", "finger_left.pos"]
+FINGER_VELS = ["finger_right.vel", "finger_left.vel"]
+PICK_PLACE_STATE_NAMES = [
+    *xyz("gripper_pos"), *xyz("object0_pos"), *xyz("object0_rel_pos"), *FINGERS, *xyz("object0_rot"),
+    *xyz("object0_velp"), *xyz("object0_velr"), *xyz("gripper_velp"), *FINGER_VELS, *xyz("goal"),
+]  # fmt: skip
+STACK_STATE_NAMES = [
+    *xyz("gripper_pos"), *xyz("object0_pos"), *xyz("object1_pos"), *xyz("object0_rel_pos"),
+    *xyz("object1_rel_pos"), *FINGERS, *xyz("object0_rot"), *xyz("object1_rot"), *xyz("object0_velp"),
+    *xyz("object1_velp"), *xyz("gripper_velp"), *FINGER_VELS, *xyz("goal_bottom"), *xyz("goal_top"),
+]  # fmt: skip
+_NUT_FRAME = [
+    *xyz("hand_pos"), "gripper_opening", *xyz("nut_pos"), "nut_quat.w", "nut_quat.x", "nut_quat.y", "nut_quat.z",
+    *(f"padding.{i}" for i in range(7)),
+]  # fmt: skip
+NUT_PEG_STATE_NAMES = [*_NUT_FRAME, *(f"prev_{n}" for n in _NUT_FRAME), *xyz("goal")]
+PUSH_VISION_STATE_NAMES = [*xyz("hand_pos"), *xyz("hand_vel")]
+
+
 def state_features(dim: int) -> dict[str, PolicyFeature]:
     return {
         ACTION: PolicyFeature(type=FeatureType.ACTION, shape=(4,)),
@@ -39,6 +65,11 @@ class SafariEnvConfig(EnvConfig):
         return "lerobot_safari"
 
     @property
+    def feature_names(self) -> dict[str, list[str]]:
+        """Per-dimension names of the raw vector features (`agent_pos`, `action`)."""
+        return {ACTION: ACTION_NAMES}
+
+    @property
     def gym_kwargs(self) -> dict:
         # The length goes to the env itself as `episode_length`, not as gym.make's `max_episode_steps`: that
         # one only adds a TimeLimit wrapper, and the env's own (default) limit would still end the episode.
@@ -62,6 +93,10 @@ class SafariFetchPickPlaceEnv(SafariEnvConfig):
     episode_length: int = 50
     features: dict[str, PolicyFeature] = field(default_factory=lambda: state_features(28))
 
+    @property
+    def feature_names(self) -> dict[str, list[str]]:
+        return {ACTION: ACTION_NAMES, "agent_pos": PICK_PLACE_STATE_NAMES}
+
 
 @EnvConfig.register_subclass("safari_fetch_stack")
 @dataclass
@@ -73,6 +108,10 @@ class SafariFetchStackEnv(SafariEnvConfig):
     episode_length: int = 100
     features: dict[str, PolicyFeature] = field(default_factory=lambda: state_features(40))
 
+    @property
+    def feature_names(self) -> dict[str, list[str]]:
+        return {ACTION: ACTION_NAMES, "agent_pos": STACK_STATE_NAMES}
+
 
 @EnvConfig.register_subclass("safari_sawyer_nut_peg")
 @dataclass
@@ -83,6 +122,10 @@ class SafariSawyerNutPegEnv(SafariEnvConfig):
     fps: int = 80
     episode_length: int = 150
     features: dict[str, PolicyFeature] = field(default_factory=lambda: state_features(39))
+
+    @property
+    def feature_names(self) -> dict[str, list[str]]:
+        return {ACTION: ACTION_NAMES, "agent_pos": NUT_PEG_STATE_NAMES}
 
 
 @EnvConfig.register_subclass("safari_sawyer_push_vision")
@@ -107,3 +150,7 @@ class SafariSawyerPushVisionEnv(SafariEnvConfig):
     @property
     def gym_kwargs(self) -> dict:
         return {**super().gym_kwargs, "image_size": self.image_size}
+
+    @property
+    def feature_names(self) -> dict[str, list[str]]:
+        return {ACTION: ACTION_NAMES, "agent_pos": PUSH_VISION_STATE_NAMES}

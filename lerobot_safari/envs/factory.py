@@ -21,12 +21,23 @@ def make_safari_env(env_cfg: EnvConfig, render: bool = False) -> gym.Env:
 def dataset_features(env_cfg: EnvConfig, use_videos: bool = False) -> dict[str, dict]:
     """LeRobotDataset feature spec of an env: its raw keys renamed by `features_map` (agent_pos ->
     observation.state, pixels -> observation.image), float32 vectors for state and action, camera frames
-    as `image` (PNG in parquet, lossless) or, with `use_videos`, `video` (MP4)."""
+    as `image` (PNG in parquet, lossless) or, with `use_videos`, `video` (MP4). Vectors name every dimension
+    (`feature_names` of the env config: `gripper_pos.x`, `object0_pos.z`, `goal.y`, ...)."""
     features = {}
+    names = getattr(env_cfg, "feature_names", {})
     for key, ft in env_cfg.features.items():
         name = env_cfg.features_map[key]
         if ft.type in (FeatureType.STATE, FeatureType.ENV, FeatureType.ACTION):
-            features[name] = {"dtype": "float32", "shape": tuple(ft.shape), "names": None}
+            dims = names.get(key)
+            if dims is not None and len(dims) != ft.shape[0]:
+                raise ValueError(
+                    f"env type {env_cfg.type!r} names {len(dims)} dims of {key!r}, its shape is {ft.shape}"
+                )
+            features[name] = {
+                "dtype": "float32",
+                "shape": tuple(ft.shape),
+                "names": list(dims) if dims else None,
+            }
         elif ft.type is FeatureType.VISUAL:
             features[name] = {
                 "dtype": "image",

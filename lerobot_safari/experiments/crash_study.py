@@ -19,11 +19,13 @@ from pathlib import Path
 import numpy as np
 from tqdm import trange
 
+from lerobot_safari.experiments.made_by import made_by
 from lerobot_safari.record.durable import COMMIT_FILE, EPISODE_SEED, committed_episodes, recover_dataset
 
 
 @dataclass
 class CrashStudyConfig:
+    study: str = "crash"  # the study this config runs (`safari-experiment --config_path=...`)
     modes: list[str] = field(default_factory=lambda: ["passive", "dart", "active"])
     kills: int = 20  # per mode
     # Random delay before each SIGKILL, seconds (uniform); the active mode's upper bound covers training.
@@ -153,7 +155,7 @@ def crash_mode(mode: str, cfg: CrashStudyConfig, rng: np.random.Generator) -> di
 
 def run_crash_study(cfg: CrashStudyConfig) -> dict:
     rng = np.random.default_rng(cfg.seed)
-    results = {"command": " ".join(["python scripts/crash_study.py", *sys.argv[1:]]), "modes": {}}
+    results = {"command": made_by(), "modes": {}}
     for mode in cfg.modes:
         results["modes"][mode] = crash_mode(mode, cfg, rng)
         r = results["modes"][mode]

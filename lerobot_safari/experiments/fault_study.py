@@ -11,7 +11,6 @@ Thresholds: the calibrated failure threshold (failure_factor x held-out q90) and
 """
 
 import json
-import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -24,6 +23,7 @@ from lerobot_safari.configuration_safari import SafariConfig
 from lerobot_safari.envs.configs import TEST_SEED_START, SafariFetchPickPlaceEnv
 from lerobot_safari.envs.faults import FAULTS, FaultInjection
 from lerobot_safari.evaluation import rollout_policy
+from lerobot_safari.experiments.made_by import made_by
 from lerobot_safari.experiments.seeds import seed_policy
 from lerobot_safari.experiments.stats import mean_and_se, t_interval
 
@@ -32,6 +32,7 @@ VALIDATION_SEED_START = 900  # validation starts: outside the demo seeds and out
 
 @dataclass
 class FaultStudyConfig:
+    study: str = "faults"  # the study this config runs (`safari-experiment --config_path=...`)
     env: SafariFetchPickPlaceEnv = field(default_factory=lambda: SafariFetchPickPlaceEnv(perturb_steps=0))
     policy: SafariConfig = field(default_factory=lambda: SafariConfig(device="cpu", beta=0.0))
     n_seeds: int = 3
@@ -164,7 +165,7 @@ def run_fault_study(cfg: FaultStudyConfig) -> list[dict]:
     success = {f: np.mean([s["success"][f] for s in seeds]) for f in seeds[0]["success"]}
     lines.append("")
     lines.append("Success per condition: " + ", ".join(f"{f} {100 * v:.0f} %" for f, v in success.items()))
-    command = " ".join(["python scripts/fault_study.py", *sys.argv[1:]])
+    command = made_by()
     md = (
         "\n".join(lines)
         + f"\n\n{cfg.n_seeds} seeds x {cfg.n_test} test starts per condition. Made by: `{command}`\n"

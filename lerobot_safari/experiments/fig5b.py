@@ -22,7 +22,6 @@ simulating (`analyze_seed`); `--tune=true` moves demos, test and validation star
 
 import dataclasses
 import json
-import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -41,6 +40,7 @@ from lerobot_safari.calibration import (
 from lerobot_safari.configuration_safari import SafariConfig
 from lerobot_safari.envs.configs import TEST_SEED_START, SafariFetchPickPlaceEnv
 from lerobot_safari.evaluation import rollout_policy
+from lerobot_safari.experiments.made_by import made_by
 from lerobot_safari.experiments.seeds import seed_policy
 from lerobot_safari.experiments.stats import auroc, mean_and_se, t_interval
 from lerobot_safari.training import load_frames
@@ -53,6 +53,7 @@ TUNING_OFFSET = 1_000_000  # --tune=true: every seed of the run far from the rep
 
 @dataclass
 class Fig5BConfig:
+    study: str = "fig5b"  # the study this config runs (`safari-experiment --config_path=...`)
     env: SafariFetchPickPlaceEnv = field(default_factory=lambda: SafariFetchPickPlaceEnv(perturb_steps=10))
     policy: SafariConfig = field(default_factory=lambda: SafariConfig(device="cpu", beta=0.0))
     horizons: list[int] = field(default_factory=lambda: [0, 1, 2, 5, 10])
@@ -331,7 +332,7 @@ def run_fig5b(cfg: Fig5BConfig) -> list[dict]:
             "|---|---|---|---|---|---|",
             *[conformal_row(t, [s["T"][str(t)][rule] for s in seeds]) for t in cfg.horizons],
         ]
-    command = " ".join(["python scripts/fig5b.py", *sys.argv[1:]])
+    command = made_by()
     md = (
         "\n".join(lines)
         + f"\n\n{len(seeds)} seeds x {cfg.n_test} own test starts, BC acting. Made by: `{command}`\n"

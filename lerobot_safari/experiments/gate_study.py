@@ -11,7 +11,6 @@ import copy
 import json
 import logging
 import shutil
-import sys
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -22,6 +21,7 @@ from lerobot.envs.configs import EnvConfig
 from lerobot_safari.configuration_safari import SafariConfig
 from lerobot_safari.envs.configs import TEST_SEED_START, SafariFetchPickPlaceEnv
 from lerobot_safari.envs.experts import make_expert
+from lerobot_safari.experiments.made_by import made_by
 from lerobot_safari.record.active import ActiveConfig, run_sim_active
 from lerobot_safari.record.durable import DurableRecorder
 from lerobot_safari.record.loop import record_expert_episodes
@@ -40,6 +40,7 @@ GATE_SETTINGS = {
 
 @dataclass
 class GateStudyConfig:
+    study: str = "gates"  # the study this config runs (`safari-experiment --config_path=...`)
     # The task; its perturb_steps apply to the active episodes (the initial demos start nominally).
     env: EnvConfig = field(default_factory=lambda: SafariFetchPickPlaceEnv(perturb_steps=10))
     policy: SafariConfig = field(default_factory=lambda: SafariConfig(device="cpu"))
@@ -212,7 +213,7 @@ def run_gate_study(cfg: GateStudyConfig) -> list[dict]:
             continue
         logging.info("gate %s on %s", name, cfg.env.type)
         result = run_gate(cfg, name, initial)
-        result["command"] = " ".join(["python scripts/active_gate_study.py", *sys.argv[1:]])
+        result["command"] = made_by()
         path.write_text(json.dumps(result, indent=2))
         results.append(result)
     speeds = json.loads(speed_file.read_text())
@@ -224,7 +225,7 @@ def run_gate_study(cfg: GateStudyConfig) -> list[dict]:
             f"DART {speeds['dart_episodes_per_s']:.2f}; active episodes/s in the table exclude training.\n"
         )
     )
-    command = " ".join(["python scripts/active_gate_study.py", *sys.argv[1:]])
+    command = made_by()
     (out / "results.md").write_text(f"{md}\nMade by: `{command}`\n")
     plot(results, out / "query_steps.png", f"{cfg.env.type}: query steps per gate", cfg.env.episode_length)
     print(md)

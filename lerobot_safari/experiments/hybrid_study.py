@@ -11,7 +11,6 @@ Resumable per seed, and per variant: variants added later run alone and join the
 import copy
 import dataclasses
 import json
-import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -23,6 +22,7 @@ from tqdm import tqdm
 from lerobot_safari.configuration_safari import SafariConfig
 from lerobot_safari.envs.configs import TEST_SEED_COUNT, TEST_SEED_START, SafariFetchPickPlaceEnv
 from lerobot_safari.evaluation import rollout_policy
+from lerobot_safari.experiments.made_by import made_by
 from lerobot_safari.experiments.seeds import seed_policy
 from lerobot_safari.experiments.stats import mean_and_se, paired_summary
 
@@ -76,6 +76,7 @@ TUNING_SEED_START = TEST_SEED_START + TEST_SEED_COUNT  # 2000: starts outside th
 
 @dataclass
 class HybridStudyConfig:
+    study: str = "hybrid"  # the study this config runs (`safari-experiment --config_path=...`)
     # Any SAFARI task (Table III: --env.type=safari_fetch_stack / safari_sawyer_nut_peg with its own n_demos).
     env: EnvConfig = field(default_factory=lambda: SafariFetchPickPlaceEnv(perturb_steps=10))
     policy: SafariConfig = field(default_factory=lambda: SafariConfig(device="cpu"))
@@ -210,7 +211,7 @@ def run_hybrid_study(cfg: HybridStudyConfig) -> dict:
         )
         record = "—" if name == "bc" else f"{paired['wins']} / {paired['ties']} / {paired['losses']}"
         lines.append(f"| {name} | {mean:.1f} ± {se:.1f} % | {diff} | {record} | {u:.3g} |")
-    command = " ".join(["python scripts/hybrid_study.py", *sys.argv[1:]])
+    command = made_by()
     md = (
         "\n".join(lines)
         + f"\n\n{len(seeds)} seeds x {cfg.n_test} starts ({cfg.phase}). Made by: `{command}`\n"

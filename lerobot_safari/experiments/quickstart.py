@@ -145,8 +145,8 @@ def results_table(seeds: list[dict]) -> str:
 
 
 def run_active_round(cfg: QuickstartConfig) -> dict:
-    """A small Table I (experiments.table1): pl, zero and al at N = n_demos, half of them asked for."""
-    from lerobot_safari.experiments.table1 import ExperimentConfig, run_experiment
+    """A small Table I (experiments.demos): pl, zero and al at N = n_demos, half of them asked for."""
+    from lerobot_safari.experiments.demos import ExperimentConfig, run_experiment
 
     n_heldout = min(2, cfg.n_demos // 2 - 1) if cfg.n_demos >= 4 else 1
     experiment = ExperimentConfig(

@@ -9,6 +9,7 @@ an episode at the first step with u above its threshold, so one rollout scores e
 
 import json
 import math
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -16,8 +17,9 @@ import torch
 from lerobot.envs.configs import EnvConfig
 from lerobot.policies.factory import make_pre_post_processors
 
-from lerobot_safari.envs.configs import TEST_SEED_START
+from lerobot_safari.envs.configs import TEST_SEED_START, SafariFetchPickPlaceEnv
 from lerobot_safari.evaluation import rollout_policy, validation_stop_threshold
+from lerobot_safari.experiments.made_by import made_by
 from lerobot_safari.experiments.stats import t_interval
 from lerobot_safari.modeling_safari import SafariPolicy
 
@@ -65,6 +67,32 @@ def study_policy(
         "factor": stop_scores(traces, success, policy.failure_threshold),
         "conformal": stop_scores(traces, success, conformal),
     }
+
+
+@dataclass
+class StopStudyConfig:
+    study: str = "stop"  # the study this config runs (`safari-experiment --config_path=...`)
+    # Calibrated SAFARI policy folders (policy k: seed k), e.g. the quickstart's outputs/quickstart/policy_seed{k}.
+    policies: list[Path] = field(default_factory=list)
+    env: SafariFetchPickPlaceEnv = field(default_factory=lambda: SafariFetchPickPlaceEnv(perturb_steps=10))
+    n_validation: int = 50
+    n_test: int = 50
+    false_stop_rate: float = 0.1
+    output_dir: Path = Path("docs/results/stop")
+
+    def __post_init__(self):
+        if not self.policies:
+            raise ValueError(
+                "policies is empty: name the calibrated SAFARI policy folders, --policies=[DIR,...]"
+            )
+
+
+def run_stop_study_config(cfg: StopStudyConfig) -> dict:
+    out = run_stop_study(
+        cfg.policies, cfg.env, cfg.output_dir, cfg.n_validation, cfg.n_test, cfg.false_stop_rate, made_by()
+    )
+    print((cfg.output_dir / "results.md").read_text())
+    return out
 
 
 def run_stop_study(

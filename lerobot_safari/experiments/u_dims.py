@@ -3,12 +3,13 @@ there, against the same dims' errors on held-out demos (a diagnosis for a gate t
 
 import numpy as np
 import torch
+from lerobot.datasets import LeRobotDatasetMetadata
 from lerobot.envs.configs import EnvConfig
 from lerobot.utils.constants import OBS_STATE
 
 from lerobot_safari import SafariConfig
 from lerobot_safari.evaluation import rollout_policy
-from lerobot_safari.training import load_frames, train_and_calibrate
+from lerobot_safari.training import load_frames, state_dim_names, train_and_calibrate
 
 
 def dae_error_per_dim(policy, states: torch.Tensor) -> torch.Tensor:
@@ -46,6 +47,7 @@ def u_dims_report(
     held = load_frames(repo_id, root, trained.heldout_episodes, policy.config, trained.preprocessor)[
         OBS_STATE
     ]
+    names = state_dim_names(policy.config, LeRobotDatasetMetadata(repo_id, root=root).features)
     held_q99 = torch.quantile(dae_error_per_dim(policy, held), 0.99, dim=0)
     with torch.no_grad():
         u_held = policy.imagined_uncertainty(held)
@@ -59,7 +61,7 @@ def u_dims_report(
         dims = torch.argsort(err, descending=True)[:top].tolist()
         episodes.append({
             "start": start, "success": bool(r.success), "peak_step": peak, "peak_u": float(u[peak]),
-            "peak_dae_error": float(err.sum()), "top_dims": dims, "top_dim_errors": [float(err[d]) for d in dims],
+            "peak_dae_error": float(err.sum()), "top_dims": dims, "top_dim_names": [names[d] for d in dims], "top_dim_errors": [float(err[d]) for d in dims],
             "heldout_q99_of_top_dims": [float(held_q99[d]) for d in dims],
         })  # fmt: skip
     return {

@@ -22,23 +22,30 @@ named by the number of demos they were trained on, and `--resume=true` continues
 (seeds after the largest one used, the demo count, the latest checkpoint).
 """
 
+import dataclasses
 import json
 import logging
 import math
 import os
-import shutil
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 import numpy as np
-import torch
 from tqdm import tqdm
 
 from lerobot_safari.configuration_safari import SafariConfig
 from lerobot_safari.envs.configs import TEST_SEEDS
-from lerobot_safari.modeling_safari import SafariPolicy
-from lerobot_safari.record.durable import EPISODE_SEED, DurableRecorder
+from lerobot_safari.record.bundle import (  # noqa: F401  (re-exported: the active phase's API in one place)
+    SafariBundle,
+    checkpoint_dir,
+    load_bundle,
+    load_bundle_from_policy_path,
+    save_bundle,
+    train_bundle,
+)
+from lerobot_safari.record.durable import DurableRecorder
+from lerobot_safari.record.features import EPISODE_SEED, INTERVENTION, UNCERTAINTY, rollout_features
 from lerobot_safari.record.gates import (
     GATES,
     EnsembleGate,
@@ -49,18 +56,8 @@ from lerobot_safari.record.gates import (
     UncertaintyGate,
     ZeroGate,
 )
-from lerobot_safari.record.loop import (
-    INTERVENTION,
-    UNCERTAINTY,
-    Actor,
-    EpisodeRecord,
-    Judge,
-    ensemble_disagreement,
-    rollout_features,
-    run_episode,
-    write_episode,
-)
-from lerobot_safari.training import load_frames, train_and_calibrate
+from lerobot_safari.record.loop import Devices, EpisodeRecord, run_episode, sim_devices, write_episode
+from lerobot_safari.record.roles import BCHeadActor, make_roles  # noqa: F401  (BCHeadActor: re-exported)
 
 STATE_FILE = "active_state.json"
 ACTORS = ("bc", "hybrid")
@@ -187,111 +184,6 @@ class ActiveSummary:
     episodes: list[ActiveEpisodeLog] = field(default_factory=list)
 
 
-class BCHeadActor(Actor):
-    """SAFARI's behaviour-cloning head f(s) alone (no planning)."""
-
-    @torch.no_grad()
-    def action(self, frame: dict) -> np.ndarray:
-        from lerobot_safari.record.loop import policy_batch
-
-        batch = self.preprocessor(policy_batch(frame, self.policy.config.input_features))
-        normalized = self.policy.model.policy(self.policy.policy_state(batch))  # (1, A)
-        return self.postprocessor(normalized).numpy()[0]
-
-
-@dataclass
-class SafariBundle:
-    """What one training round produces: the judge (and default actor) and, for the ensemble gate, members."""
-
-    policy: SafariPolicy
-    preprocessor: object
-    postprocessor: object
-    ensemble: list = field(default_factory=list)
-    ensemble_threshold: float = float("nan")
-
-
-def checkpoint_dir(output_dir: Path, n_demos: int) -> Path:
-    return output_dir / "checkpoints" / f"demos_{n_demos:04d}"
-
-
-def save_bundle(bundle: SafariBundle, folder: Path) -> None:
-    """Write the policy (and ensemble) atomically: a crash leaves either the whole folder or none."""
-    tmp = folder.with_name(folder.name + ".tmp")
-    if tmp.exists():
-        shutil.rmtree(tmp)
-    for i, member in enumerate([bundle.policy, *bundle.ensemble]):
-        sub = tmp / ("pretrained_model" if i == 0 else f"ensemble_{i - 1}")
-        member.save_pretrained(sub)
-        bundle.preprocessor.save_pretrained(sub)
-        bundle.postprocessor.save_pretrained(sub)
-    (tmp / "ensemble.json").write_text(json.dumps({"threshold": bundle.ensemble_threshold}))
-    folder.parent.mkdir(parents=True, exist_ok=True)
-    os.replace(tmp, folder)
-
-
-def load_bundle(folder: Path) -> SafariBundle:
-    from lerobot.policies.factory import make_pre_post_processors
-
-    def load(sub: Path):
-        policy = SafariPolicy.from_pretrained(sub)
-        pre, post = make_pre_post_processors(policy.config, pretrained_path=str(sub))
-        return policy, pre, post
-
-    policy, pre, post = load(folder / "pretrained_model")
-    members = sorted(folder.glob("ensemble_*"), key=lambda p: int(p.name.split("_")[1]))
-    ensemble = [load(m)[0] for m in members]
-    threshold = json.loads((folder / "ensemble.json").read_text())["threshold"] if ensemble else float("nan")
-    return SafariBundle(policy.eval(), pre, post, [m.eval() for m in ensemble], threshold)
-
-
-def load_bundle_from_policy_path(path, config: SafariConfig | None = None) -> SafariBundle:
-    """A trained SAFARI policy folder (`pretrained_model`, as lerobot-train and safari-calibrate write it)
-    as the first judge and actor, with `config` (its config.json plus --policy.* overrides); it must be
-    calibrated."""
-    from lerobot.policies.factory import make_pre_post_processors
-
-    policy = SafariPolicy.from_pretrained(path, config=config).eval()
-    policy.require_calibration("gate an active episode")
-    pre, post = make_pre_post_processors(policy.config, pretrained_path=str(path))
-    return SafariBundle(policy, pre, post)
-
-
-def train_bundle(
-    config: SafariConfig,
-    active: ActiveConfig,
-    repo_id: str,
-    root: Path,
-    train_eps: list[int],
-    heldout_eps: list[int],
-    seed: int,
-) -> SafariBundle:
-    """Train and calibrate the SAFARI judge (and, for the ensemble gate, its members) on the current demos."""
-    trained = train_and_calibrate(
-        config, repo_id, root, train_eps, heldout_eps, active.train_steps, active.batch_size, seed=seed
-    )
-    bundle = SafariBundle(trained.policy, trained.preprocessor, trained.postprocessor)
-    if active.gate == "ensemble":
-        members = [trained.policy] + [
-            train_and_calibrate(
-                config,
-                repo_id,
-                root,
-                train_eps,
-                heldout_eps,
-                active.train_steps,
-                active.batch_size,
-                seed=seed + k,
-            ).policy
-            for k in range(1, active.ensemble_size)
-        ]
-        heldout = load_frames(repo_id, root, heldout_eps, config, trained.preprocessor)
-        with torch.no_grad():
-            disagreement = ensemble_disagreement(members, heldout)
-        level = torch.quantile(disagreement.double(), config.heldout_quantile).item()
-        bundle.ensemble, bundle.ensemble_threshold = members[1:], config.u_thr * level
-    return bundle
-
-
 def threshold_scale(active: ActiveConfig, episodes: list["ActiveEpisodeLog"]) -> float:
     """The uncertainty gate's threshold multiplier after these episodes: miss_decay ** (failed episodes
     without a query). Recomputed from the log, so a resumed phase continues with the same threshold."""
@@ -338,19 +230,13 @@ class ActiveSession:
     active: ActiveConfig
     demos: DurableRecorder
     repo_id: str
-    robot: object
-    teleop: object
-    episodes: object
-    frames: object
-    task: str
+    devices: Devices  # robot, expert, episode control, frame layout, task, pace, live view
     seed: int
     num_demos: int
     output_dir: Path
     pretrained: SafariBundle | None = None
-    fps: int | None = None
     resume: bool = False
     extra_log: dict = field(default_factory=dict)
-    live: object = None  # a live_view.LiveView (--display_data)
 
 
 def read_state(output_dir: Path) -> dict | None:
@@ -441,30 +327,27 @@ def run_active(session: ActiveSession) -> ActiveSummary:
         )
     n_initial, heldout = state["initial_demos"], state["heldout_episodes"]
     target = state["target_demos"]
-    rollout_spec = rollout_features(s.frames.features)
-    if (out / "rollouts").exists():
-        rollouts = DurableRecorder.resume(f"{s.repo_id}_rollouts", out / "rollouts", features=rollout_spec)
-    else:
-        rollouts = DurableRecorder.create(
-            f"{s.repo_id}_rollouts",
-            out / "rollouts",
-            features=rollout_spec,
-            fps=s.demos.dataset.meta.fps,
-            robot_type=s.demos.dataset.meta.robot_type,
-        )
+    rollout_spec = rollout_features(s.devices.frames.features)
+    rollouts = DurableRecorder.open(
+        f"{s.repo_id}_rollouts",
+        out / "rollouts",
+        features=rollout_spec,
+        fps=s.demos.dataset.meta.fps,
+        robot_type=s.demos.dataset.meta.robot_type,
+    )
     log_path = out / "episodes.jsonl"
     summary = resumed_summary(rollouts, log_path, state)
     summary.demos_added = s.demos.num_episodes - n_initial
     used = s.demos.recorded_seeds() + rollouts.recorded_seeds()
     next_seed = max([s.seed - 1, *used]) + 1 if used else s.seed
-    if EPISODE_SEED not in s.frames.features:
+    if EPISODE_SEED not in s.devices.frames.features:
         next_seed = s.seed + rollouts.num_episodes  # hardware: the seed only numbers the episode
-    if active.demo_from == "start" and EPISODE_SEED not in s.frames.features:
+    if active.demo_from == "start" and EPISODE_SEED not in s.devices.frames.features:
         raise ValueError(
             "active.demo_from='start' needs a simulator that resets to an episode's seed; on a real robot use "
             "active.demo_from='query' (the expert takes over where the robot asked)"
         )
-    if active.prefix == "relabel" and EPISODE_SEED not in s.frames.features:
+    if active.prefix == "relabel" and EPISODE_SEED not in s.devices.frames.features:
         raise ValueError(
             "active.prefix='relabel' needs an expert that labels the states the policy acted in (the sims' "
             "scripted experts); a teleoperator cannot: use active.prefix='drop'"
@@ -482,33 +365,34 @@ def run_active(session: ActiveSession) -> ActiveSummary:
                     summary.timings["train_s"] += time.perf_counter() - started
                     bundle_demos = want
                 gate = make_gate(active, bundle, threshold_scale(active, summary.episodes))
-                judge = Judge(bundle.policy, bundle.preprocessor, bundle.ensemble)
-                actor_cls = BCHeadActor if active.actor == "bc" else Actor
-                actor = actor_cls(bundle.policy, bundle.preprocessor, bundle.postprocessor)
+                actor, judge = make_roles(bundle, active.actor)
                 started = time.perf_counter()
                 screened = pool_pending(summary.episodes) if active.pool else []
                 if active.pool and len(screened) >= active.pool:
                     # The budgeted gate's query: the expert demonstrates the least certain instance from its start.
                     chosen = most_uncertain(screened[-active.pool :])
-                    record = run_episode(
-                        s.robot, s.teleop, s.episodes, ZeroGate(), s.frames, chosen.seed, s.task, judge=judge,
-                        live=s.live,
-                    )  # fmt: skip
+                    record = run_episode(s.devices, ZeroGate(), chosen.seed, judge=judge)
                     log = commit_active_episode(s, rollouts, record, rollout_spec, summary, bundle_demos)
                     log.query_u, log.pool_of = chosen.mean_u, active.pool
                 else:
                     seed = next_seed if next_seed not in TEST_SEEDS else TEST_SEEDS.stop
                     next_seed = seed + 1
-                    on_query = getattr(s.episodes, "alert", None)
+                    on_query = getattr(s.devices.episodes, "alert", None)
                     restart = active.demo_from == "start"
                     record = run_episode(
-                        s.robot, s.teleop, s.episodes, gate, s.frames, seed,
-                        s.task, actor, judge, fps=s.fps, on_query=on_query, live=s.live, stop_at_query=restart,
+                        s.devices,
+                        gate,
+                        seed,
+                        actor,
+                        judge,
+                        on_query=on_query,
+                        stop_at_query=restart,
                         label_prefix=active.prefix == "relabel",
-                    )  # fmt: skip
+                    )
                     demo = None
                     if restart and record.query is not None:  # the expert shows this instance from its start
-                        demo = run_episode(s.robot, s.teleop, s.episodes, ZeroGate(), s.frames, seed, s.task)
+                        quiet = dataclasses.replace(s.devices, live=None)
+                        demo = run_episode(quiet, ZeroGate(), seed)
                     log = commit_active_episode(
                         s, rollouts, record, rollout_spec, summary, bundle_demos, demo
                     )
@@ -587,7 +471,7 @@ def commit_active_episode(
     saved = record.query is not None and source.success and len(expert) > 0
     demo_frames = record.relabeled_demo() if saved and s.active.prefix == "relabel" else expert
     if saved:
-        write_episode(s.demos, demo_frames, [k for k in s.frames.features if k in expert[0]])
+        write_episode(s.demos, demo_frames, [k for k in s.devices.frames.features if k in expert[0]])
     summary.tries += 1
     summary.no_query += int(record.query is None)
     summary.failed_takeovers += int(record.query is not None and not saved)
@@ -653,79 +537,14 @@ def run_sim_active(
     """The active phase in a sim on the demos already at `root` (the in-process form of
     `safari-record --mode=active`, for experiments and tests): sim robot, scripted expert, durable datasets.
     `resume` continues the phase already in `output_dir` (its demos at `root`)."""
-    from lerobot_safari.record.loop import SimFrames
-    from lerobot_safari.record.sim_devices import make_sim_devices
-
-    robot, teleop, episodes = make_sim_devices(env_cfg)
+    devices = sim_devices(env_cfg, task)
     demos = DurableRecorder.resume(repo_id, root, env_cfg)
     session = ActiveSession(
-        config=config, active=active, demos=demos, repo_id=repo_id, robot=robot, teleop=teleop,
-        episodes=episodes, frames=SimFrames(env_cfg), task=task, seed=seed, num_demos=num_demos,
-        output_dir=output_dir, pretrained=pretrained, resume=resume,
+        config=config, active=active, demos=demos, repo_id=repo_id, devices=devices, seed=seed,
+        num_demos=num_demos, output_dir=output_dir, pretrained=pretrained, resume=resume,
     )  # fmt: skip
     try:
         return run_active(session)
     finally:
         demos.close()
-        robot.disconnect()
-        teleop.disconnect()
-
-
-def gate_report(output_dir: Path, repo_id: str) -> dict:
-    """Is the gate's threshold right? From an active phase's folder (`episodes.jsonl` and the full episodes in
-    `rollouts/`): for the episodes in which the gate never fired, the episode-max u (policy part) relative to
-    the threshold, split by outcome, and its AUROC for failure. Failures far below the threshold that are
-    well separated from successes (high AUROC) mean the gate asks too rarely: its threshold is too high."""
-    from lerobot.datasets import LeRobotDataset
-
-    from lerobot_safari.experiments.stats import auroc
-    from lerobot_safari.record.loop import UNCERTAINTY
-
-    output_dir = Path(output_dir)
-    logs = [json.loads(line) for line in (output_dir / "episodes.jsonl").read_text().splitlines()]
-    data = LeRobotDataset(f"{repo_id}_rollouts", root=output_dir / "rollouts").hf_dataset
-    data = data.select_columns(["episode_index", UNCERTAINTY]).with_format("numpy")
-    episodes, u = np.asarray(data["episode_index"]), np.asarray(data[UNCERTAINTY]).reshape(-1)
-    thresholds = [log["threshold"] for log in logs if log["threshold"] is not None]
-    threshold = float(np.median(thresholds)) if thresholds else float("nan")
-    # The log line is written after its episode is committed: the first len(logs) rollouts have one each.
-    quiet = [(float(u[episodes == e].max()) / threshold, log["success"]) for e, log in enumerate(logs)
-             if log["query_step"] is None and (episodes == e).any()]  # fmt: skip
-    ratio = {
-        outcome: np.percentile([r for r, s in quiet if s == ok], [10, 50, 90]).round(3).tolist()
-        for outcome, ok in (("solved", True), ("failed", False))
-        if any(s == ok for _, s in quiet)
-    }
-    queried = [log for log in logs if log["query_step"] is not None]
-    # What a lower threshold (c x today's) would do on these episodes: the share of the failures it would
-    # have caught, of the solved ones it would have interrupted, and the median step of its first warning.
-    failed_u = [u[episodes == e] for e, log in enumerate(logs)
-                if log["query_step"] is None and not log["success"] and (episodes == e).any()]  # fmt: skip
-    scales = {}
-    for c in (0.9, 0.8, 0.7, 0.6, 0.5, 0.4):
-        first = [int(np.argmax(x >= c * threshold)) for x in failed_u if (x >= c * threshold).any()]
-        scales[f"{c:g}"] = {
-            "failed_caught": float(np.mean([r >= c for r, s in quiet if not s])) if failed_u else None,
-            "solved_asked": float(np.mean([r >= c for r, s in quiet if s]))
-            if any(s for _, s in quiet)
-            else None,
-            "median_first_warning_step_of_failed": float(np.median(first)) if first else None,
-        }
-    return {
-        "episodes": len(logs),
-        "no_query": len(quiet),
-        "no_query_failed": sum(not s for _, s in quiet),
-        "queries": len(queried),
-        "demos_saved": sum(log["demo_saved"] for log in queried),
-        "query_step_median": float(np.median([log["query_step"] for log in queried])) if queried else None,
-        "median_threshold": threshold,
-        "no_query_max_u_over_threshold_q10_q50_q90": ratio,
-        "no_query_auroc_max_u_for_failure": auroc([r for r, _ in quiet], [not s for _, s in quiet])
-        if len({s for _, s in quiet}) == 2
-        else float("nan"),
-        "query_steps_of_saved_and_failed_takeovers": {
-            "saved": sorted(log["query_step"] for log in queried if log["demo_saved"]),
-            "failed": sorted(log["query_step"] for log in queried if not log["demo_saved"]),
-        },
-        "threshold_scale_c": scales,
-    }
+        devices.disconnect()

@@ -20,10 +20,11 @@ from pathlib import Path
 import numpy as np
 from lerobot.datasets import LeRobotDataset
 
+from lerobot_safari.record.features import EPISODE_SEED, record_features
+
 COMMIT_FILE = "meta/safari_commit.json"
 PENDING_DIR = ".safari_pending"  # info.json and stats.json of the last commit while the next one is written
 ROLLBACK_FILES = ("meta/info.json", "meta/stats.json", "meta/tasks.parquet")
-EPISODE_SEED = "episode_seed"  # per-frame int64: the env seed of the episode (not a policy input)
 
 
 def dataset_files(root: Path) -> list[str]:
@@ -131,8 +132,6 @@ class DurableRecorder:
     ) -> "DurableRecorder":
         """A new dataset at `root` with the features of a SAFARI sim (`env_cfg`) or explicit `features`."""
         if features is None:
-            from lerobot_safari.record.loop import record_features
-
             features = record_features(env_cfg, use_videos)
         # Created under a temporary name and renamed when complete: a crash during creation leaves no
         # half-made dataset at `root` (which --resume could not open), only a stale temporary folder.
@@ -162,8 +161,6 @@ class DurableRecorder:
         recover_dataset(root)
         dataset = LeRobotDataset.resume(repo_id, root=root)
         if features is None:
-            from lerobot_safari.record.loop import record_features
-
             features = record_features(env_cfg, use_videos=False)
         for key, spec in features.items():
             have = dataset.meta.features.get(key)
@@ -175,6 +172,25 @@ class DurableRecorder:
                     f"{spec['shape']} for {what}"
                 )
         return cls(dataset)
+
+    @classmethod
+    def open(
+        cls,
+        repo_id: str,
+        root,
+        env_cfg=None,
+        use_videos: bool = False,
+        *,
+        features: dict | None = None,
+        fps: int | None = None,
+        robot_type: str | None = None,
+    ) -> "DurableRecorder":
+        """The dataset at `root` reopened for appending when it exists (`resume`), else a new one (`create`)."""
+        if Path(root).exists():
+            return cls.resume(repo_id, root, env_cfg, features=features)
+        return cls.create(
+            repo_id, root, env_cfg, use_videos, features=features, fps=fps, robot_type=robot_type
+        )
 
     @property
     def num_episodes(self) -> int:

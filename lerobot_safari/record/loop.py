@@ -17,135 +17,30 @@ from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 
 import numpy as np
-import torch
-from lerobot.configs import FeatureType
 from lerobot.datasets import LeRobotDataset
 from lerobot.envs.configs import EnvConfig
-from lerobot.utils.constants import ACTION, OBS_STR
-from lerobot.utils.feature_utils import build_dataset_frame, hw_to_dataset_features
+from lerobot.utils.constants import ACTION
 from tqdm import tqdm
 
 from lerobot_safari.envs.configs import TEST_SEEDS
-from lerobot_safari.envs.factory import dataset_features, observation_to_frame
-from lerobot_safari.record.durable import (  # noqa: F401  (re-exported: the recording API in one place)
+from lerobot_safari.record.durable import DurableRecorder, recover_dataset  # noqa: F401  (the recording API)
+from lerobot_safari.record.features import (  # noqa: F401  (re-exported: the recording API in one place)
     EPISODE_SEED,
-    DurableRecorder,
-    recover_dataset,
+    EXPERT_LABEL,
+    INTERVENTION,
+    UNCERTAINTY,
+    RobotFrames,
+    SimFrames,
+    policy_batch,
+    record_features,
+    rollout_features,
 )
 from lerobot_safari.record.gates import Gate, StepContext, ZeroGate
-from lerobot_safari.record.sim_devices import SIM_ACTION_NAMES, action_dict, action_vector, make_sim_devices
+from lerobot_safari.record.roles import Actor, BCHeadActor, Judge, ensemble_disagreement  # noqa: F401
+from lerobot_safari.record.sim_devices import action_dict, action_vector, make_sim_devices
 
 Expert = Callable[[np.ndarray], np.ndarray]
 RECORD_MODES = ("passive", "dart")
-INTERVENTION = "intervention"  # per-frame bool (1,): the expert acted (LeRobot's DAgger rollout column)
-UNCERTAINTY = "uncertainty"  # per-frame float32 (1,): the judge's u(s_t)
-# In memory only (never written): the expert's action at a state the policy acted in (`label_prefix`).
-EXPERT_LABEL = "expert_label"
-
-
-def record_features(env_cfg: EnvConfig, use_videos: bool = False) -> dict[str, dict]:
-    """The env's dataset features plus the episode seed."""
-    return {
-        **dataset_features(env_cfg, use_videos),
-        EPISODE_SEED: {"dtype": "int64", "shape": (1,), "names": None},
-    }
-
-
-def rollout_features(demo_features: dict[str, dict]) -> dict[str, dict]:
-    """Features of the full active episodes: the demos' features plus who acted and u at every frame."""
-    return {
-        **demo_features,
-        INTERVENTION: {"dtype": "bool", "shape": (1,), "names": None},
-        UNCERTAINTY: {"dtype": "float32", "shape": (1,), "names": None},
-    }
-
-
-class SimFrames:
-    """Dataset frames of a SAFARI sim robot: the raw env keys renamed by the env config's `features_map`."""
-
-    def __init__(self, env_cfg: EnvConfig, use_videos: bool = False):
-        self.features = record_features(env_cfg, use_videos)
-        self.env_cfg = env_cfg
-        self.action_names = SIM_ACTION_NAMES
-
-    def frame(self, observation: dict) -> dict[str, np.ndarray]:
-        return observation_to_frame(self.env_cfg, observation)
-
-
-class RobotFrames:
-    """Dataset frames of a LeRobot hardware robot, as lerobot-record writes them (one named float per joint
-    in observation.state, one image feature per camera)."""
-
-    def __init__(self, robot, use_videos: bool = True):
-        self.features = {
-            **hw_to_dataset_features(robot.action_features, ACTION, use_videos),
-            **hw_to_dataset_features(robot.observation_features, OBS_STR, use_videos),
-        }
-        self.action_names = tuple(self.features[ACTION]["names"])
-
-    def frame(self, observation: dict) -> dict[str, np.ndarray]:
-        return build_dataset_frame(self.features, observation, prefix=OBS_STR)
-
-
-def policy_batch(frame: dict[str, np.ndarray], input_features: dict) -> dict[str, torch.Tensor]:
-    """The policy inputs of one dataset frame as a batch of one, as LeRobot's dataset would return them:
-    vectors float32 (1, D), camera frames float32 (1, 3, H, W) in [0, 1]."""
-    batch = {}
-    for key, ft in input_features.items():
-        if key not in frame:
-            raise KeyError(f"the policy needs the input '{key}', the robot's frame has {sorted(frame)}")
-        value = torch.as_tensor(np.asarray(frame[key]))
-        if ft.type is FeatureType.VISUAL:
-            value = value.permute(2, 0, 1).float() / 255.0 if value.dtype == torch.uint8 else value.float()
-        batch[key] = value.float().unsqueeze(0)
-    return batch
-
-
-@dataclass
-class Actor:
-    """A LeRobot policy that acts, with its pre- and post-processor; actions come out in robot units."""
-
-    policy: torch.nn.Module
-    preprocessor: Callable
-    postprocessor: Callable
-
-    def reset(self) -> None:
-        self.policy.reset()
-
-    @torch.no_grad()
-    def action(self, frame: dict) -> np.ndarray:
-        batch = self.preprocessor(policy_batch(frame, self.policy.config.input_features))
-        return self.postprocessor(self.policy.select_action(batch)).numpy()[0]  # (A,)
-
-
-@dataclass
-class Judge:
-    """The SAFARI model that scores u(s_t) (and, with an ensemble, the members' disagreement)."""
-
-    policy: torch.nn.Module  # a calibrated SafariPolicy
-    preprocessor: Callable
-    ensemble: list = field(default_factory=list)  # SafariPolicy members sharing the preprocessor
-
-    def reset(self) -> None:
-        self.policy.reset()
-
-    @torch.no_grad()
-    def uncertainty(self, frame: dict) -> float:
-        batch = self.preprocessor(policy_batch(frame, self.policy.config.input_features))
-        return float(self.policy.imagined_uncertainty(batch)[0])
-
-    @torch.no_grad()
-    def disagreement(self, frame: dict) -> float:
-        if not self.ensemble:
-            raise ValueError("the ensemble gate needs a judge with a policy ensemble")
-        batch = self.preprocessor(policy_batch(frame, self.policy.config.input_features))
-        return float(ensemble_disagreement(self.ensemble, batch)[0])
-
-
-def ensemble_disagreement(members: list, batch: dict) -> torch.Tensor:
-    """Variance of the members' normalized BC actions, averaged over action dims, (B,)."""
-    actions = torch.stack([m.model.policy(m.policy_state(batch)) for m in members])  # (M, B, A)
-    return actions.var(dim=0, unbiased=False).mean(dim=-1)  # (B,)
 
 
 @dataclass
@@ -183,20 +78,39 @@ class EpisodeRecord:
         return [{**f, ACTION: f[EXPERT_LABEL]} for f in prefix] + self.expert_frames
 
 
+@dataclass
+class Devices:
+    """What an episode runs on: a LeRobot `Robot` and `Teleoperator` (the expert; sim: `record.sim_devices`),
+    episode control (`start(seed)`, `over(expert_acting)`, `succeeded()`, `max_steps()`), the frame layout
+    (`SimFrames` / `RobotFrames`), the task string, the pace and the live view."""
+
+    robot: object
+    teleop: object
+    episodes: object
+    frames: object
+    task: str
+    fps: int | None = None  # pace the loop (real hardware); None runs as fast as the sim allows
+    live: object = None  # a `live_view.LiveView` (--display_data): frames, u, thresholds and the query
+
+    def disconnect(self) -> None:
+        self.robot.disconnect()
+        self.teleop.disconnect()
+
+
+def sim_devices(env_cfg: EnvConfig, task: str, expert: Expert | None = None, live=None) -> Devices:
+    """A SAFARI sim as a robot, its scripted expert as the teleoperator."""
+    robot, teleop, episodes = make_sim_devices(env_cfg, expert)
+    return Devices(robot, teleop, episodes, SimFrames(env_cfg), task, live=live)
+
+
 def run_episode(
-    robot,
-    teleop,
-    episodes,
+    devices: Devices,
     gate: Gate,
-    frames,
     seed: int,
-    task: str,
     actor: Actor | None = None,
     judge: Judge | None = None,
     expert_noise_std: float = 0.0,
-    fps: int | None = None,
     on_query: Callable[[Query], None] | None = None,
-    live=None,
     stop_at_query: bool = False,
     label_prefix: bool = False,
 ) -> EpisodeRecord:
@@ -204,19 +118,17 @@ def run_episode(
     current state until the episode is over.
 
     Args:
-        robot, teleop: LeRobot `Robot` and `Teleoperator` (sim: `record.sim_devices`).
-        episodes: episode control: `start(seed)`, `over(expert_acting)`, `succeeded()`, `max_steps()`.
-        frames: `SimFrames` / `RobotFrames`: observation -> dataset frame, action names.
+        devices: robot, expert, episode control, frame layout, task, pace and live view (`Devices`).
         expert_noise_std: DART: the executed expert action is label + N(0, std^2), clipped to [-1, 1];
             the stored label is the clean one.
-        fps: pace the loop (real hardware); None runs as fast as the sim allows.
-        live: a `live_view.LiveView` (--display_data): frames, u, thresholds and the query, step by step.
         stop_at_query: end the episode when the gate fires, before the expert acts (the frames are the
             policy's; the demo is recorded separately, e.g. from the episode's start).
         label_prefix: also ask the expert for its action at every state the policy acts in (kept in memory
             as `EXPERT_LABEL`, for `EpisodeRecord.relabeled_demo`); needs an expert that can label states it
             does not control (the sims' scripted experts).
     """
+    robot, teleop, episodes, frames = devices.robot, devices.teleop, devices.episodes, devices.frames
+    task, fps, live = devices.task, devices.fps, devices.live
     if actor is None and not isinstance(gate, ZeroGate):
         raise ValueError(f"the {gate.name!r} gate lets a policy act first: pass an actor")
     if gate.needs_judge and judge is None:
@@ -252,9 +164,10 @@ def run_episode(
     for step in range(max_steps):
         started = time.perf_counter()
         frame = frames.frame(robot.get_observation())
+        # The actor first: a judge sharing its policy reuses the frame's state (and the hybrid action's u).
+        policy_action = actor.action(frame) if actor is not None and record.query is None else None
         u = judge.uncertainty(frame) if judge is not None else float("nan")
         if record.query is None:
-            policy_action = actor.action(frame) if actor is not None else None
             if label_prefix:
                 frame[EXPERT_LABEL] = np.asarray(expert_action(), dtype=np.float32)
             ctx = StepContext(step, u, policy_action, expert_action)
@@ -356,9 +269,8 @@ def record_expert_episodes(
         raise ValueError(f"mode must be one of {RECORD_MODES}, got {mode!r}")
     if isinstance(recorder, LeRobotDataset):
         recorder = DurableRecorder(recorder)
-    robot, teleop, episodes = make_sim_devices(env_cfg, expert)
-    frames = SimFrames(env_cfg)
-    keys = [k for k in frames.features if k in recorder.dataset.meta.features]
+    devices = sim_devices(env_cfg, task, expert, live)
+    keys = [k for k in devices.frames.features if k in recorder.dataset.meta.features]
     summary = RecordSummary()
     seeds = iter(seeds)
     try:
@@ -370,9 +282,7 @@ def record_expert_episodes(
                         f"seed {seed} is reserved for testing ({TEST_SEEDS}); choose --seed outside it"
                     )
                 noise = dart_noise_std if mode == "dart" else 0.0
-                episode = run_episode(
-                    robot, teleop, episodes, ZeroGate(), frames, seed, task, expert_noise_std=noise, live=live
-                )
+                episode = run_episode(devices, ZeroGate(), seed, expert_noise_std=noise)
                 keep = episode.success or keep_failures
                 if keep:
                     write_episode(recorder, episode.frames, keys)
@@ -381,6 +291,5 @@ def record_expert_episodes(
                     logging.info("expert failed on seed %d; episode discarded", seed)
                 summary.episodes.append(RecordedEpisode(seed, episode.success, episode.length, keep))
     finally:
-        robot.disconnect()
-        teleop.disconnect()
+        devices.disconnect()
     return summary

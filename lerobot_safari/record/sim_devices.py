@@ -14,11 +14,11 @@ from lerobot.envs.configs import EnvConfig
 from lerobot.robots import Robot, RobotConfig
 from lerobot.teleoperators import Teleoperator, TeleoperatorConfig
 
-from lerobot_safari.envs.configs import SafariFetchPickPlaceEnv
+from lerobot_safari.envs.configs import ACTION_NAMES, SafariFetchPickPlaceEnv
 from lerobot_safari.envs.factory import make_safari_env
 
 # The 4-d action of every SAFARI sim, as named motor-like features (LeRobot's action-dict convention).
-SIM_ACTION_NAMES = ("dx", "dy", "dz", "gripper")
+SIM_ACTION_NAMES = tuple(ACTION_NAMES)
 
 
 @dataclass(kw_only=True)

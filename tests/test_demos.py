@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 
 from lerobot_safari.envs.configs import TEST_SEEDS
-from lerobot_safari.experiments.table1 import (
+from lerobot_safari.experiments.demos import (
     METHODS,
     ExperimentConfig,
     check_reusable,
@@ -41,7 +41,7 @@ def test_fig5a_runs_sweep_gamma_with_pl_at_zero():
 
 
 def test_stored_results_are_reused_only_under_the_settings_they_depend_on(tmp_path):
-    from lerobot_safari.experiments.table1 import check_reusable, run_settings
+    from lerobot_safari.experiments.demos import check_reusable, run_settings
 
     cfg = ExperimentConfig()
     stored = {"method": "al", "settings": json.loads(json.dumps(run_settings(cfg, "al"), default=str))}
@@ -241,7 +241,7 @@ def test_an_interrupted_active_run_continues_where_it_stopped(tmp_path):
 
 
 def test_a_failing_seed_is_named_and_the_others_still_run(tmp_path):
-    from lerobot_safari.experiments.table1 import run_experiment
+    from lerobot_safari.experiments.demos import run_experiment
 
     cfg = ExperimentConfig(
         quick=True, methods=["pl"], output_dir=tmp_path / "out", work_dir=tmp_path / "work"
@@ -257,7 +257,7 @@ def test_a_failing_seed_is_named_and_the_others_still_run(tmp_path):
 
 
 def test_fig5a_summary_pairs_each_gamma_with_all_passive():
-    from lerobot_safari.experiments.table1 import markdown, summarize
+    from lerobot_safari.experiments.demos import markdown, summarize
 
     cfg = ExperimentConfig(experiment="fig5a", n_demos=20, n_heldout=1, gammas=[0.0, 0.5], n_test=10)
 
@@ -287,7 +287,7 @@ def test_fig5a_summary_pairs_each_gamma_with_all_passive():
 
 
 def test_compare_experiments_pairs_runs_by_seed_and_refuses_other_test_starts(tmp_path):
-    from lerobot_safari.experiments.table1 import compare_experiments
+    from lerobot_safari.experiments.demos import compare_experiments
 
     def write(folder, k, solved, test_seeds=(1000, 1024)):
         folder.mkdir(exist_ok=True)
@@ -316,7 +316,7 @@ def test_compare_experiments_pairs_runs_by_seed_and_refuses_other_test_starts(tm
 
 
 def test_a_gate_that_never_asks_is_kept_marked_incomplete_and_its_seed_excluded(tmp_path):
-    from lerobot_safari.experiments.table1 import run_experiment
+    from lerobot_safari.experiments.demos import run_experiment
 
     cfg = ExperimentConfig(
         quick=True, methods=["pl", "al"], output_dir=tmp_path / "out", work_dir=tmp_path / "work"

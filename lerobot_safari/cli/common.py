@@ -1,6 +1,8 @@
-"""Misuse of a command ends in one line that says what to change, not a traceback."""
+"""What every SAFARI command does the same way: quiet logging, no per-episode "Map" bars, and misuse that ends
+in one line saying what to change, not a traceback."""
 
 import errno
+import logging
 import os
 import sys
 from collections.abc import Callable
@@ -60,3 +62,15 @@ def run_with_clean_errors(prog: str, command: Callable[[], None]) -> None:
             print(f"{prog}: error: {one_line(e)}", file=sys.stderr)
             sys.exit(1)
         raise
+
+
+def run_cli(prog: str, command: Callable[[], None], level: int = logging.INFO) -> None:
+    """The `main()` of every SAFARI command: logging at `level` (LeRobot's torchcodec-fallback notice
+    silenced), the datasets library's progress bars off (one "Map" bar per committed or loaded episode
+    otherwise), then `command` under `run_with_clean_errors`."""
+    import datasets
+
+    logging.basicConfig(level=level)
+    logging.getLogger("lerobot.utils.import_utils").setLevel(logging.ERROR)
+    datasets.disable_progress_bars()
+    run_with_clean_errors(prog, command)

@@ -1,0 +1,12 @@
+# Table III on stack: the default hybrid (one population of 32, residual, trajectory objective, trust region)
+# against BC on the same networks, 10 seeds x 50 reserved test starts (docs/results/table3/safari_fetch_stack/test/).
+#   safari-experiment --config_path=configs/table3_stack.yaml
+study: hybrid
+env:
+  type: safari_fetch_stack
+  perturb_steps: 10
+phase: test
+n_seeds: 10
+n_demos: 80
+variants: [shoot32_residual_traj_b0.2_trust]
+output_dir: docs/results/table3

@@ -1,0 +1,223 @@
+"""The settings of a demonstrations experiment (Table I, Fig. 5A/5C, Table II): methods, seeds, and which
+settings a stored result depends on (a result is reused only under the settings it was made with)."""
+
+import dataclasses
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from lerobot.envs.configs import EnvConfig
+
+from lerobot_safari.configuration_safari import SafariConfig
+from lerobot_safari.envs.configs import TEST_SEED_COUNT, TEST_SEED_START, SafariFetchPickPlaceEnv
+from lerobot_safari.record.active import ActiveConfig
+
+# method -> how its extra demos are collected: ("passive" | "dart", {}) or ("active", ActiveConfig overrides);
+# "train_seed_offset" in the dict shifts the final training's seed (default 0: every method of a seed alike).
+METHODS = {
+    "pl": ("passive", {}),
+    "pl_retrain": ("passive", {"train_seed_offset": 1}),
+    "dart": ("dart", {}),
+    "zero": ("active", {"gate": "zero", "retrain_every": 0}),  # the policy never acts: no retraining
+    "al": ("active", {"gate": "uncertainty"}),
+    "al_grace5": ("active", {"gate": "uncertainty", "grace_steps": 5}),
+    "al_start_x2": ("active", {"gate": "uncertainty", "start_relative": 2.0}),
+    # The robot picks the instance (the gate), the expert demonstrates it whole from its start.
+    "al_restart": ("active", {"gate": "uncertainty", "demo_from": "start"}),
+    # The budgeted gate: the policy acts 4 instances, the expert demonstrates the least certain from its start.
+    "al_pool": ("active", {"gate": "uncertainty", "demo_from": "start", "pool": 4}),
+    # DAgger's relabelling: the policy's frames before the takeover join the demo, labelled by the expert.
+    "al_relabel": ("active", {"gate": "uncertainty", "prefix": "relabel"}),
+    # Each failed episode without a query lowers the query threshold by 20 % (a stalled gate recovers).
+    "al_miss": ("active", {"gate": "uncertainty", "miss_decay": 0.8}),
+    "random": ("active", {"gate": "random"}),
+    "ensemble": ("active", {"gate": "ensemble"}),
+    "oracle": ("active", {"gate": "oracle"}),
+}
+
+
+# (method, baseline) on the same demos with different training seeds: the noise floor of a paired comparison.
+NOISE_FLOOR = ("pl_retrain", "pl")
+
+
+EXPERIMENTS = ("table1", "fig5a")
+
+
+DEMO_SEED_START = 10_000  # experiment seed k records its demos from seeds 10_000 + 1000 k onwards
+
+
+TUNING_SEED_OFFSET = 1_000_000  # tuning experiments: demo and test seeds far from the reported ones
+
+
+REPO_ID = "local/safari_table1"
+
+
+@dataclass
+class ExperimentConfig:
+    # table1: every method at one N; fig5a: `gamma_method` at each gamma in `gammas` (and pl, gamma = 0).
+    experiment: str = "table1"
+    # The task; its perturb_steps apply to test and active episodes (passive demos start nominally).
+    env: EnvConfig = field(default_factory=lambda: SafariFetchPickPlaceEnv(perturb_steps=10))
+    policy: SafariConfig = field(default_factory=lambda: SafariConfig(device="cpu"))
+    methods: list[str] = field(default_factory=lambda: ["pl", "dart", "zero", "al", "random", "oracle"])
+    # N demos per method, the first `initial_demos` of them passive and shared (the last `n_heldout` of
+    # those calibrate the gates; the final policies train on all N).
+    n_demos: int = 20
+    initial_demos: int = 10
+    n_heldout: int = 2
+    gammas: list[float] = field(default_factory=lambda: [0.0, 0.25, 0.5, 0.75, 0.9])
+    # fig5a: the active method that collects the gamma share (al: SAFARI's gate; any active method of METHODS).
+    gamma_method: str = "al"
+    retrain_every: int = 1
+    # Gradient steps of the gate's policy (each retraining) and of each method's final policy.
+    train_steps: int = 3000
+    final_train_steps: int = 3000
+    batch_size: int = 64
+    n_seeds: int = 20
+    first_seed: int = 0
+    n_test: int = 50
+    # Tuning runs: demo and test seeds outside everything the reported tables use.
+    tune: bool = False
+    # Parallel worker processes (one experiment seed each, one torch thread each).
+    workers: int = 1
+    # A CI smoke run: 1 seed, few demos, tests and training steps.
+    quick: bool = False
+    output_dir: Path | None = None  # default: docs/results/<experiment>/<task>
+    work_dir: Path = Path("outputs/experiments")
+
+    def __post_init__(self):
+        if self.quick:
+            self.n_seeds, self.n_test, self.n_demos, self.initial_demos, self.n_heldout = 1, 4, 5, 3, 1
+            self.train_steps = self.final_train_steps = 100
+            self.gammas = [0.0, 0.4]
+        if self.experiment not in EXPERIMENTS:
+            raise ValueError(f"experiment must be one of {EXPERIMENTS}, got {self.experiment!r}")
+        unknown = sorted(set(self.methods) - set(METHODS))
+        if unknown:
+            raise ValueError(f"methods {unknown} are unknown; choose from {sorted(METHODS)}")
+        if not 0 < self.n_heldout < self.initial_demos <= self.n_demos:
+            raise ValueError(
+                "need 0 < n_heldout < initial_demos <= n_demos, got "
+                f"n_heldout={self.n_heldout}, initial_demos={self.initial_demos}, n_demos={self.n_demos}"
+            )
+        if METHODS.get(self.gamma_method, ("",))[0] != "active":
+            active = sorted(m for m, (kind, _) in METHODS.items() if kind == "active")
+            raise ValueError(f"gamma_method must be one of {active}, got {self.gamma_method!r}")
+        for g in self.gammas if self.experiment == "fig5a" else []:
+            if not 0 <= g < 1 or self.n_demos - round(g * self.n_demos) <= self.n_heldout:
+                raise ValueError(
+                    f"gamma {g} must be in [0, 1) and leave more than n_heldout={self.n_heldout} of the "
+                    f"{self.n_demos} demos passive"
+                )
+        if not self.tune and (self.first_seed + self.n_seeds) * self.n_test > TEST_SEED_COUNT:
+            raise ValueError(
+                f"seeds {self.first_seed}..{self.first_seed + self.n_seeds - 1} x n_test={self.n_test} exceed the "
+                f"{TEST_SEED_COUNT} reserved test seeds (each experiment seed has its own test set)"
+            )
+        for name in ("n_seeds", "n_test", "train_steps", "final_train_steps", "workers"):
+            if getattr(self, name) < 1:
+                raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
+
+    @property
+    def results_dir(self) -> Path:
+        if self.output_dir is not None:
+            return self.output_dir
+        sub = f"{self.experiment}_tune" if self.tune else self.experiment
+        return Path("docs/results") / sub / self.env.type
+
+
+def own_test_seeds(cfg: ExperimentConfig, k: int) -> list[int]:
+    """Experiment seed k's own test starts: a disjoint block of the reserved range (tuning: far outside it)."""
+    start = TEST_SEED_START + k * cfg.n_test
+    if cfg.tune:
+        start += TUNING_SEED_OFFSET
+    return list(range(start, start + cfg.n_test))
+
+
+def demo_seed_start(cfg: ExperimentConfig, k: int) -> int:
+    return DEMO_SEED_START + 1000 * k + (2 * TUNING_SEED_OFFSET if cfg.tune else 0)
+
+
+def active_config(cfg: ExperimentConfig, overrides: dict) -> ActiveConfig:
+    settings = {"retrain_every": cfg.retrain_every, **overrides}
+    return ActiveConfig(
+        **settings, train_steps=cfg.train_steps, batch_size=cfg.batch_size, n_heldout=cfg.n_heldout
+    )
+
+
+# SafariConfig fields that no run of these experiments reads: gates and tests act with the BC head (beta = 0),
+# so the planner's settings do not enter a result (a change of their defaults keeps stored results valid).
+UNUSED_POLICY_FIELDS = ("beta", "paper_planner", "plan_horizon", "failure_rule")
+
+
+def unused_policy_field(name: str) -> bool:
+    return name in UNUSED_POLICY_FIELDS or name.startswith("planner")
+
+
+# SafariConfig fields that only the gate reads: a passive method's result does not depend on them, so that
+# a new threshold for the active methods keeps the stored passive results (gamma = 0 of Fig. 5A, pl, dart).
+GATE_POLICY_FIELDS = (
+    "u_thr",
+    "heldout_quantile",
+    "threshold_reference",
+    "failure_factor",
+    "calibration_outlier_std",
+)
+
+
+def comparable(settings: dict | None) -> dict | None:
+    """Settings without the policy fields that do not enter a result."""
+    if not settings or not isinstance(settings.get("policy"), dict):
+        return settings
+    passive = settings.get("method", [None])[0] in ("passive", "dart")
+    policy = {
+        k: v
+        for k, v in settings["policy"].items()
+        if not unused_policy_field(k) and not (passive and k in GATE_POLICY_FIELDS)
+    }
+    return {**settings, "policy": policy}
+
+
+def run_settings(cfg: ExperimentConfig, method: str) -> dict:
+    """What a run's result depends on besides its seed: stored with it, checked when it is reused."""
+    return {
+        "env": dataclasses.asdict(cfg.env), "method": METHODS[method], "n_demos": cfg.n_demos,
+        "n_heldout": cfg.n_heldout, "retrain_every": cfg.retrain_every, "train_steps": cfg.train_steps,
+        "final_train_steps": cfg.final_train_steps, "batch_size": cfg.batch_size, "n_test": cfg.n_test,
+        "tune": cfg.tune, "policy": json.loads(json.dumps(dataclasses.asdict(cfg.policy), default=str)),
+    }  # fmt: skip
+
+
+# Policy fields whose default changed what the code does when they were added: the value that reproduces the
+# code before them. A result stored without the field was made with this value, not with today's default.
+PRE_FIELD_VALUES = {"state_std_floor": 0.0, "calibration_outlier_std": 0.0}
+
+
+def check_reusable(result: dict, cfg: ExperimentConfig, name: str, where: Path) -> dict:
+    expected = comparable(json.loads(json.dumps(run_settings(cfg, result["method"]), default=str)))
+    stored = comparable(result.get("settings"))
+    if stored and isinstance(stored.get("policy"), dict):
+        # A policy field added after the result was made is what the result was made with at the value that
+        # reproduces the code before it (its default, unless PRE_FIELD_VALUES says otherwise).
+        default = json.loads(json.dumps(dataclasses.asdict(SafariConfig()), default=str))
+        before = {**default, **PRE_FIELD_VALUES}
+        added = {k for k, v in expected["policy"].items() if k not in stored["policy"] and before.get(k) == v}
+        expected = {**expected, "policy": {k: v for k, v in expected["policy"].items() if k not in added}}
+    if stored != expected:
+        differ = sorted(k for k in expected if (stored or {}).get(k) != expected[k])
+        raise ValueError(
+            f"{where} holds a result of {name!r} made with other settings ({', '.join(differ)}); rerun with the "
+            "settings it was made with, or choose another --output_dir / --work_dir"
+        )
+    return result
+
+
+def seed_runs(cfg: ExperimentConfig) -> list[tuple[str, str, int]]:
+    """(run name, method, initial passive demos) of one experiment seed."""
+    if cfg.experiment == "table1":
+        return [(m, m, cfg.initial_demos) for m in cfg.methods]
+    runs = []
+    for g in cfg.gammas:
+        n_initial = cfg.n_demos - round(g * cfg.n_demos)
+        runs.append((f"gamma_{g:g}", "pl" if n_initial == cfg.n_demos else cfg.gamma_method, n_initial))
+    return runs

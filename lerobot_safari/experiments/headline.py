@@ -1,0 +1,193 @@
+"""The headline results across tasks, computed from the stored per-seed results (never typed by hand).
+
+`headline_markdown()` is the table the README shows between its `headline` markers; `results_index()` is
+`docs/results/README.md`, the index of every study. `python scripts/results_index.py` rewrites both; a test
+checks that both equal what this module computes from `docs/results/` now.
+
+Every seed is counted as run: a method's run that ended incomplete (its gate stopped asking before its demo
+budget was spent) stays in the headline row with the success it reached; the row without such seeds is a
+labelled sensitivity row below it.
+"""
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+from lerobot_safari.experiments.stats import auroc, paired_summary, t_interval  # noqa: F401
+
+RESULTS = Path("docs/results")
+HEADLINE_START, HEADLINE_END = "<!-- headline:start -->", "<!-- headline:end -->"
+TASK_NAMES = {
+    "safari_fetch_pick_place": "pick-place",
+    "safari_fetch_stack": "2-cube stack",
+    "safari_sawyer_nut_peg": "nut-peg",
+    "safari_sawyer_push_vision": "push, 32x32 camera",
+}
+
+
+def seed_files(folder: Path) -> list[dict]:
+    return [json.loads(p.read_text()) for p in sorted(folder.glob("seed*.json"))]
+
+
+def paired_points(a_seeds: list[dict], b_seeds: list[dict], a: str, b: str, keep_incomplete: bool = True):
+    """Per seed (paired by seed number): 100 x success of method a and of method b, where both were run."""
+    b_by_seed = {s["seed"]: s for s in b_seeds}
+    xs, ys, incomplete = [], [], 0
+    for s in a_seeds:
+        other = b_by_seed.get(s["seed"])
+        if other is None or a not in s["methods"] or b not in other["methods"]:
+            continue
+        ma, mb = s["methods"][a], other["methods"][b]
+        if not keep_incomplete and ("incomplete" in ma or "incomplete" in mb):
+            continue
+        incomplete += int("incomplete" in ma or "incomplete" in mb)
+        xs.append(100 * ma["success"])
+        ys.append(100 * mb["success"])
+    return xs, ys, incomplete
+
+
+def signed(x: float) -> str:
+    return f"{x:+.1f}"
+
+
+def repo_path(source: Path) -> str:
+    """A stored result's path from the repository root (docs/results/...), whatever root it was read from."""
+    parts = source.parts
+    return Path(*parts[parts.index("docs") :]).as_posix() if "docs" in parts else source.as_posix()
+
+
+def link_text(source: Path) -> str:
+    """A stored result's path below docs/results, without its file name for a results.md."""
+    parts = source.parts[source.parts.index("results") + 1 :] if "results" in source.parts else source.parts
+    rel = Path(*parts)
+    return (rel.parent if rel.name == "results.md" else rel).as_posix()
+
+
+def paired_row(label: str, task: str, xs, ys, source: Path, note: str = "") -> str:
+    p = paired_summary(xs, ys)
+    value = f"{signed(p['mean_diff'])} ({signed(p['ci95_low'])} .. {signed(p['ci95_high'])})"
+    return (
+        f"| {label} | {task} | {p['n']} | {value} | {p['wins']} / {p['ties']} / {p['losses']} | "
+        f"[{link_text(source)}]({repo_path(source)}){note} |"
+    )
+
+
+def table1_rows(baseline: str, label: str, root: Path) -> list[str]:
+    rows = []
+    for task in ("safari_fetch_pick_place", "safari_fetch_stack", "safari_sawyer_nut_peg"):
+        folder = root / "table1" / task
+        seeds = seed_files(folder)
+        xs, ys, incomplete = paired_points(seeds, seeds, "al", baseline)
+        rows.append(paired_row(label, TASK_NAMES[task], xs, ys, folder / "results.md"))
+        if incomplete:
+            xs, ys, _ = paired_points(seeds, seeds, "al", baseline, keep_incomplete=False)
+            note = f" (sensitivity: without the {incomplete} seed(s) whose AL run ended incomplete)"
+            rows.append(paired_row(label, TASK_NAMES[task], xs, ys, folder / "results.md", note))
+    return rows
+
+
+def headline_markdown(root: Path = RESULTS) -> str:
+    """The README's headline table, from the stored results under `root`."""
+    head = [
+        "AL: demos the robot asked for (its uncertainty gate); PL: passive demos; ZERO: full expert demos from the",
+        "same perturbed starts (the control for where the robot asks); equal demo counts; γ: the share of the",
+        "demos asked for. Hybrid: eq. (1) against BC with the same networks. Success in points, paired by seed.",
+        "",
+        "| result | task | seeds | difference in points (95% t-CI) | wins / ties / losses | stored results |",
+        "|---|---|---|---|---|---|",
+    ]
+    rows = table1_rows("pl", "AL − PL", root)
+    push = root / "table2" / "safari_sawyer_push_vision"
+    seeds = seed_files(push)
+    for gamma in ("0.5", "0.8"):
+        xs, ys, _ = paired_points(seeds, seeds, f"gamma_{gamma}", "gamma_0")
+        rows.append(paired_row(f"AL − PL, γ = {gamma}", TASK_NAMES[push.name], xs, ys,
+                               push / "results.md"))  # fmt: skip
+    rows += table1_rows("zero", "AL − ZERO", root)
+    zero = seed_files(root / "table2" / "zero_control")
+    for gamma in ("0.5", "0.8"):
+        xs, ys, _ = paired_points(seeds, zero, f"gamma_{gamma}", f"gamma_{gamma}")
+        rows.append(paired_row(f"AL − ZERO, γ = {gamma}", TASK_NAMES[push.name], xs, ys,
+                               root / "table2" / "gate_vs_zero.md"))  # fmt: skip
+    for task in ("safari_fetch_pick_place", "safari_fetch_stack", "safari_sawyer_nut_peg"):
+        folder = root / "table3" / task / "test"
+        seeds = seed_files(folder)
+        hybrid = next(m for m in seeds[0]["methods"] if m != "bc")
+        xs, ys, _ = paired_points(seeds, seeds, hybrid, "bc")
+        rows.append(paired_row("hybrid − BC", TASK_NAMES[task], xs, ys,
+                               folder / "results.md"))  # fmt: skip
+    lines = head + rows + ["", failure_prediction_line(root), speed_line(root)]
+    return "\n".join(lines)
+
+
+def failure_prediction_line(root: Path) -> str:
+    """Fig. 5B at T = 5: AUROC of episode-max u for failure, and the conformal stop's recall and false stops."""
+    folder = root / "fig5b"
+    seeds = [s["T"]["5"] for s in seed_files(folder)]
+    auc = [s["auroc_max_u"] for s in seeds]
+    conformal = [s["conformal"] for s in seeds]
+    recall = [c["recall"] for c in conformal]
+    false_stops = [(c["precision_den"] - c["tp"]) / c["successes"] for c in conformal]
+
+    def mean_ci(x) -> str:
+        low, high = t_interval(x)
+        return f"{np.mean(x):.2f} ({low:.2f} .. {high:.2f})"
+
+    return (
+        f"Failure prediction (pick-place, T = 5, {len(seeds)} seeds, [fig5b]({repo_path(folder / 'results.md')})): "
+        f"AUROC of episode-max u {mean_ci(auc)}; the conformal stop (≤ 10 % of validation successes) stops "
+        f"{mean_ci(recall)} of the failures and {mean_ci(false_stops)} of the test successes."
+    )
+
+
+def speed_line(root: Path) -> str:
+    path = root / "speed" / "results.json"
+    ms = json.loads(path.read_text())["ms"]
+    hybrid = next(v for k, v in ms.items() if k.startswith("SAFARI hybrid (default"))
+    bc = next(v for k, v in ms.items() if k.startswith("SAFARI beta=0"))
+    return (
+        f"Speed (batch 1, one CPU thread, [speed/results.json]({repo_path(path)})): the hybrid action "
+        f"{hybrid:.2f} ms per `select_action`, BC with u every step {bc:.2f} ms."
+    )
+
+
+def study_index(root: Path = RESULTS) -> list[tuple[str, str]]:
+    """(folder, the first line of its results.md) for every stored study."""
+    out = []
+    for md in sorted(root.rglob("results.md")):
+        text = [line for line in md.read_text().splitlines() if line.strip()]
+        made_by = next((line for line in text if line.startswith("Made by:")), "")
+        out.append((md.parent.relative_to(root).as_posix(), made_by.removeprefix("Made by: ").strip()))
+    return out
+
+
+def results_index(root: Path = RESULTS) -> str:
+    """docs/results/README.md: the headline table, then every study folder with the command that made it."""
+    lines = [
+        "# Stored results",
+        "",
+        "Raw per-seed results (JSON), tables (`results.md`) and figures of every study; the headline table",
+        "below (also in the top-level README) is computed from them by `lerobot_safari.experiments.headline`",
+        "(`python scripts/results_index.py` rewrites it; `tests/test_headline.py` checks it).",
+        "How the experiments are run: [../protocol.md](../protocol.md).",
+        "",
+        "## Headline",
+        "",
+        headline_markdown(root).replace("](docs/results/", "]("),
+        "",
+        "## Every study",
+        "",
+        "| folder | made by |",
+        "|---|---|",
+    ]
+    lines += [
+        f"| [{folder}]({folder}/results.md) | {made_by or '—'} |" for folder, made_by in study_index(root)
+    ]
+    return "\n".join(lines) + "\n"
+
+
+def readme_with_headline(readme: str, root: Path = RESULTS) -> str:
+    """The README text with its headline block replaced by the table computed now."""
+    start, end = readme.index(HEADLINE_START), readme.index(HEADLINE_END)
+    return readme[: start + len(HEADLINE_START)] + "\n" + headline_markdown(root) + "\n" + readme[end:]

@@ -1,0 +1,75 @@
+"""The policy's normalization as LeRobot computes it, in one place for the policy and its processors.
+
+`floored_state_stats` mends the statistics of state dims that barely varied in training; `affine_normalization`
+turns statistics into LeRobot's raw -> normalized map (the safe action of a stop is defined in raw units);
+`action_bounds` is the range of the training actions that the postprocessor clamps to.
+"""
+
+import numpy as np
+import torch
+from lerobot.configs import FeatureType, NormalizationMode
+from lerobot.utils.constants import ACTION
+from torch import Tensor
+
+from lerobot_safari.configuration_safari import SafariConfig
+
+
+def floored_state_stats(config: SafariConfig, dataset_stats: dict | None) -> dict | None:
+    """The statistics with every state dim that barely varied in training (std below `config.state_std_floor`
+    x the median std of its feature's varying dims; constant dims included) scaled by that median instead
+    (observation.state, observation.environment_state; mean/std normalization only).
+
+    The policy and its processors both normalize with the result, so they agree. Idempotent: a saved policy's
+    statistics come back unchanged.
+    """
+    if not dataset_stats or config.state_std_floor == 0:
+        return dataset_stats
+    out = dict(dataset_stats)
+    for key, ft in (config.input_features or {}).items():
+        mode = config.normalization_mapping.get(ft.type.value)
+        if ft.type not in (FeatureType.STATE, FeatureType.ENV) or mode is not NormalizationMode.MEAN_STD:
+            continue
+        if "std" not in dataset_stats.get(key, {}):
+            continue
+        std = torch.as_tensor(dataset_stats[key]["std"], dtype=torch.float64)
+        if not (std > 0).any():
+            continue
+        typical = std[std > 0].median()
+        floored = torch.where(std < config.state_std_floor * typical, typical, std)
+        original = dataset_stats[key]["std"]
+        if isinstance(original, torch.Tensor):
+            floored = floored.to(original.dtype)
+        else:
+            floored = floored.numpy().astype(np.asarray(original).dtype)
+        out[key] = {**dataset_stats[key], "std": floored}
+    return out
+
+
+def affine_normalization(stats: dict, mode, like: Tensor) -> tuple[Tensor, Tensor]:
+    """(shift, scale) with normalized = (raw - shift) / scale, as LeRobot's NormalizerProcessorStep computes
+    for MEAN_STD, MIN_MAX and IDENTITY (eps 1e-8); NaN (the "not set yet" marker) where statistics are missing."""
+    nan = torch.full_like(like, float("nan"))
+
+    def get(name):
+        return torch.as_tensor(stats[name], dtype=like.dtype).flatten() if name in stats else nan
+
+    name = getattr(mode, "value", mode)
+    if name == "MEAN_STD":
+        return get("mean"), get("std") + 1e-8
+    if name == "MIN_MAX":
+        low, high = get("min"), get("max")
+        half = (high - low) / 2
+        return (high + low) / 2, torch.where(half == 0, torch.full_like(half, 1e-8), half)
+    if name == "IDENTITY":
+        return torch.zeros_like(like), torch.ones_like(like)
+    return nan, nan
+
+
+def action_bounds(dataset_stats: dict | None) -> tuple[list[float] | None, list[float] | None]:
+    """The min and max of the training actions, from the dataset statistics (None without them)."""
+    stats = (dataset_stats or {}).get(ACTION)
+    if not stats or "min" not in stats or "max" not in stats:
+        return None, None
+    low = torch.as_tensor(stats["min"], dtype=torch.float32).flatten().tolist()
+    high = torch.as_tensor(stats["max"], dtype=torch.float32).flatten().tolist()
+    return low, high

@@ -1,0 +1,127 @@
+"""Who acts and who judges: the actor (a LeRobot policy that acts) and the judge (the SAFARI model that scores u).
+
+Both read a robot frame through a policy's preprocessor. When they are the same SAFARI policy (the active
+loop's default), they share one `PolicyInputs`: each frame is batched, preprocessed and turned into SAFARI's
+state once, and with the hybrid actor the judge reads the u that the action's plan already computed.
+"""
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+import torch
+
+from lerobot_safari.modeling_safari import SAFARI_STATE
+from lerobot_safari.record.features import policy_batch
+
+
+class PolicyInputs:
+    """The current frame as one policy sees it: its preprocessed batch and (SAFARI) state, computed once."""
+
+    def __init__(self, policy: torch.nn.Module, preprocessor: Callable):
+        self.policy, self.preprocessor = policy, preprocessor
+        self._frame = None  # held, so that `is` identifies the current frame
+        self._batch: dict | None = None
+        self._state: torch.Tensor | None = None
+        self.uncertainty: torch.Tensor | None = (
+            None  # u(s_t) of the current frame, once some role computed it
+        )
+
+    def _select(self, frame: dict) -> None:
+        if frame is not self._frame:
+            self._frame = frame
+            self._batch = self.preprocessor(policy_batch(frame, self.policy.config.input_features))
+            self._state = self.uncertainty = None
+
+    def batch(self, frame: dict) -> dict:
+        self._select(frame)
+        return self._batch
+
+    def state(self, frame: dict) -> torch.Tensor:
+        """SAFARI's s_t, (1, state_dim)."""
+        self._select(frame)
+        if self._state is None:
+            self._state = self.policy.current_state(self._batch)
+        return self._state
+
+
+@dataclass
+class Actor:
+    """A LeRobot policy that acts, with its pre- and post-processor; actions come out in robot units."""
+
+    policy: torch.nn.Module
+    preprocessor: Callable
+    postprocessor: Callable
+    inputs: PolicyInputs | None = None  # shared with a judge of the same policy (`make_roles`)
+
+    def __post_init__(self):
+        if self.inputs is None:
+            self.inputs = PolicyInputs(self.policy, self.preprocessor)
+
+    def reset(self) -> None:
+        self.policy.reset()
+
+    @torch.no_grad()
+    def action(self, frame: dict) -> np.ndarray:
+        batch = self.inputs.batch(frame)
+        if hasattr(self.policy, "current_state"):  # SAFARI: act on the state the judge may have computed
+            batch = {**batch, SAFARI_STATE: self.inputs.state(frame)}
+            action = self.policy.select_action(batch)
+            self.inputs.uncertainty = self.policy.last_uncertainty
+        else:
+            action = self.policy.select_action(batch)
+        return self.postprocessor(action).numpy()[0]  # (A,)
+
+
+class BCHeadActor(Actor):
+    """SAFARI's behaviour-cloning head f(s) alone (no planning)."""
+
+    @torch.no_grad()
+    def action(self, frame: dict) -> np.ndarray:
+        normalized = self.policy.model.policy(self.inputs.state(frame))  # (1, A)
+        return self.postprocessor(normalized).numpy()[0]
+
+
+@dataclass
+class Judge:
+    """The SAFARI model that scores u(s_t) (and, with an ensemble, the members' disagreement)."""
+
+    policy: torch.nn.Module  # a calibrated SafariPolicy
+    preprocessor: Callable
+    ensemble: list = field(default_factory=list)  # SafariPolicy members sharing the preprocessor
+    inputs: PolicyInputs | None = None  # shared with an actor of the same policy (`make_roles`)
+
+    def __post_init__(self):
+        if self.inputs is None:
+            self.inputs = PolicyInputs(self.policy, self.preprocessor)
+
+    def reset(self) -> None:
+        self.policy.reset()
+
+    @torch.no_grad()
+    def uncertainty(self, frame: dict) -> float:
+        state = self.inputs.state(frame)
+        if self.inputs.uncertainty is None:
+            self.inputs.uncertainty = self.policy.imagined_uncertainty(state)
+        return float(self.inputs.uncertainty[0])
+
+    @torch.no_grad()
+    def disagreement(self, frame: dict) -> float:
+        if not self.ensemble:
+            raise ValueError("the ensemble gate needs a judge with a policy ensemble")
+        return float(ensemble_disagreement(self.ensemble, self.inputs.batch(frame))[0])
+
+
+def ensemble_disagreement(members: list, batch: dict) -> torch.Tensor:
+    """Variance of the members' normalized BC actions, averaged over action dims, (B,)."""
+    actions = torch.stack([m.model.policy(m.policy_state(batch)) for m in members])  # (M, B, A)
+    return actions.var(dim=0, unbiased=False).mean(dim=-1)  # (B,)
+
+
+def make_roles(bundle, actor: str = "bc") -> tuple[Actor, Judge]:
+    """The actor ("bc": SAFARI's BC head; "hybrid": eq. (1)) and the judge of one SAFARI bundle, sharing
+    each frame's preprocessing and state."""
+    inputs = PolicyInputs(bundle.policy, bundle.preprocessor)
+    judge = Judge(bundle.policy, bundle.preprocessor, bundle.ensemble, inputs)
+    cls = BCHeadActor if actor == "bc" else Actor
+    return cls(bundle.policy, bundle.preprocessor, bundle.postprocessor, inputs), judge

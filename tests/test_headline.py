@@ -1,0 +1,46 @@
+"""Every number the README's headline table shows comes from the stored results, by code."""
+
+import json
+import shutil
+from pathlib import Path
+
+from lerobot_safari.experiments.headline import (
+    HEADLINE_END,
+    HEADLINE_START,
+    headline_markdown,
+    readme_with_headline,
+    results_index,
+)
+
+REPO = Path(__file__).resolve().parents[1]
+RESULTS = REPO / "docs" / "results"
+
+
+def test_the_readme_headline_and_the_results_index_are_what_the_stored_results_give():
+    readme = (REPO / "README.md").read_text()
+    assert readme.count(HEADLINE_START) == 1 and readme.count(HEADLINE_END) == 1
+    assert readme == readme_with_headline(readme, RESULTS), "run: python scripts/results_index.py"
+    assert (RESULTS / "README.md").read_text() == results_index(RESULTS), "run: python scripts/results_index.py"
+
+
+def test_the_readme_is_a_front_door_of_at_most_250_lines():
+    assert len((REPO / "README.md").read_text().splitlines()) <= 250
+
+
+def test_a_changed_stored_seed_changes_the_headline(tmp_path):
+    root = tmp_path / "docs" / "results"
+    shutil.copytree(RESULTS, root, ignore=shutil.ignore_patterns("*.npz", "*.png"))
+    before = headline_markdown(root)
+    seed = root / "table1" / "safari_fetch_pick_place" / "seed_000.json"
+    data = json.loads(seed.read_text())
+    data["methods"]["al"]["success"] = 1.0  # AL solves every test start of seed 0
+    seed.write_text(json.dumps(data))
+    after = headline_markdown(root)
+    row = next(line for line in after.splitlines() if line.startswith("| AL − PL | pick-place"))
+    assert after != before and row != next(x for x in before.splitlines() if x.startswith("| AL − PL | pick-place"))
+
+
+def test_an_incomplete_run_counts_as_run_and_its_exclusion_is_a_labelled_sensitivity_row():
+    table = headline_markdown(RESULTS)
+    stack = [line for line in table.splitlines() if line.startswith("| AL − PL | 2-cube stack")]
+    assert len(stack) == 2 and "| 12 |" in stack[0] and "sensitivity" in stack[1] and "| 11 |" in stack[1]
