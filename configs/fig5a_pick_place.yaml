@@ -1,7 +1,6 @@
-# Fig. 5A on Fetch pick-and-place: success vs the share gamma of the N demos asked for by the robot.
-#   safari-experiment --config_path=configs/fig5a_pick_place.yaml
-# gamma = 0 is N passive demos (PL); gamma > 0 starts from (1 - gamma) N passive demos (1 of them held out
-# for calibration) and adds gamma N with SAFARI's uncertainty gate. Same seeds and test starts as Table I.
+# Fig. 5A on Fetch pick-and-place: success vs the share gamma of the N demos asked for by the robot; gamma = 0
+# is PL (docs/results/fig5a/; history: docs/config_history.md).
+#   safari-experiment --config_path=configs/fig5a_pick_place.yaml --workers=2
 experiment: fig5a
 env:
   type: safari_fetch_pick_place
@@ -15,10 +14,7 @@ train_steps: 2000
 final_train_steps: 3000
 n_seeds: 13
 n_test: 50
-# The figure was made before --policy.state_std_floor (default 0.05 since) and
-# --policy.calibration_outlier_std (default 100 since) existed: it pins the 0 that reproduces it.
-# The std-floor and miss-decay checks in docs/results/fig5a/ add --policy.state_std_floor=0.05 (their commands).
 policy:
   device: cpu
-  state_std_floor: 0.0
+  state_std_floor: 0.0  # pins the settings the figure was made with; the checks in docs/results/fig5a/ add 0.05
   calibration_outlier_std: 0.0

@@ -1,11 +1,13 @@
-"""lerobot_safari: the SAFARI policy (`--policy.type=safari`) and its tasks (`--env.type=safari_*`).
+"""lerobot_safari: the SAFARI policy (`--policy.type=safari`), the guarded policy (`safari_guard`: any LeRobot
+policy acts, SAFARI judges and stops it) and the tasks (`--env.type=safari_*`).
 
-Importing this package registers the policy config, the LeRobot env types and the gymnasium ids.
+Importing this package registers the policy configs, the LeRobot env types and the gymnasium ids.
 """
 
 from lerobot_safari import envs  # noqa: F401  (registers env types and gym ids)
 from lerobot_safari.configuration_safari import SafariConfig
+from lerobot_safari.configuration_safari_guard import SafariGuardConfig
 from lerobot_safari.modeling_safari import SafariPolicy
 from lerobot_safari.processor_safari import make_safari_pre_post_processors
 
-__all__ = ["SafariConfig", "SafariPolicy", "make_safari_pre_post_processors"]
+__all__ = ["SafariConfig", "SafariGuardConfig", "SafariPolicy", "make_safari_pre_post_processors"]

@@ -102,16 +102,12 @@ class SafariConfig(PreTrainedConfig):
     imagination_horizon: int = 5
 
     # Planner. Eq. (1): a_t = f(s_t) + beta * a_p0, a_p minimizing the uncertainty of the planned states.
-    # Defaults follow our measurement (docs/results/hybrid/): a consistent residual plan scored on the whole
-    # planned trajectory inside a trust region; the paper's literal planner (final-state objective, plan rolled
-    # out alone, wide sampling) lost to BC there (-11.2 points on tuning starts). `paper_planner=true` restores it.
+    # Defaults: the variant chosen on tuning starts (docs/results/hybrid/); the paper's is `paper_planner=true`.
     beta: float = 0.2
     planner: str = "cem"
     plan_horizon: int = 5
-    # One population of 32 around the warm start (the previous plan, shifted): on 10 tuning seeds it scored
-    # like CEM 128 x 3 (hybrid - BC +0.2 vs -1.4 points, both CIs across 0; docs/results/hybrid_lean/) at a
-    # fifth of the cost. The zero residual (plain BC) is always one of the candidates, and with plan_horizon =
-    # imagination_horizon the plan's own rollouts give u(s_t) (planner.plan_gives_uncertainty).
+    # One population around the warm start, zero residual (BC) included: 32 x 1 scored like CEM 128 x 3 at a
+    # fifth of the cost (docs/results/hybrid_lean/).
     planner_samples: int = 32
     planner_iterations: int = 1
     planner_elites: int = 16
@@ -151,17 +147,14 @@ class SafariConfig(PreTrainedConfig):
     heldout_quantile: float = 0.9
     u_thr: float = 1.5
     failure_factor: float = 3.0
-    # Held-out frames with a state dim beyond this many training stds (a demo unlike every training one: a
-    # tipped cube, a dropped nut) are left out of the held-out quantiles, so one odd held-out demo cannot lift
-    # the thresholds above every u the policy reaches (measured: stack Table I seed 6, threshold 3.2e4 instead
-    # of ~3; the gate never asked). If every held-out frame is that far out, all are kept. 0 = keep every frame.
+    # Held-out frames with a state dim beyond this many training stds are left out of the held-out quantiles
+    # (one odd held-out demo set the stack's threshold 1e4 x too high: docs/results/table1/stack_outlier_check/).
+    # If every held-out frame is that far out, all are kept. 0 = keep every frame.
     calibration_outlier_std: float = 100.0
-    # Which threshold predicts a failure (and stops, with stop_on_failure): "factor" = failure_factor x the
-    # reference (the paper's form; needs only held-out demos); "conformal" = the quantile of episode-max u on
-    # successful validation rollouts that bounds the rate of stopped successes (`safari-calibrate
-    # --env.type=... --validation_episodes=50 --false_stop_rate=0.1`); "auto" = conformal when the policy was
-    # calibrated with validation rollouts, else factor. Measured on pick-place (fault study): factor stops
-    # 45 % of nominal successes, conformal at 10 % stops 6 %.
+    # Which threshold predicts a failure (and stops): "factor" = failure_factor x the reference (the paper's);
+    # "conformal" = the episode-max u quantile of successful validation rollouts (`safari-calibrate
+    # --validation_episodes=50 --false_stop_rate=0.1`); "auto" = conformal when calibrated so. Factor stopped 45 %
+    # of nominal successes, conformal 6 % (docs/results/faults/).
     failure_rule: str = "auto"
     # Once a failure is predicted, output the safe action for the rest of the episode (until reset()):
     # "zero" = the zero action (delta actions, as in the SAFARI sims), "hold" = the current position

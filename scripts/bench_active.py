@@ -5,7 +5,8 @@ and actor, on one CPU thread, with a fixed trained judge (no retraining) and the
 
 The same demos, judge and episode seeds for every run, so two versions of the code run the same episodes (the
 query steps are printed with the figures: equal steps mean equal behaviour). Wall time includes committing
-each episode to disk, as a user's recording does.
+each episode to disk, as a user's recording does; the loop alone (`loop_ms_per_frame`: run_episode without
+commits, the policy acting to the end, thread CPU time) shows what the actor and the judge cost.
 """
 
 import argparse
@@ -71,6 +72,34 @@ def bench(task: str, actor: str, tries: int, work: Path) -> dict:
     }
 
 
+def bench_loop(task: str, actor: str, episodes: int, work: Path) -> dict:
+    """The record loop alone (no dataset commits): seconds per frame of run_episode with the actor and the
+    judge of one SAFARI bundle, on one thread (CPU time of this thread)."""
+    from lerobot_safari.record.gates import NeverGate
+    from lerobot_safari.record.loop import run_episode, sim_devices
+    from lerobot_safari.record.roles import make_roles
+
+    torch.manual_seed(0)
+    trained = train_and_calibrate(
+        SafariConfig(device="cpu"), REPO_ID, work / f"{task}_demos", list(range(10)), [10, 11], 1500, seed=0,
+        progress=False,
+    )  # fmt: skip
+    bundle = SafariBundle(trained.policy, trained.preprocessor, trained.postprocessor)
+    devices = sim_devices(TASKS[task](perturb_steps=10), "t")
+    actor_role, judge = make_roles(bundle, actor)
+    frames, started = 0, time.thread_time()
+    for seed in range(5000, 5000 + episodes):
+        frames += run_episode(devices, NeverGate(), seed, actor_role, judge).length
+    seconds = time.thread_time() - started
+    devices.disconnect()
+    return {
+        "task": task,
+        "actor": actor,
+        "loop_frames": frames,
+        "loop_ms_per_frame": round(1000 * seconds / frames, 3),
+    }
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--tries", type=int, default=30)
@@ -80,12 +109,14 @@ def main() -> None:
     args = parser.parse_args()
     torch.set_num_threads(1)
     logging.basicConfig(level=logging.WARNING)
+    logging.getLogger("lerobot.utils.import_utils").setLevel(logging.ERROR)  # the torchcodec fallback notice
     datasets.disable_progress_bars()
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
         for task in args.tasks:
             for actor in args.actors:
                 rows.append(bench(task, actor, args.tries, Path(tmp)))
+                rows[-1].update(bench_loop(task, actor, args.tries, Path(tmp)))
                 print(json.dumps({k: v for k, v in rows[-1].items() if k != "query_steps"}), flush=True)
     out = {"command": " ".join(["python scripts/bench_active.py", *sys.argv[1:]]), "runs": rows}
     if args.output:

@@ -222,6 +222,11 @@ def test_safari_quickstart_smoke(tmp_path):
     assert "| BC (beta=0) |" in proc.stdout and "hybrid - BC" in proc.stdout
     assert (out / "policy_seed0" / "model.safetensors").is_file()
     assert (out / "uncertainty.png").stat().st_size > 0
+    assert "Map" not in proc.stdout + proc.stderr  # no per-episode progress bars of the datasets library
+    import torch
+
+    if torch.backends.cpu.get_cpu_capability() in ("AVX2", "AVX512"):  # the kernels were pinned for the run
+        assert results["cpu_kernels"] == {"ATEN_CPU_CAPABILITY": "avx2", "MKL_CBWR": "AVX2", "torch": "AVX2"}
 
 
 @pytest.mark.slow

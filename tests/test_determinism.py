@@ -66,19 +66,20 @@ def test_active_recording_is_byte_identical(trained, demo_root, tmp_path):
     assert a[0] == b[0] and a[1] == b[1]  # demos and full episodes, byte for byte
 
 
-def test_quickstart_metrics_are_identical(tmp_path):
+def test_quickstart_metrics_are_identical_in_one_process_or_two_workers(tmp_path):
     from lerobot_safari.experiments.quickstart import QuickstartConfig, run_quickstart
 
     results = []
-    for run in ("a", "b"):
+    for run, workers in (("a", 1), ("b", 2)):
         cfg = QuickstartConfig(
             output_dir=tmp_path / run,
             n_demos=3,
             n_heldout=1,
-            n_seeds=1,
+            n_seeds=2,
             n_test=3,
             train_steps=60,
             active_round=False,
+            workers=workers,
         )
         summary = run_quickstart(cfg)
         results.append([(s["success"], s["episodes"], s["calibration"]) for s in summary["seeds"]])

@@ -200,3 +200,35 @@ def test_every_state_and_action_dimension_has_a_name_that_fits_its_values(env_cf
     else:
         velocity = np.diff(named(env_cfg, s, "hand_pos"), axis=0) * env_cfg.fps
         np.testing.assert_allclose(named(env_cfg, s, "hand_vel")[1:], velocity, rtol=0.05, atol=1e-3)
+
+
+@pytest.mark.parametrize("env_cls", [type(c) for c in ENVS], ids=IDS)
+def test_split_layout_carries_the_flat_state_as_proprioception_and_world(env_cls):
+    from lerobot_safari.envs.base import proprio_mask
+
+    flat_cfg, split_cfg = env_cls(perturb_steps=3), env_cls(perturb_steps=3, obs_layout="split")
+    mask = proprio_mask(flat_cfg.feature_names["agent_pos"])
+    flat, split = make_safari_env(flat_cfg), make_safari_env(split_cfg)
+    a, _ = flat.reset(seed=7)
+    b, _ = split.reset(seed=7)
+    action = np.array([0.3, -0.2, 0.1, 1.0], np.float32)
+    for _ in range(2):
+        if mask.all():  # the camera task: nothing but proprioception besides the camera, both layouts alike
+            assert set(b) == set(a) and "environment_state" not in split_cfg.features
+        else:
+            np.testing.assert_array_equal(b["agent_pos"], a["agent_pos"][mask])
+            np.testing.assert_array_equal(b["environment_state"], a["agent_pos"][~mask])
+            names = split_cfg.feature_names
+            assert names["agent_pos"] + names["environment_state"] == [
+                n for n in flat_cfg.feature_names["agent_pos"] if n in names["agent_pos"]
+            ] + [n for n in flat_cfg.feature_names["agent_pos"] if n in names["environment_state"]]
+            assert split.observation_space.contains(b)
+        a, *_ = flat.step(action)
+        b, *_ = split.step(action)
+    flat.close()
+    split.close()
+
+
+def test_an_unknown_obs_layout_names_the_field():
+    with pytest.raises(ValueError, match="env.obs_layout must be one of"):
+        SafariFetchPickPlaceEnv(obs_layout="stacked")

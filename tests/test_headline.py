@@ -20,7 +20,9 @@ def test_the_readme_headline_and_the_results_index_are_what_the_stored_results_g
     readme = (REPO / "README.md").read_text()
     assert readme.count(HEADLINE_START) == 1 and readme.count(HEADLINE_END) == 1
     assert readme == readme_with_headline(readme, RESULTS), "run: python scripts/results_index.py"
-    assert (RESULTS / "README.md").read_text() == results_index(RESULTS), "run: python scripts/results_index.py"
+    assert (RESULTS / "README.md").read_text() == results_index(RESULTS), (
+        "run: python scripts/results_index.py"
+    )
 
 
 def test_the_readme_is_a_front_door_of_at_most_250_lines():
@@ -37,7 +39,9 @@ def test_a_changed_stored_seed_changes_the_headline(tmp_path):
     seed.write_text(json.dumps(data))
     after = headline_markdown(root)
     row = next(line for line in after.splitlines() if line.startswith("| AL − PL | pick-place"))
-    assert after != before and row != next(x for x in before.splitlines() if x.startswith("| AL − PL | pick-place"))
+    assert after != before and row != next(
+        x for x in before.splitlines() if x.startswith("| AL − PL | pick-place")
+    )
 
 
 def test_an_incomplete_run_counts_as_run_and_its_exclusion_is_a_labelled_sensitivity_row():

@@ -128,3 +128,29 @@ def test_recorded_datasets_name_every_dimension(demo_root):
     assert len(state_names) == 28 and state_names[:3] == ["gripper_pos.x", "gripper_pos.y", "gripper_pos.z"]
     assert state_names[-3:] == ["goal.x", "goal.y", "goal.z"]
     assert info["features"][ACTION]["names"] == ["dx", "dy", "dz", "gripper"]
+
+
+def test_split_layout_records_trains_and_acts_with_environment_state(tmp_path):
+    from lerobot_safari import SafariConfig
+    from lerobot_safari.evaluation import rollout_policy
+    from lerobot_safari.training import train_and_calibrate
+
+    env_cfg = SafariFetchPickPlaceEnv(obs_layout="split")
+    recorder = DurableRecorder.create("local/split", tmp_path / "split", env_cfg)
+    record_expert_episodes(env_cfg, recorder, make_expert(env_cfg.type), 4, range(0, 900), "t")
+    recorder.close()
+    dataset = LeRobotDataset("local/split", root=tmp_path / "split")
+    assert dataset.meta.features["observation.environment_state"]["shape"] == (18,)
+    assert dataset.meta.features["observation.environment_state"]["names"][-3:] == [
+        "goal.x",
+        "goal.y",
+        "goal.z",
+    ]
+    trained = train_and_calibrate(
+        SafariConfig(device="cpu"), "local/split", tmp_path / "split", [0, 1, 2], [3], 50
+    )
+    assert [k for k, _ in trained.policy.config.state_layout] == [OBS_STATE, "observation.environment_state"]
+    results = rollout_policy(
+        trained.policy, trained.preprocessor, trained.postprocessor, env_cfg, [5, 6], progress=False
+    )
+    assert len(results) == 2 and all(np.isfinite(r.uncertainty).all() for r in results)

@@ -39,7 +39,7 @@ def experiment_cli() -> None:
 
 
 def main() -> None:
-    run_cli("safari-experiment", experiment_cli)
+    run_cli("safari-experiment", experiment_cli, pin_kernels_of=__spec__.name)
 
 
 if __name__ == "__main__":

@@ -12,6 +12,20 @@ def make_fast_renderer(model) -> None:
     model.vis.quality.offsamples = 0
 
 
+OBS_LAYOUTS = ("flat", "split")
+# The state dims that are the robot's own (proprioception), by name: everything else is the world (objects,
+# goal), which the split layout puts in `environment_state` (LeRobot's observation.environment_state).
+PROPRIO_PREFIXES = (
+    "gripper_pos.", "gripper_velp.", "finger_", "hand_pos.", "hand_vel.", "gripper_opening", "prev_hand_pos.",
+    "prev_gripper_opening",
+)  # fmt: skip
+
+
+def proprio_mask(state_names: list[str]) -> np.ndarray:
+    """(D,) bool: which state dims, by name, are the robot's proprioception."""
+    return np.array([name.startswith(PROPRIO_PREFIXES) for name in state_names], dtype=bool)
+
+
 class SafariSimEnv(gym.Env):
     """Base of the SAFARI tasks. Subclasses wrap a MuJoCo env in `self._env` and implement `_inner_step`
     (execute one clipped action, return observation, reward and success) and `reset`, drawing the perturbed
@@ -43,6 +57,29 @@ class SafariSimEnv(gym.Env):
         self.action_space = gym.spaces.Box(-1.0, 1.0, (4,), np.float32)
         self._steps = 0
 
+    def set_obs_layout(self, obs_layout: str, state_names: list[str]) -> None:
+        """ "flat": the whole state in `agent_pos` (the stored results' layout); "split": the robot's
+        proprioception in `agent_pos` and the objects and goal in `environment_state` (what ACT and diffusion
+        need besides a camera). A task whose state is all proprioception (the camera task) is the same in both."""
+        if obs_layout not in OBS_LAYOUTS:
+            raise ValueError(f"obs_layout must be one of {OBS_LAYOUTS}, got {obs_layout!r}")
+        mask = proprio_mask(state_names)
+        self._proprio = mask if obs_layout == "split" and not mask.all() else None
+        if self._proprio is not None:
+            box = self.observation_space["agent_pos"]
+            spaces = dict(self.observation_space.spaces)
+            spaces["agent_pos"] = gym.spaces.Box(-np.inf, np.inf, (int(mask.sum()),), box.dtype)
+            spaces["environment_state"] = gym.spaces.Box(-np.inf, np.inf, (int((~mask).sum()),), box.dtype)
+            self.observation_space = gym.spaces.Dict(spaces)
+
+    def layout(self, observation: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+        """The observation in this env's layout (`set_obs_layout`)."""
+        mask = getattr(self, "_proprio", None)
+        if mask is None:
+            return observation
+        state = observation["agent_pos"]
+        return {**observation, "agent_pos": state[mask], "environment_state": state[~mask]}
+
     def perturbation_actions(self) -> Iterator[np.ndarray]:
         """The `perturb_steps` random actions of a perturbed start: xyz ~ N(0, perturb_std^2) clipped,
         gripper open, drawn from the episode's seeded `np_random`."""
@@ -59,6 +96,7 @@ class SafariSimEnv(gym.Env):
         if action.shape != (4,) or not np.all(np.isfinite(action)):
             raise ValueError(f"action must be a finite array of shape (4,), got {action!r}")
         observation, reward, success = self._inner_step(np.clip(action, -1.0, 1.0))
+        observation = self.layout(observation)
         self._steps += 1
         truncated = self._steps >= self._max_episode_steps and not success
         return observation, float(reward), success, truncated, {"is_success": success}

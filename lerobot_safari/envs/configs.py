@@ -4,7 +4,7 @@ from dataclasses import dataclass, field
 
 from lerobot.configs import FeatureType, PolicyFeature
 from lerobot.envs.configs import EnvConfig
-from lerobot.utils.constants import ACTION, OBS_IMAGE, OBS_STATE
+from lerobot.utils.constants import ACTION, OBS_ENV_STATE, OBS_IMAGE, OBS_STATE
 
 # Episode seeds reserved for testing: safari-record refuses them, lerobot-eval's default --seed=1000 uses them.
 TEST_SEED_START = 1000
@@ -53,6 +53,10 @@ class SafariEnvConfig(EnvConfig):
     episode_length: int = 50
     perturb_steps: int = 0
     perturb_std: float = 0.3
+    # "flat": the whole state in observation.state (the stored results' layout); "split": the robot's
+    # proprioception in observation.state, objects and goal in observation.environment_state (what LeRobot's
+    # ACT and diffusion need besides a camera; SAFARI reads both). The camera task is the same in both.
+    obs_layout: str = "flat"
     render_mode: str = "rgb_array"
     render_width: int = 128
     render_height: int = 128
@@ -69,6 +73,35 @@ class SafariEnvConfig(EnvConfig):
         """Per-dimension names of the raw vector features (`agent_pos`, `action`)."""
         return {ACTION: ACTION_NAMES}
 
+    def __post_init__(self):
+        from lerobot_safari.envs.base import OBS_LAYOUTS, proprio_mask
+
+        if self.obs_layout not in OBS_LAYOUTS:
+            raise ValueError(f"env.obs_layout must be one of {OBS_LAYOUTS}, got {self.obs_layout!r}")
+        names = self.feature_names.get("agent_pos")
+        if self.obs_layout == "split" and names is not None and not proprio_mask(names).all():
+            mask = proprio_mask(names)
+            self.features = {
+                **{k: v for k, v in self.features.items() if k != "agent_pos"},
+                "agent_pos": PolicyFeature(type=FeatureType.STATE, shape=(int(mask.sum()),)),
+                "environment_state": PolicyFeature(type=FeatureType.ENV, shape=(int((~mask).sum()),)),
+            }
+            self.features_map = {**self.features_map, "environment_state": OBS_ENV_STATE}
+
+    def split_names(self, names: dict[str, list[str]]) -> dict[str, list[str]]:
+        """Per-dimension names in this config's layout (the split one divides `agent_pos`)."""
+        from lerobot_safari.envs.base import proprio_mask
+
+        if "environment_state" not in self.features or "agent_pos" not in names:
+            return names
+        mask = proprio_mask(names["agent_pos"])
+        state = names["agent_pos"]
+        return {
+            **names,
+            "agent_pos": [n for n, m in zip(state, mask, strict=True) if m],
+            "environment_state": [n for n, m in zip(state, mask, strict=True) if not m],
+        }
+
     @property
     def gym_kwargs(self) -> dict:
         # The length goes to the env itself as `episode_length`, not as gym.make's `max_episode_steps`: that
@@ -80,6 +113,7 @@ class SafariEnvConfig(EnvConfig):
             "render_mode": self.render_mode,
             "render_width": self.render_width,
             "render_height": self.render_height,
+            **({"obs_layout": self.obs_layout} if self.obs_layout != "flat" else {}),
         }
 
 
@@ -95,7 +129,7 @@ class SafariFetchPickPlaceEnv(SafariEnvConfig):
 
     @property
     def feature_names(self) -> dict[str, list[str]]:
-        return {ACTION: ACTION_NAMES, "agent_pos": PICK_PLACE_STATE_NAMES}
+        return self.split_names({ACTION: ACTION_NAMES, "agent_pos": PICK_PLACE_STATE_NAMES})
 
 
 @EnvConfig.register_subclass("safari_fetch_stack")
@@ -110,7 +144,7 @@ class SafariFetchStackEnv(SafariEnvConfig):
 
     @property
     def feature_names(self) -> dict[str, list[str]]:
-        return {ACTION: ACTION_NAMES, "agent_pos": STACK_STATE_NAMES}
+        return self.split_names({ACTION: ACTION_NAMES, "agent_pos": STACK_STATE_NAMES})
 
 
 @EnvConfig.register_subclass("safari_sawyer_nut_peg")
@@ -125,7 +159,7 @@ class SafariSawyerNutPegEnv(SafariEnvConfig):
 
     @property
     def feature_names(self) -> dict[str, list[str]]:
-        return {ACTION: ACTION_NAMES, "agent_pos": NUT_PEG_STATE_NAMES}
+        return self.split_names({ACTION: ACTION_NAMES, "agent_pos": NUT_PEG_STATE_NAMES})
 
 
 @EnvConfig.register_subclass("safari_sawyer_push_vision")
@@ -146,6 +180,7 @@ class SafariSawyerPushVisionEnv(SafariEnvConfig):
             **state_features(6),
             "pixels": PolicyFeature(type=FeatureType.VISUAL, shape=(self.image_size, self.image_size, 3)),
         }
+        super().__post_init__()
 
     @property
     def gym_kwargs(self) -> dict:
@@ -153,4 +188,4 @@ class SafariSawyerPushVisionEnv(SafariEnvConfig):
 
     @property
     def feature_names(self) -> dict[str, list[str]]:
-        return {ACTION: ACTION_NAMES, "agent_pos": PUSH_VISION_STATE_NAMES}
+        return self.split_names({ACTION: ACTION_NAMES, "agent_pos": PUSH_VISION_STATE_NAMES})

@@ -13,6 +13,7 @@ import gymnasium as gym
 import numpy as np
 
 from lerobot_safari.envs.base import SafariSimEnv
+from lerobot_safari.envs.configs import PICK_PLACE_STATE_NAMES, STACK_STATE_NAMES
 
 FETCH_PICK_PLACE_TASK = "Pick up the cube and place it at the goal."
 FETCH_STACK_TASK = "Stack the second cube on the first one at the goal."
@@ -32,6 +33,7 @@ class FetchSafariEnv(SafariSimEnv):
     observation and goal concatenated in `agent_pos`."""
 
     state_dim: int
+    state_names: list[str]  # one per state dim (envs.configs), for the split layout
     default_episode_steps: int
     gripper_open = 1.0
 
@@ -43,6 +45,7 @@ class FetchSafariEnv(SafariSimEnv):
         render_mode: str | None = None,
         render_width: int = 128,
         render_height: int = 128,
+        obs_layout: str = "flat",
     ):
         inner = self.make_inner(
             render_mode=render_mode,
@@ -57,6 +60,7 @@ class FetchSafariEnv(SafariSimEnv):
             {"agent_pos": gym.spaces.Box(-np.inf, np.inf, (self.state_dim,), np.float32)}
         )
         self._last_state: np.ndarray | None = None
+        self.set_obs_layout(obs_layout, self.state_names)
 
     @staticmethod
     def make_inner(**kwargs) -> gym.Env:
@@ -76,7 +80,7 @@ class FetchSafariEnv(SafariSimEnv):
         for action in self.perturbation_actions():
             raw, _, _, _, info = self._env.step(action)
         self._steps = 0
-        return self._observation(raw), {"is_success": bool(info.get("is_success", 0.0))}
+        return self.layout(self._observation(raw)), {"is_success": bool(info.get("is_success", 0.0))}
 
     def _inner_step(self, action: np.ndarray):
         raw, reward, _, _, info = self._env.step(action)
@@ -125,6 +129,7 @@ class FetchPickAndPlaceEnv(FetchSafariEnv):
     """
 
     state_dim = FETCH_OBS_DIM + GOAL_DIM
+    state_names = PICK_PLACE_STATE_NAMES
     task_description = FETCH_PICK_PLACE_TASK
     default_episode_steps = 50
 
@@ -175,6 +180,7 @@ class FetchStackEnv(FetchSafariEnv):
     """
 
     state_dim = STACK_OBS_DIM + STACK_GOAL_DIM
+    state_names = STACK_STATE_NAMES
     task_description = FETCH_STACK_TASK
     default_episode_steps = 100
 

@@ -7,6 +7,7 @@ import mujoco
 import numpy as np
 
 from lerobot_safari.envs.base import SafariSimEnv
+from lerobot_safari.envs.configs import NUT_PEG_STATE_NAMES, PUSH_VISION_STATE_NAMES
 
 SAWYER_NUT_PEG_TASK = "Pick up the nut and place it onto the peg."
 SAWYER_PUSH_TASK = "Push the blue puck to the goal."
@@ -90,7 +91,7 @@ class MetaWorldSafariEnv(SafariSimEnv):
         mujoco.mj_forward(self._env.model, self._env.data)
         self._raw = raw
         self._steps = 0
-        return self._observation(), {"is_success": bool(info["success"])}
+        return self.layout(self._observation()), {"is_success": bool(info["success"])}
 
     def _inner_step(self, action: np.ndarray):
         self._raw, reward, _, _, info = self._env.step(action)
@@ -141,6 +142,7 @@ class SawyerNutPegEnv(MetaWorldSafariEnv):
         render_mode: str | None = None,
         render_width: int = 128,
         render_height: int = 128,
+        obs_layout: str = "flat",
     ):
         inner = make_metaworld_env(
             self.env_name,
@@ -153,6 +155,7 @@ class SawyerNutPegEnv(MetaWorldSafariEnv):
         self.observation_space = gym.spaces.Dict(
             {"agent_pos": gym.spaces.Box(-np.inf, np.inf, (METAWORLD_STATE_DIM,), np.float32)}
         )
+        self.set_obs_layout(obs_layout, NUT_PEG_STATE_NAMES)
 
     def _observation(self) -> dict[str, np.ndarray]:
         return {"agent_pos": self._raw.astype(np.float32)}
@@ -210,6 +213,7 @@ class SawyerPushVisionEnv(MetaWorldSafariEnv):
         render_width: int = 128,
         render_height: int = 128,
         image_size: int = 32,
+        obs_layout: str = "flat",
     ):
         # The camera renders every step (it is the observation), whatever render_mode says.
         inner = make_metaworld_env(
@@ -237,6 +241,7 @@ class SawyerPushVisionEnv(MetaWorldSafariEnv):
             }
         )
         self._frame: np.ndarray | None = None
+        self.set_obs_layout(obs_layout, PUSH_VISION_STATE_NAMES)  # all proprioception: the same either way
 
     def camera_frame(self) -> np.ndarray:
         """The current 32x32 RGB frame, HWC uint8, first row at the top of the view."""

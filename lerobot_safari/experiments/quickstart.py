@@ -10,7 +10,9 @@ import logging
 import shutil
 import sys
 import time
+from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass, field
+from multiprocessing import get_context
 from pathlib import Path
 
 import numpy as np
@@ -23,6 +25,7 @@ from lerobot_safari.envs.experts import make_expert
 from lerobot_safari.evaluation import EpisodeResult, failure_prediction_scores, rollout_policy
 from lerobot_safari.experiments.plots import plot_uncertainty_by_outcome
 from lerobot_safari.experiments.stats import auroc, mean_and_se, paired_summary
+from lerobot_safari.experiments.workers import cpu_kernels, init_worker
 from lerobot_safari.record.loop import DurableRecorder, record_expert_episodes
 from lerobot_safari.training import (
     calibrate_policy,
@@ -54,9 +57,11 @@ class QuickstartConfig:
     active_round: bool = True
     active_train_steps: int = 3000
     active_retrain_every: int = 5
+    # Worker processes (one training seed each, one torch thread each): 2 uses both cores of a small machine.
+    workers: int = 2
 
     def __post_init__(self):
-        for name in ("n_demos", "n_heldout", "n_seeds", "n_test", "train_steps", "batch_size"):
+        for name in ("n_demos", "n_heldout", "n_seeds", "n_test", "train_steps", "batch_size", "workers"):
             if getattr(self, name) < 1:
                 raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
         if self.n_seeds * self.n_test > TEST_SEED_COUNT:
@@ -126,6 +131,29 @@ def run_seed(cfg: QuickstartConfig, root: Path, k: int, test_seeds: list[int]) -
     }
 
 
+def seed_result(cfg: QuickstartConfig, root: Path, k: int) -> dict:
+    """Training seed k on its own test starts (hybrid and BC share them: the comparison is paired)."""
+    test_seeds = list(range(TEST_SEED_START + k * cfg.n_test, TEST_SEED_START + (k + 1) * cfg.n_test))
+    result = run_seed(cfg, root, k, test_seeds)
+    return {**result, "test_seeds": [test_seeds[0], test_seeds[-1]], "beta": cfg.policy.beta}
+
+
+def _seed_in_worker(cfg: QuickstartConfig, root: Path, k: int) -> dict:
+    init_worker(logging.WARNING)
+    return seed_result(cfg, root, k)
+
+
+def run_seeds(cfg: QuickstartConfig, root: Path) -> list[dict]:
+    """Every training seed, `cfg.workers` at a time (each seed's result is the same in or out of a worker)."""
+    if cfg.workers == 1:
+        return [seed_result(cfg, root, k) for k in tqdm(range(cfg.n_seeds), desc="seeds", unit="seed")]
+    with ProcessPoolExecutor(min(cfg.workers, cfg.n_seeds), mp_context=get_context("spawn")) as pool:
+        futures = [pool.submit(_seed_in_worker, cfg, root, k) for k in range(cfg.n_seeds)]
+        for _ in tqdm(as_completed(futures), total=len(futures), desc="seeds", unit="seed"):
+            pass
+        return [f.result() for f in futures]
+
+
 def results_table(seeds: list[dict]) -> str:
     lines = [
         "| method | success (mean ± SE over seeds) | predicted failures | actual failures | F1 | AUROC max-u |",
@@ -155,6 +183,7 @@ def run_active_round(cfg: QuickstartConfig) -> dict:
         retrain_every=cfg.active_retrain_every, train_steps=cfg.active_train_steps,
         final_train_steps=cfg.active_train_steps, n_seeds=cfg.n_seeds, n_test=cfg.n_test,
         output_dir=cfg.output_dir / "active_round", work_dir=cfg.output_dir / "active_round_work",
+        workers=cfg.workers,
     )  # fmt: skip
     return run_experiment(experiment, made_by=" ".join(["safari-quickstart", *sys.argv[1:]]))
 
@@ -164,14 +193,7 @@ def run_quickstart(cfg: QuickstartConfig) -> dict:
     cfg.output_dir.mkdir(parents=True, exist_ok=True)
     root = cfg.output_dir / "dataset"
     record_quickstart_demos(cfg, root)
-    seeds = []
-    for k in tqdm(range(cfg.n_seeds), desc="seeds", unit="seed"):
-        # Each training seed has its own test starts (hybrid and BC share them: the comparison is paired).
-        test_seeds = list(range(TEST_SEED_START + k * cfg.n_test, TEST_SEED_START + (k + 1) * cfg.n_test))
-        result = run_seed(cfg, root, k, test_seeds)
-        result["test_seeds"] = [test_seeds[0], test_seeds[-1]]
-        result["beta"] = cfg.policy.beta
-        seeds.append(result)
+    seeds = run_seeds(cfg, root)
     paired = paired_summary(
         [100 * s["success"]["hybrid"] for s in seeds], [100 * s["success"]["bc"] for s in seeds]
     )
@@ -191,6 +213,7 @@ def run_quickstart(cfg: QuickstartConfig) -> dict:
             "failure_factor": cfg.policy.failure_factor,
         },
         "hybrid_minus_bc_points": paired,
+        "cpu_kernels": cpu_kernels(),
         "seeds": seeds,
         "wall_s": time.time() - start,
     }

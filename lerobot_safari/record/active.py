@@ -75,10 +75,8 @@ class ActiveConfig:
     # Uncertainty gate: if set (r > 1), also require u(s_t) > r * u(s_0), so that an unfamiliar start alone
     # does not trigger a query but a drifting policy does.
     start_relative: float | None = None
-    # Uncertainty gate: after every active episode that failed without asking (a miss the operator sees), the
-    # query threshold is multiplied by this for the rest of the phase (1 = off, the paper). A threshold
-    # calibrated on one or two held-out demos can sit above every u the policy reaches (Fig. 5A, gamma >= 0.75):
-    # the gate then never asks and the phase stalls; each miss lowers it until the gate does ask.
+    # Uncertainty gate: after every active episode that failed without asking, the query threshold x this for
+    # the rest of the phase (1 = off, the paper): a stall remedy (docs/results/fig5a/miss_decay_0.75/).
     miss_decay: float = 1.0
     # Oracle gate: take over when the policy's action differs from the expert's by more than this (inf-norm,
     # action units).
@@ -91,12 +89,9 @@ class ActiveConfig:
     # asked; "start" a full expert demo of the same task instance from its start (the episode stops at the
     # query; sim only: the env resets to the episode's seed). The robot still chooses which instances to ask.
     demo_from: str = "query"
-    # The budgeted gate (0 = off: the gate decides in every episode, the paper). With n > 0 the robot asks in 1
-    # of every n episodes, the one it was least sure of: its policy acts n task instances to their end without
-    # asking, the judge scoring every step, and the expert then demonstrates, from its start, the instance with
-    # the highest mean u over the policy's episode (needs demo_from="start": sim only). Mean u, not max: on
-    # nut-peg tuning seeds it ranked the policy's failures above its successes in every pair (AUROC 1.00 on 2
-    # x 40 episodes; max u 0.97 and 0.88), where the max is the grasp's peak that every episode has.
+    # The budgeted gate (0 = off, the paper): the policy acts n instances to their end while u is scored, then
+    # the expert demonstrates, from its start, the one with the highest mean u (needs demo_from="start": sim
+    # only). Mean u ranked failures best on nut-peg tuning seeds (docs/results/table1_tune/std_floor0.5_nut_peg/).
     pool: int = 0
     # With demo_from="query", the policy's frames before the query: "drop" (the paper: the demo is the
     # expert's takeover alone) or "relabel" (DAgger: they join the demo with the expert's action at each of

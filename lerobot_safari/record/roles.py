@@ -47,7 +47,9 @@ class PolicyInputs:
 
 @dataclass
 class Actor:
-    """A LeRobot policy that acts, with its pre- and post-processor; actions come out in robot units."""
+    """A LeRobot policy that acts, with its pre- and post-processor; actions come out in robot units. A SAFARI
+    actor shares each frame's state with its judge; any other policy runs through LeRobot's `predict_action`
+    (its own processors, action chunks and `n_action_steps`; `reset()` each episode)."""
 
     policy: torch.nn.Module
     preprocessor: Callable
@@ -63,13 +65,23 @@ class Actor:
 
     @torch.no_grad()
     def action(self, frame: dict) -> np.ndarray:
-        batch = self.inputs.batch(frame)
-        if hasattr(self.policy, "current_state"):  # SAFARI: act on the state the judge may have computed
-            batch = {**batch, SAFARI_STATE: self.inputs.state(frame)}
-            action = self.policy.select_action(batch)
-            self.inputs.uncertainty = self.policy.last_uncertainty
-        else:
-            action = self.policy.select_action(batch)
+        if not hasattr(self.policy, "current_state"):  # any other LeRobot policy: as lerobot-record runs it
+            from lerobot.common.control_utils import predict_action
+
+            keys = self.policy.config.input_features
+            missing = sorted(set(keys) - set(frame))
+            if missing:
+                raise KeyError(f"the actor needs the inputs {missing}, the robot's frame has {sorted(frame)}")
+            device = torch.device(self.policy.config.device or "cpu")
+            observation = {k: frame[k] for k in keys}
+            action = predict_action(
+                observation, self.policy, device, self.preprocessor, self.postprocessor, False
+            )
+            return np.asarray(action, dtype=np.float32).reshape(-1)  # (A,)
+        # SAFARI: act on the state the judge may already have computed for this frame
+        batch = {**self.inputs.batch(frame), SAFARI_STATE: self.inputs.state(frame)}
+        action = self.policy.select_action(batch)
+        self.inputs.uncertainty = self.policy.last_uncertainty
         return self.postprocessor(action).numpy()[0]  # (A,)
 
 

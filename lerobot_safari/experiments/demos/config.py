@@ -191,6 +191,8 @@ def run_settings(cfg: ExperimentConfig, method: str) -> dict:
 # Policy fields whose default changed what the code does when they were added: the value that reproduces the
 # code before them. A result stored without the field was made with this value, not with today's default.
 PRE_FIELD_VALUES = {"state_std_floor": 0.0, "calibration_outlier_std": 0.0}
+# The same for env fields: a result stored without the field was made with this value.
+ENV_PRE_FIELD_VALUES = {"obs_layout": "flat"}
 
 
 def check_reusable(result: dict, cfg: ExperimentConfig, name: str, where: Path) -> dict:
@@ -203,6 +205,13 @@ def check_reusable(result: dict, cfg: ExperimentConfig, name: str, where: Path) 
         before = {**default, **PRE_FIELD_VALUES}
         added = {k for k, v in expected["policy"].items() if k not in stored["policy"] and before.get(k) == v}
         expected = {**expected, "policy": {k: v for k, v in expected["policy"].items() if k not in added}}
+    if stored and isinstance(stored.get("env"), dict) and isinstance(expected.get("env"), dict):
+        added = {
+            k
+            for k, v in ENV_PRE_FIELD_VALUES.items()
+            if k not in stored["env"] and expected["env"].get(k) == v
+        }
+        expected = {**expected, "env": {k: v for k, v in expected["env"].items() if k not in added}}
     if stored != expected:
         differ = sorted(k for k in expected if (stored or {}).get(k) != expected[k])
         raise ValueError(

@@ -33,6 +33,7 @@ from lerobot_safari.experiments.demos.config import (
 )
 from lerobot_safari.experiments.demos.report import markdown, plot, plot_query_steps, summarize
 from lerobot_safari.experiments.made_by import made_by
+from lerobot_safari.experiments.workers import init_worker
 from lerobot_safari.record.active import run_sim_active
 from lerobot_safari.record.durable import DurableRecorder
 from lerobot_safari.record.loop import record_expert_episodes
@@ -226,7 +227,7 @@ def seed_done(cfg: ExperimentConfig, k: int, wanted: set[str]) -> bool:
 
 
 def _run_and_save(cfg: ExperimentConfig, k: int, made_by: str) -> int:
-    logging.basicConfig(level=logging.INFO)
+    init_worker()
     result = run_seed(cfg, k)
     result["command"] = made_by
     path = seed_file(cfg, k)

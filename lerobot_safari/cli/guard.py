@@ -1,0 +1,162 @@
+"""safari-guard: a LeRobot policy folder in which any pretrained LeRobot policy acts and SAFARI stops it in time.
+
+safari-guard --actor.path=outputs/train/act/checkpoints/last/pretrained_model \\
+    --judge.path=outputs/train/safari/checkpoints/last/pretrained_model --output_dir=outputs/guarded \\
+    --env.type=safari_fetch_pick_place --env.obs_layout=split --env.perturb_steps=10 \\
+    --validation_episodes=50 --false_stop_rate=0.1
+lerobot-eval --policy.path=outputs/guarded --env.type=safari_fetch_pick_place --env.obs_layout=split ...
+
+With --env.type and --validation_episodes, the guarded actor runs that many validation episodes (starts 3000+,
+outside the test seeds) without a stop, and the stop threshold becomes the conformal level of u over its
+successful episodes (at most --false_stop_rate of them would have been stopped). Without them, the judge's
+own failure threshold stops. --push_to_hub=true --repo_id=<hf_user>/<name> uploads the folder it wrote.
+"""
+
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from lerobot.configs import parser
+from lerobot.envs.configs import EnvConfig
+
+from lerobot_safari.cli.common import run_cli
+from lerobot_safari.configuration_safari_guard import SafariGuardConfig
+from lerobot_safari.modeling_safari_guard import SafariGuardPolicy, load_part
+
+VALIDATION_SEED_START = 3000  # as safari-calibrate: outside the reserved test seeds 1000-1999
+
+
+@dataclass
+class PartPath:
+    path: str | None = None  # a pretrained LeRobot policy folder (or a Hub id)
+
+
+@dataclass
+class SafariGuardCliConfig:
+    actor: PartPath = field(default_factory=PartPath)
+    judge: PartPath = field(default_factory=PartPath)
+    output_dir: Path | None = None
+    safe_action: str = "zero"
+    stop_on_failure: bool = True
+    env: EnvConfig | None = None
+    validation_episodes: int = 0
+    false_stop_rate: float = 0.1
+    push_to_hub: bool = False
+    repo_id: str | None = None
+    private: bool = False
+
+    def __post_init__(self):
+        for name, part in (("actor", self.actor), ("judge", self.judge)):
+            if not part.path:
+                raise ValueError(f"--{name}.path is required: a pretrained LeRobot policy folder or Hub id")
+        if self.output_dir is None:
+            raise ValueError("--output_dir is required: the folder the guarded policy is written to")
+        if self.validation_episodes and self.env is None:
+            raise ValueError("--validation_episodes needs --env.type=... (the task to run the actor in)")
+        if not 0 < self.false_stop_rate < 1:
+            raise ValueError(f"--false_stop_rate must be in (0, 1), got {self.false_stop_rate}")
+        if self.push_to_hub and not self.repo_id:
+            raise ValueError("--push_to_hub=true needs --repo_id=<hf_user>/<name>")
+
+
+def build_guard(actor_path, judge_path, safe_action: str = "zero", stop_on_failure: bool = True):
+    """The guarded policy of an actor folder and a judge folder, with its own processors."""
+    from lerobot_safari.modeling_safari_guard import resolve_folder
+    from lerobot_safari.processor_safari_guard import make_safari_guard_pre_post_processors
+
+    actor = load_part(resolve_folder(actor_path))
+    judge = load_part(resolve_folder(judge_path))
+    missing = sorted(set(judge[0].config.input_features) - set(actor[0].config.input_features))
+    if missing:
+        raise ValueError(
+            f"the judge reads {missing}, which the actor's observations lack: train the judge on the actor's "
+            "dataset (the same features, e.g. --env.obs_layout=split for both)"
+        )
+    config = SafariGuardConfig(
+        device="cpu", actor_type=actor[0].config.type, safe_action=safe_action, stop_on_failure=stop_on_failure,
+        input_features=dict(actor[0].config.input_features), output_features=dict(actor[0].config.output_features),
+    )  # fmt: skip
+    guard = SafariGuardPolicy(config, actor=actor, judge=judge).eval()
+    pre, post = make_safari_guard_pre_post_processors(config)
+    return guard, pre, post
+
+
+def calibrate_stop(guard, pre, post, env_cfg: EnvConfig, episodes: int, alpha: float) -> dict:
+    """The conformal stop threshold of this actor from `episodes` validation rollouts (no stop)."""
+    from lerobot_safari.calibration import conformal_threshold
+    from lerobot_safari.evaluation import rollout_policy
+
+    seeds = list(range(VALIDATION_SEED_START, VALIDATION_SEED_START + episodes))
+    stops, guard.config.stop_on_failure = guard.config.stop_on_failure, False
+    try:
+        results = rollout_policy(guard, pre, post, env_cfg, seeds, progress=False)
+    finally:
+        guard.config.stop_on_failure = stops
+    solved = [max(r.uncertainty) for r in results if r.success and r.uncertainty]
+    threshold = conformal_threshold(solved, alpha)
+    failed = [max(r.uncertainty) for r in results if not r.success and r.uncertainty]
+    return {
+        "env": env_cfg.type, "validation_seeds": [seeds[0], seeds[-1]], "validation_success": len(solved) / episodes,
+        "false_stop_rate": alpha, "stop_threshold": threshold,
+        "validation_failures_over_threshold": sum(u > threshold for u in failed) / len(failed) if failed else None,
+    }  # fmt: skip
+
+
+def guard_card(guard: SafariGuardPolicy, actor_path: str, judge_path: str) -> str:
+    cal = guard.config.calibration
+    lines = [
+        "---", "library_name: lerobot", "tags: [lerobot, safari, safari_guard, robotics]", "---", "",
+        "# A guarded LeRobot policy (SAFARI)", "",
+        f"The actor, a LeRobot `{guard.config.actor_type}` policy (`actor/`, from `{actor_path}`), acts as LeRobot runs "
+        f"it; a SAFARI policy (`judge/`, from `{judge_path}`) scores the imagined uncertainty u of every state and, "
+        f"when u crosses the stop threshold, the guard sends the safe action (`{guard.config.safe_action}`) until "
+        "the episode is reset. Run it with LeRobot's own commands: `lerobot-eval --policy.path=<this folder>` or "
+        "`lerobot-rollout --policy.path=<this folder>` (with `pip install lerobot_policy_safari`).", "",
+        f"- stop on a predicted failure: {guard.config.stop_on_failure}",
+        f"- stop threshold: {guard.failure_threshold:.4g} ("
+        + ("conformal, from validation rollouts of this actor" if guard.config.stop_threshold is not None
+           else "the judge's own failure threshold") + ")",
+    ]  # fmt: skip
+    if cal:
+        lines += [
+            f"- calibration: {cal.get('validation_success', 0) * 100:.0f} % of {cal['validation_seeds']} validation "
+            f"starts on `{cal['env']}` solved; at most {100 * cal['false_stop_rate']:.0f} % of the successes stopped; "
+            f"validation failures over the threshold: {cal['validation_failures_over_threshold']}",
+        ]
+    return "\n".join(lines) + "\n"
+
+
+def guard(cfg: SafariGuardCliConfig) -> Path:
+    policy, pre, post = build_guard(cfg.actor.path, cfg.judge.path, cfg.safe_action, cfg.stop_on_failure)
+    if cfg.validation_episodes:
+        policy.config.calibration = calibrate_stop(
+            policy, pre, post, cfg.env, cfg.validation_episodes, cfg.false_stop_rate
+        )
+        policy.config.stop_threshold = policy.config.calibration["stop_threshold"]
+    out = Path(cfg.output_dir)
+    policy.save_pretrained(out)
+    pre.save_pretrained(out)
+    post.save_pretrained(out)
+    (out / "README.md").write_text(guard_card(policy, cfg.actor.path, cfg.judge.path))
+    summary = {"actor": cfg.actor.path, "judge": cfg.judge.path, "stop_threshold": policy.failure_threshold,
+               "calibration": policy.config.calibration}  # fmt: skip
+    print(json.dumps(summary, indent=2, default=str))
+    if cfg.push_to_hub:
+        from lerobot_safari.hub import HUB_ALLOW_PATTERNS, upload_folder
+
+        url = upload_folder(out, cfg.repo_id, "Upload a SAFARI-guarded policy", HUB_ALLOW_PATTERNS, cfg.private)
+        print(f"uploaded: {url}")
+    return out
+
+
+@parser.wrap()
+def guard_cli(cfg: SafariGuardCliConfig) -> None:
+    guard(cfg)
+
+
+def main() -> None:
+    run_cli("safari-guard", guard_cli)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,71 @@
+"""SafariGuardConfig: any LeRobot policy acts, a calibrated SAFARI policy judges it and stops it in time.
+
+A guarded policy is a LeRobot policy type of its own (`safari_guard`), so unpatched `lerobot-eval
+--policy.path=G` and `lerobot-rollout --policy.path=G` run it. Its folder holds the actor (`actor/`, any
+pretrained LeRobot policy with its processors) and the judge (`judge/`, a SAFARI policy with its processors);
+`safari-guard` writes it.
+"""
+
+from dataclasses import dataclass, field
+
+from lerobot.configs import NormalizationMode, PreTrainedConfig
+from lerobot.optim import AdamConfig
+
+SAFE_ACTIONS = ("zero", "hold")
+
+
+@PreTrainedConfig.register_subclass("safari_guard")
+@dataclass
+class SafariGuardConfig(PreTrainedConfig):
+    # The actor and the judge, as folders relative to the guard's own folder (or absolute paths).
+    actor_path: str = "actor"
+    judge_path: str = "judge"
+    actor_type: str = ""  # the actor's policy type (act, diffusion, safari, ...), for the card and checks
+    # Once the judge predicts a failure, send the safe action until reset(): "zero" (the zero action, for delta
+    # actions as in the SAFARI sims) or "hold" (the current position: absolute joint actions, action =
+    # observation.state). false: the guard only scores u and flags predicted failures.
+    stop_on_failure: bool = True
+    safe_action: str = "zero"
+    # The u level that predicts a failure: a conformal threshold from validation rollouts of this actor
+    # (`safari-guard --validation_episodes=50`), else the judge's own failure threshold.
+    stop_threshold: float | None = None
+    # What safari-guard measured (validation rollouts): successes, the conformal level, false stops.
+    calibration: dict = field(default_factory=dict)
+    # Identity: the actor and the judge normalize with their own processors inside the guard.
+    normalization_mapping: dict[str, NormalizationMode] = field(
+        default_factory=lambda: {
+            "VISUAL": NormalizationMode.IDENTITY,
+            "STATE": NormalizationMode.IDENTITY,
+            "ENV": NormalizationMode.IDENTITY,
+            "ACTION": NormalizationMode.IDENTITY,
+        }
+    )
+
+    def __post_init__(self):
+        super().__post_init__()
+        if self.safe_action not in SAFE_ACTIONS:
+            raise ValueError(f"safe_action must be one of {SAFE_ACTIONS}, got {self.safe_action!r}")
+        if self.stop_threshold is not None and not self.stop_threshold >= 0:
+            raise ValueError(f"stop_threshold must be a u level >= 0 (or null), got {self.stop_threshold}")
+
+    def get_optimizer_preset(self) -> AdamConfig:
+        return AdamConfig(lr=0.0)  # nothing to train: train the actor and the judge on their own
+
+    def get_scheduler_preset(self):
+        return None
+
+    def validate_features(self) -> None:
+        if not self.output_features:
+            raise ValueError("a guarded policy needs the actor's output features (safari-guard copies them)")
+
+    @property
+    def observation_delta_indices(self) -> None:
+        return None
+
+    @property
+    def action_delta_indices(self) -> None:
+        return None
+
+    @property
+    def reward_delta_indices(self) -> None:
+        return None

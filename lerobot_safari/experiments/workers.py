@@ -1,0 +1,31 @@
+"""Worker processes of the studies: one torch thread each, quiet logging, no per-episode "Map" bars."""
+
+import logging
+import os
+
+# torch and MKL pick their CPU kernels by the CPU (AVX2, AVX-512, ...), and a few points of a 3-seed result
+# move when the weights do. Pinned to AVX2 (measured here: the same weights as this AVX2 machine's default),
+# the studies give the same numbers on any x86-64 CPU with AVX2 or more (`cli.common.pin_cpu_kernels`;
+# SAFARI_NATIVE_KERNELS=1 opts out).
+PINNED_KERNELS = {"ATEN_CPU_CAPABILITY": "avx2", "MKL_CBWR": "AVX2"}
+
+
+def init_worker(level: int = logging.INFO) -> None:
+    """Set up a (spawned) worker process as the main command sets up itself."""
+    import datasets
+    import torch
+
+    torch.set_num_threads(1)
+    logging.basicConfig(level=level)
+    logging.getLogger("lerobot.utils.import_utils").setLevel(logging.ERROR)  # the torchcodec fallback notice
+    datasets.disable_progress_bars()
+
+
+def cpu_kernels() -> dict:
+    """What chose this process's CPU kernels (stored with study results)."""
+    import torch
+
+    return {
+        **{k: os.environ.get(k) for k in PINNED_KERNELS},
+        "torch": torch.backends.cpu.get_cpu_capability(),
+    }

@@ -1,0 +1,196 @@
+"""SafariGuardPolicy: the actor (any LeRobot policy) acts as LeRobot runs it; SAFARI judges every step.
+
+Per step, on the raw observation batch that LeRobot's commands hand a policy:
+    actor: its preprocessor -> select_action (its chunks, n_action_steps, temporal ensembling) -> postprocessor
+    judge: its preprocessor -> u(s_t) (imagined uncertainty) -> failure predicted when u > the stop threshold
+    stop:  once predicted (sticky until reset), the safe action (raw zero, or hold the current position)
+"""
+
+import logging
+from pathlib import Path
+
+import torch
+from lerobot.policies.pretrained import PreTrainedPolicy
+from lerobot.utils.constants import ACTION, OBS_STATE
+from torch import Tensor
+
+from lerobot_safari.configuration_safari_guard import SafariGuardConfig
+from lerobot_safari.modeling_safari import SafariPolicy
+
+
+def resolve_folder(name_or_path, **hub_kwargs) -> Path:
+    """A local folder, or the snapshot of a Hub repo (every file: the actor and judge sub-folders too)."""
+    path = Path(name_or_path)
+    if path.is_dir():
+        return path
+    from huggingface_hub import snapshot_download
+
+    return Path(snapshot_download(repo_id=str(name_or_path), **hub_kwargs))
+
+
+def load_part(folder: Path):
+    """A pretrained LeRobot policy folder as (policy, preprocessor, postprocessor), as lerobot-eval loads it."""
+    from lerobot.configs import PreTrainedConfig
+    from lerobot.policies.factory import get_policy_class, make_pre_post_processors
+
+    if not (folder / "config.json").is_file():
+        raise FileNotFoundError(f"{folder} is not a LeRobot policy folder (no config.json in it)")
+    config = PreTrainedConfig.from_pretrained(folder)
+    policy = get_policy_class(config.type).from_pretrained(folder, config=config).eval()
+    pre, post = make_pre_post_processors(policy.config, pretrained_path=str(folder))
+    return policy, pre, post
+
+
+class SafariGuardPolicy(PreTrainedPolicy):
+    """A LeRobot policy that runs an actor and stops it when a SAFARI judge predicts its failure.
+
+    After `select_action`, `last_uncertainty` holds the judge's u(s_t) for each batch element,
+    `failure_predicted` the sticky flags since `reset()` and `stop_steps` the step each element stopped at.
+    """
+
+    config_class = SafariGuardConfig
+    name = "safari_guard"
+
+    def __init__(self, config: SafariGuardConfig, actor=None, judge=None, **kwargs):
+        super().__init__(config)
+        self.config = config
+        if actor is None or judge is None:
+            raise ValueError(
+                "a guarded policy is built from its actor and judge: SafariGuardPolicy.from_pretrained(folder), "
+                "or SafariGuardPolicy(config, actor=(policy, pre, post), judge=(safari_policy, pre, post))"
+            )
+        self.actor, self.actor_pre, self.actor_post = actor
+        self.judge, self.judge_pre, self.judge_post = judge
+        if not isinstance(self.judge, SafariPolicy):
+            raise TypeError(f"the judge must be a SAFARI policy, got {type(self.judge).__name__}")
+        self.judge.require_calibration("judge another policy")
+        self.judge.config.stop_on_failure = False  # the guard stops; the judge only scores
+        a = config.output_features[ACTION].shape[0]
+        if config.safe_action == "hold" and a > config.input_features[OBS_STATE].shape[0]:
+            raise ValueError(
+                f"safe_action='hold' sends the current position: it needs action_dim <= '{OBS_STATE}' dim"
+            )
+        self.reset()
+
+    # Loading and saving: the guard's folder holds the actor's and the judge's folders.
+
+    @classmethod
+    def from_pretrained(cls, pretrained_name_or_path, *, config: SafariGuardConfig | None = None, **kwargs):
+        hub = {k: kwargs[k] for k in ("revision", "cache_dir", "token") if kwargs.get(k) is not None}
+        folder = resolve_folder(pretrained_name_or_path, **hub)
+        if config is None:
+            config = SafariGuardConfig.from_pretrained(folder)
+
+        def part(path: str) -> Path:
+            return Path(path) if Path(path).is_absolute() else folder / path
+
+        policy = cls(
+            config, actor=load_part(part(config.actor_path)), judge=load_part(part(config.judge_path))
+        )
+        return policy.to(config.device or "cpu").eval()
+
+    def _save_pretrained(self, save_directory: Path, state_dict: dict | None = None) -> None:
+        """config.json, the actor in `actor/` and the judge in `judge/` (each with its processors); the guard
+        has no weights of its own."""
+        save_directory = Path(save_directory)
+        parts = {
+            "actor": (self.actor, self.actor_pre, self.actor_post),
+            "judge": (self.judge, self.judge_pre, self.judge_post),
+        }
+        for name, (policy, pre, post) in parts.items():
+            policy.save_pretrained(save_directory / name)
+            pre.save_pretrained(save_directory / name)
+            post.save_pretrained(save_directory / name)
+        self.config.actor_path, self.config.judge_path = "actor", "judge"
+        self.config._save_pretrained(save_directory)
+
+    # The judge's verdict.
+
+    @property
+    def is_calibrated(self) -> bool:
+        return self.judge.is_calibrated
+
+    def require_calibration(self, what: str) -> None:
+        self.judge.require_calibration(what)
+
+    @property
+    def failure_threshold(self) -> float:
+        """u above which the judge predicts the actor's failure."""
+        if self.config.stop_threshold is not None:
+            return float(self.config.stop_threshold)
+        return self.judge.failure_threshold
+
+    @property
+    def query_threshold(self) -> float:
+        return self.judge.query_threshold
+
+    @property
+    def failure_predicted(self) -> Tensor:
+        if self._failure_predicted is None:
+            raise RuntimeError("failure_predicted is set by select_action; call it first")
+        return self._failure_predicted
+
+    def reset(self):
+        self.actor.reset()
+        self.judge.reset()
+        self._steps = 0
+        self.last_uncertainty: Tensor | None = None
+        self._failure_predicted: Tensor | None = None
+        self.stop_steps: list[int | None] = []
+
+    def get_optim_params(self) -> list:
+        return []
+
+    def forward(self, batch: dict[str, Tensor]):
+        raise NotImplementedError(
+            "a guarded policy is not trained: train its actor and judge, then safari-guard"
+        )
+
+    @torch.no_grad()
+    def judge_uncertainty(self, batch: dict[str, Tensor]) -> Tensor:
+        """u(s_t) of the raw observation batch, (B,)."""
+        judged = self.judge_pre({k: batch[k] for k in self.judge.config.input_features})
+        return self.judge.imagined_uncertainty(judged)
+
+    @torch.no_grad()
+    def predict_action_chunk(self, batch: dict[str, Tensor], **kwargs) -> Tensor:
+        return self.actor_post(self.actor.predict_action_chunk(self.actor_pre(dict(batch))))
+
+    @torch.no_grad()
+    def select_action(self, batch: dict[str, Tensor], **kwargs) -> Tensor:
+        """The actor's action in raw units, (B, A), or the safe action where a failure was predicted."""
+        action = self.actor_post(self.actor.select_action(self.actor_pre(dict(batch))))  # (B, A), raw
+        uncertainty = self.judge_uncertainty(batch)  # (B,)
+        self.last_uncertainty = uncertainty
+        failed = uncertainty > self.failure_threshold
+        before = self._failure_predicted
+        if before is None or before.shape != failed.shape:
+            before = torch.zeros_like(failed)
+            self.stop_steps = [None] * failed.shape[0]
+        self._failure_predicted = before | failed
+        newly = (self._failure_predicted & ~before).nonzero().flatten().tolist()
+        for i in newly:
+            self.stop_steps[i] = self._steps
+        if newly and self.config.stop_on_failure:
+            logging.warning(
+                "SAFARI guard: failure of the %s actor predicted in episode(s) %s of the batch at step %d "
+                "(u %s > %.4g)%s",
+                self.config.actor_type or "LeRobot", newly, self._steps,
+                [round(float(uncertainty[i]), 3) for i in newly], self.failure_threshold,
+                f"; sending the safe action ({self.config.safe_action}) until reset",
+            )  # fmt: skip
+        if self.config.stop_on_failure and bool(self._failure_predicted.any()):
+            action = torch.where(
+                self._failure_predicted[:, None].to(action.device), self.safe_action(batch, action), action
+            )
+        self._steps += 1
+        if not torch.isfinite(action).all():
+            raise FloatingPointError("the guarded actor produced a non-finite action; refusing to act")
+        return action
+
+    def safe_action(self, batch: dict[str, Tensor], action: Tensor) -> Tensor:
+        """The raw action of a stop, (B, A): zero, or the current position (hold)."""
+        if self.config.safe_action == "zero":
+            return torch.zeros_like(action)
+        state = batch[OBS_STATE].reshape(action.shape[0], -1).to(action)
+        return state[:, : action.shape[1]]

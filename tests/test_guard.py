@@ -1,0 +1,117 @@
+"""The guarded policy: a LeRobot ACT acts, SAFARI judges and stops it, through LeRobot's own commands."""
+
+import json
+
+import numpy as np
+import pytest
+import torch
+
+from lerobot_safari.envs.configs import SafariFetchPickPlaceEnv
+from lerobot_safari.envs.experts import make_expert
+from tests.test_cli import run
+
+SPLIT = SafariFetchPickPlaceEnv(perturb_steps=10, obs_layout="split")
+# A small ACT that trains in reach of 2 CPU cores (docs/guard.md says why this size).
+SMALL_ACT = [
+    "--policy.type=act", "--policy.dim_model=64", "--policy.dim_feedforward=256", "--policy.n_heads=4",
+    "--policy.n_encoder_layers=1", "--policy.n_decoder_layers=1", "--policy.n_vae_encoder_layers=1",
+    "--policy.chunk_size=10", "--policy.n_action_steps=5", "--policy.optimizer_lr=1e-4",
+]  # fmt: skip
+
+
+@pytest.fixture(scope="module")
+def guarded(tmp_path_factory):
+    """Split-layout demos, an ACT trained by lerobot-train, a SAFARI judge, and safari-guard's folder."""
+    from lerobot_safari import SafariConfig
+    from lerobot_safari.hub import write_policy_folder
+    from lerobot_safari.record.durable import DurableRecorder
+    from lerobot_safari.record.loop import record_expert_episodes
+    from lerobot_safari.training import train_and_calibrate
+
+    tmp = tmp_path_factory.mktemp("guard")
+    data = tmp / "demos"
+    recorder = DurableRecorder.create("local/guard_demos", data, SPLIT)
+    record_expert_episodes(SPLIT, recorder, make_expert(SPLIT.type), 8, range(200, 900), "pick and place")
+    recorder.close()
+    run(
+        "lerobot-train", *SMALL_ACT, "--dataset.repo_id=local/guard_demos", f"--dataset.root={data}",
+        f"--output_dir={tmp / 'act'}", "--steps=20", "--batch_size=8", "--save_freq=20", "--num_workers=0",
+        "--policy.device=cpu", "--policy.push_to_hub=false", cwd=tmp,
+    )  # fmt: skip
+    actor = tmp / "act" / "checkpoints" / "last" / "pretrained_model"
+    judge = train_and_calibrate(
+        SafariConfig(device="cpu"), "local/guard_demos", data, list(range(6)), [6, 7], 300
+    )
+    judge_dir = write_policy_folder(judge.policy, judge.preprocessor, judge.postprocessor, tmp / "judge")
+    out = tmp / "guarded"
+    proc = run(
+        "safari-guard", f"--actor.path={actor}", f"--judge.path={judge_dir}", f"--output_dir={out}",
+        "--env.type=safari_fetch_pick_place", "--env.obs_layout=split", "--env.perturb_steps=10",
+        "--validation_episodes=4", "--false_stop_rate=0.5", cwd=tmp,
+    )  # fmt: skip
+    return {"tmp": tmp, "actor": actor, "judge": judge_dir, "out": out, "stdout": proc.stdout}
+
+
+@pytest.mark.slow
+def test_unpatched_lerobot_eval_runs_the_guarded_act(guarded):
+    out = guarded["tmp"] / "eval"
+    proc = run(
+        "lerobot-eval", f"--policy.path={guarded['out']}", "--env.type=safari_fetch_pick_place",
+        "--env.obs_layout=split", "--env.perturb_steps=10", "--eval.n_episodes=2", "--eval.batch_size=2",
+        f"--output_dir={out}", cwd=guarded["tmp"],
+    )  # fmt: skip
+    info = json.loads((out / "eval_info.json").read_text())
+    assert 0 <= info["overall"]["pc_success"] <= 100 and info["overall"]["n_episodes"] == 2
+    assert "Traceback" not in proc.stderr
+
+
+@pytest.mark.slow
+def test_the_guard_folder_loads_and_acts_as_its_actor_until_the_judge_stops_it(guarded):
+    from lerobot.envs.utils import preprocess_observation
+    from lerobot.policies.factory import make_pre_post_processors
+
+    from lerobot_safari.envs.factory import make_safari_env
+    from lerobot_safari.modeling_safari_guard import SafariGuardPolicy, load_part
+
+    folder = guarded["out"]
+    names = sorted(p.name for p in folder.iterdir())
+    assert {"config.json", "README.md", "actor", "judge", "policy_preprocessor.json"} <= set(names)
+    config = json.loads((folder / "config.json").read_text())
+    assert config["type"] == "safari_guard" and config["actor_type"] == "act"
+    assert config["calibration"]["validation_seeds"] == [3000, 3003] and config["stop_threshold"] is not None
+    assert (
+        "act" in (folder / "README.md").read_text() and "stop threshold" in (folder / "README.md").read_text()
+    )
+
+    guard = SafariGuardPolicy.from_pretrained(folder)
+    pre, post = make_pre_post_processors(guard.config, pretrained_path=str(folder))
+    actor, actor_pre, actor_post = load_part(guarded["actor"])
+    env = make_safari_env(SPLIT)
+    obs, _ = env.reset(seed=1000)
+    batch = pre(preprocess_observation({k: v[None] for k, v in obs.items()}))
+    guard.config.stop_threshold = float("inf")  # never stops: the actor's own action
+    guard.reset()
+    actor.reset()
+    torch.manual_seed(0)
+    ours = post(guard.select_action(batch))
+    torch.manual_seed(0)
+    alone = actor_post(actor.select_action(actor_pre(dict(batch))))
+    torch.testing.assert_close(ours, alone)
+    assert guard.last_uncertainty.shape == (1,) and bool(torch.isfinite(guard.last_uncertainty).all())
+    guard.config.stop_threshold = 0.0  # every state predicts a failure: the stop engages now
+    guard.reset()
+    stopped = post(guard.select_action(batch))
+    np.testing.assert_allclose(stopped.numpy(), 0.0)
+    assert guard.stop_steps == [0] and bool(guard.failure_predicted[0])
+    env.close()
+
+
+def test_safari_guard_names_the_missing_part(tmp_path):
+    from lerobot_safari.cli.guard import PartPath, SafariGuardCliConfig
+
+    with pytest.raises(ValueError, match="--judge.path is required"):
+        SafariGuardCliConfig(actor=PartPath("a"), output_dir=tmp_path)
+    with pytest.raises(ValueError, match="--validation_episodes needs --env.type"):
+        SafariGuardCliConfig(
+            actor=PartPath("a"), judge=PartPath("j"), output_dir=tmp_path, validation_episodes=5
+        )
