@@ -210,6 +210,7 @@ def test_safari_quickstart_smoke(tmp_path):
         "--n_test=4",
         "--train_steps=100",
         "--active_train_steps=100",
+        "--active_final_train_steps=100",
         "--active_retrain_every=1",
         cwd=tmp_path,
     )

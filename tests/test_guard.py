@@ -115,3 +115,32 @@ def test_safari_guard_names_the_missing_part(tmp_path):
         SafariGuardCliConfig(
             actor=PartPath("a"), judge=PartPath("j"), output_dir=tmp_path, validation_episodes=5
         )
+
+
+@pytest.mark.slow
+def test_robot_gated_dagger_with_act_acting_and_safari_judging(guarded):
+    import shutil
+
+    from lerobot.datasets import LeRobotDataset
+
+    root, out = guarded["tmp"] / "dagger_demos", guarded["tmp"] / "dagger_active"
+    shutil.copytree(guarded["tmp"] / "demos", root)
+    run(
+        "safari-record", "--mode=active", "--env.type=safari_fetch_pick_place", "--env.obs_layout=split",
+        "--env.perturb_steps=10", "--dataset.repo_id=local/guard_demos", f"--dataset.root={root}",
+        f"--actor.path={guarded['actor']}", f"--policy.path={guarded['judge']}", "--policy.u_thr=0.5",
+        "--active.retrain_every=0", "--dataset.num_episodes=1", "--active.max_tries=3",
+        f"--active.output_dir={out}", cwd=guarded["tmp"],
+    )  # fmt: skip
+    logs = [json.loads(line) for line in (out / "episodes.jsonl").read_text().splitlines()]
+    rollouts = LeRobotDataset("local/guard_demos_rollouts", root=out / "rollouts")
+    data = rollouts.hf_dataset.with_format("numpy")
+    assert rollouts.meta.total_episodes == len(logs) >= 1
+    assert "observation.environment_state" in rollouts.meta.features
+    for e, log in enumerate(logs):  # the actor's frames, then (after a query) the expert's, never back
+        flags = np.asarray(data["intervention"]).ravel()[np.asarray(data["episode_index"]) == e].astype(bool)
+        step = log["query_step"]
+        assert (
+            not flags[: step if step is not None else len(flags)].any() and flags[step or len(flags) :].all()
+        )
+    assert "LeRobot policy" in (root / "README.md").read_text()

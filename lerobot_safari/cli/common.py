@@ -94,12 +94,11 @@ def run_cli(
     silenced), the datasets library's progress bars off (one "Map" bar per committed or loaded episode
     otherwise), then `command` under `run_with_clean_errors`. `pin_kernels_of` (the command's module): the
     studies pin their CPU kernels first (`pin_cpu_kernels`)."""
-    import datasets
+    from lerobot_safari.experiments.workers import silence_dataset_progress
 
     if pin_kernels_of is not None:
         pin_cpu_kernels(pin_kernels_of)
-
     logging.basicConfig(level=level)
     logging.getLogger("lerobot.utils.import_utils").setLevel(logging.ERROR)
-    datasets.disable_progress_bars()
+    silence_dataset_progress()
     run_with_clean_errors(prog, command)

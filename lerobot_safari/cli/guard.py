@@ -144,7 +144,9 @@ def guard(cfg: SafariGuardCliConfig) -> Path:
     if cfg.push_to_hub:
         from lerobot_safari.hub import HUB_ALLOW_PATTERNS, upload_folder
 
-        url = upload_folder(out, cfg.repo_id, "Upload a SAFARI-guarded policy", HUB_ALLOW_PATTERNS, cfg.private)
+        url = upload_folder(
+            out, cfg.repo_id, "Upload a SAFARI-guarded policy", HUB_ALLOW_PATTERNS, cfg.private
+        )
         print(f"uploaded: {url}")
     return out
 

@@ -98,6 +98,11 @@ class SafariDatasetRecordConfig:
 
 
 @dataclass
+class ActorPath:
+    path: str | None = None
+
+
+@dataclass
 class SafariRecordConfig:
     env: EnvConfig = field(default_factory=SafariFetchPickPlaceEnv)
     dataset: SafariDatasetRecordConfig = field(default_factory=SafariDatasetRecordConfig)
@@ -123,6 +128,10 @@ class SafariRecordConfig:
     # the teleoperator.
     robot: RobotConfig | None = None
     teleop: TeleoperatorConfig | None = None
+    # Active mode: any pretrained LeRobot policy (ACT, diffusion, ...; a folder or Hub id) acts, run as LeRobot
+    # runs it, while SAFARI (--policy.*) judges every step and the expert takes over when the gate fires.
+    # Default: SAFARI's own BC head (or --active.actor=hybrid) acts.
+    actor: ActorPath = field(default_factory=lambda: ActorPath())
     # Hardware only: control rate, episode and reset time limits, spoken alerts (LeRobot's log_say).
     fps: int = 30
     episode_time_s: float = 60.0
@@ -266,6 +275,7 @@ def record_active(cfg: SafariRecordConfig) -> Path:
             output_dir=output_dir,
             pretrained=pretrained,
             resume=cfg.resume,
+            actor=load_actor(cfg.actor.path, frames.features) if cfg.actor.path else None,
         )
         try:
             summary = run_active(session)
@@ -302,7 +312,7 @@ def record_active(cfg: SafariRecordConfig) -> Path:
         + f". Full episodes: {output_dir / 'rollouts'}"
     )
     details = {
-        "gate": cfg.active.gate, "acting": cfg.active.actor, "initial (passive) demos": demos.num_episodes - summary.demos_added,
+        "gate": cfg.active.gate, "acting": f"{cfg.actor.path} (LeRobot policy)" if cfg.actor.path else cfg.active.actor, "initial (passive) demos": demos.num_episodes - summary.demos_added,
         "robot-requested demos": summary.demos_added, "active episodes": summary.tries,
         "episodes without a query": summary.no_query, "takeovers the expert did not finish": summary.failed_takeovers,
         "expert frames": summary.expert_frames, "retrain every": f"{cfg.active.retrain_every} demos",
@@ -314,6 +324,21 @@ def record_active(cfg: SafariRecordConfig) -> Path:
     if cfg.dataset.push_to_hub:
         push_dataset(demos.dataset, description, cfg.dataset.tags, cfg.dataset.private)
     return root
+
+
+def load_actor(path: str, features: dict):
+    """A pretrained LeRobot policy (folder or Hub id) as the acting part: (policy, preprocessor, postprocessor);
+    its inputs must be among the robot's features."""
+    from lerobot_safari.modeling_safari_guard import load_part, resolve_folder
+
+    actor = load_part(resolve_folder(path))
+    missing = sorted(set(actor[0].config.input_features) - set(features))
+    if missing:
+        raise ValueError(
+            f"--actor.path={path} reads {missing}, which the robot does not record ({sorted(features)}); for the "
+            "SAFARI sims, ACT and diffusion need --env.obs_layout=split"
+        )
+    return actor
 
 
 def make_task_description(env_cfg: EnvConfig) -> str:

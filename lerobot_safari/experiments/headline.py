@@ -18,6 +18,7 @@ from lerobot_safari.experiments.stats import auroc, paired_summary, t_interval  
 
 RESULTS = Path("docs/results")
 HEADLINE_START, HEADLINE_END = "<!-- headline:start -->", "<!-- headline:end -->"
+QUICKSTART_START, QUICKSTART_END = "<!-- quickstart:start -->", "<!-- quickstart:end -->"
 TASK_NAMES = {
     "safari_fetch_pick_place": "pick-place",
     "safari_fetch_stack": "2-cube stack",
@@ -187,7 +188,46 @@ def results_index(root: Path = RESULTS) -> str:
     return "\n".join(lines) + "\n"
 
 
+def quickstart_markdown(root: Path = RESULTS) -> str:
+    """What the quickstart measures, from its stored run (`docs/results/quickstart/results.json`): the paired
+    differences with their t-based 95% CIs over its 3 seeds, which is the range to expect from a rerun."""
+    path = root / "quickstart" / "results.json"
+    run = json.loads(path.read_text())
+    seeds = run["seeds"]
+    rows = [
+        (
+            "hybrid − BC",
+            [100 * s["success"]["hybrid"] for s in seeds],
+            [100 * s["success"]["bc"] for s in seeds],
+        )
+    ]
+    active = run.get("active_round", {}).get("al_vs", {})
+    lines = [
+        f"Stored run ([{link_text(path)}]({repo_path(path)}), {run['wall_s']:.0f} s on 2 cores; "
+        f"{len(seeds)} seeds × {run['config']['n_test']} own test starts): expect a rerun's differences inside "
+        "these 95% t-CIs, not the same numbers (3 seeds are few).",
+        "",
+        "| comparison | difference in points (95% t-CI) | wins / ties / losses |",
+        "|---|---|---|",
+    ]
+    for label, a, b in rows:
+        p = paired_summary(a, b)
+        lines.append(f"| {label} | {signed(p['mean_diff'])} ({signed(p['ci95_low'])} .. {signed(p['ci95_high'])}) "
+                     f"| {p['wins']} / {p['ties']} / {p['losses']} |")  # fmt: skip
+    for base in ("pl", "zero"):
+        if base in active:
+            p = active[base]
+            lines.append(f"| active round: AL − {base.upper()} | {signed(p['mean_diff'])} ({signed(p['ci95_low'])} .. "
+                         f"{signed(p['ci95_high'])}) | {p['wins']} / {p['ties']} / {p['losses']} |")  # fmt: skip
+    return "\n".join(lines)
+
+
+def replace_block(text: str, start_marker: str, end_marker: str, body: str) -> str:
+    start, end = text.index(start_marker), text.index(end_marker)
+    return text[: start + len(start_marker)] + "\n" + body + "\n" + text[end:]
+
+
 def readme_with_headline(readme: str, root: Path = RESULTS) -> str:
-    """The README text with its headline block replaced by the table computed now."""
-    start, end = readme.index(HEADLINE_START), readme.index(HEADLINE_END)
-    return readme[: start + len(HEADLINE_START)] + "\n" + headline_markdown(root) + "\n" + readme[end:]
+    """The README text with its quickstart and headline blocks replaced by what the stored results give."""
+    readme = replace_block(readme, QUICKSTART_START, QUICKSTART_END, quickstart_markdown(root))
+    return replace_block(readme, HEADLINE_START, HEADLINE_END, headline_markdown(root))

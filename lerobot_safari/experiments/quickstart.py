@@ -16,7 +16,7 @@ from multiprocessing import get_context
 from pathlib import Path
 
 import numpy as np
-from lerobot.datasets import LeRobotDatasetMetadata
+from lerobot.datasets import LeRobotDataset, LeRobotDatasetMetadata
 from tqdm import tqdm
 
 from lerobot_safari.configuration_safari import SafariConfig
@@ -26,7 +26,7 @@ from lerobot_safari.evaluation import EpisodeResult, failure_prediction_scores, 
 from lerobot_safari.experiments.plots import plot_uncertainty_by_outcome
 from lerobot_safari.experiments.stats import auroc, mean_and_se, paired_summary
 from lerobot_safari.experiments.workers import cpu_kernels, init_worker
-from lerobot_safari.record.loop import DurableRecorder, record_expert_episodes
+from lerobot_safari.record.loop import record_expert_episodes, record_features
 from lerobot_safari.training import (
     calibrate_policy,
     load_frames,
@@ -34,6 +34,8 @@ from lerobot_safari.training import (
     make_policy_for_dataset,
     train_policy,
 )
+
+REPO_ID = "local/safari_quickstart"
 
 
 @dataclass
@@ -49,14 +51,19 @@ class QuickstartConfig:
     n_heldout: int = 4
     n_seeds: int = 3
     n_test: int = 50
-    train_steps: int = 5000
+    # 3000 steps, as Table I's final policies (docs/results/table1/); sized so the quickstart fits ~5 min.
+    train_steps: int = 3000
     batch_size: int = 64
     seed: int = 0
     # The active round: half of the n_demos asked for by the robot (SAFARI's gate) vs all passive, and the
     # ZERO control (the expert takes over at step 0 of a perturbed start), on the same test starts.
     active_round: bool = True
-    active_train_steps: int = 3000
-    active_retrain_every: int = 5
+    # The active round's gate policy: trained for active_train_steps on the initial demos and retrained after
+    # every active_retrain_every new demos (10 = once, on the 10 initial ones); then each method's final policy
+    # (active_final_train_steps), as Table I does.
+    active_train_steps: int = 2000
+    active_final_train_steps: int = 3000
+    active_retrain_every: int = 10
     # Worker processes (one training seed each, one torch thread each): 2 uses both cores of a small machine.
     workers: int = 2
 
@@ -71,39 +78,45 @@ class QuickstartConfig:
             )
 
 
-def record_quickstart_demos(cfg: QuickstartConfig, root: Path) -> None:
-    """n_seeds x (n_demos + n_heldout) expert episodes from nominal starts, seeds cfg.seed... ."""
+def record_quickstart_demos(cfg: QuickstartConfig, root: Path, k: int) -> None:
+    """Training seed k's n_demos + n_heldout expert episodes from nominal starts, seeds
+    cfg.seed + k (n_demos + n_heldout) onwards (the episodes one dataset for all seeds would give seed k)."""
     if root.exists():
         shutil.rmtree(root)
+    per_seed = cfg.n_demos + cfg.n_heldout
     demo_env = SafariFetchPickPlaceEnv(episode_length=cfg.env.episode_length)
-    recorder = DurableRecorder.create("local/safari_quickstart", root, demo_env)
-    try:
+    dataset = LeRobotDataset.create(REPO_ID, demo_env.fps, record_features(demo_env), root, demo_env.type)
+    try:  # a throw-away dataset, remade by every run: saved as LeRobot saves, finalized once
         record_expert_episodes(
             demo_env,
-            recorder,
+            dataset,
             make_expert(demo_env.type),
-            cfg.n_seeds * (cfg.n_demos + cfg.n_heldout),
-            seeds=range(cfg.seed, TEST_SEED_START),
+            per_seed,
+            seeds=range(cfg.seed + k * per_seed, TEST_SEED_START),
             task="Pick up the cube and place it at the goal.",
+            durable=False,
         )
     finally:
-        recorder.close()
+        dataset.finalize()
 
 
-def run_seed(cfg: QuickstartConfig, root: Path, k: int, test_seeds: list[int]) -> dict:
-    """Train, calibrate, save and evaluate (hybrid and BC) the SAFARI policy of training seed k."""
-    per_seed = cfg.n_demos + cfg.n_heldout
-    train_eps = list(range(k * per_seed, k * per_seed + cfg.n_demos))
-    heldout_eps = list(range(k * per_seed + cfg.n_demos, (k + 1) * per_seed))
-    meta = LeRobotDatasetMetadata("local/safari_quickstart", root=root)
+def run_seed(cfg: QuickstartConfig, k: int, test_seeds: list[int]) -> dict:
+    """Record the demos of training seed k, train, calibrate, save and evaluate (hybrid and BC) its policy."""
+    root = cfg.output_dir / "datasets" / f"seed{k}"
+    record_quickstart_demos(cfg, root, k)
+    train_eps = list(range(cfg.n_demos))
+    heldout_eps = list(range(cfg.n_demos, cfg.n_demos + cfg.n_heldout))
+    meta = LeRobotDatasetMetadata(REPO_ID, root=root)
     # Normalization stats from the training episodes only.
     policy, pre, post = make_policy_for_dataset(cfg.policy, meta, seed=cfg.seed + k, train_episodes=train_eps)
-    data = load_transitions("local/safari_quickstart", root, train_eps, cfg.policy, pre)
-    history = train_policy(policy, data, cfg.train_steps, cfg.batch_size, seed=cfg.seed + k)
+    data = load_transitions(REPO_ID, root, train_eps, cfg.policy, pre)
+    history = train_policy(
+        policy, data, cfg.train_steps, cfg.batch_size, seed=cfg.seed + k, progress=cfg.workers == 1
+    )
     calibration = calibrate_policy(
         policy,
-        load_frames("local/safari_quickstart", root, train_eps, cfg.policy, pre),
-        load_frames("local/safari_quickstart", root, heldout_eps, cfg.policy, pre),
+        load_frames(REPO_ID, root, train_eps, cfg.policy, pre),
+        load_frames(REPO_ID, root, heldout_eps, cfg.policy, pre),
     )
     policy_dir = cfg.output_dir / f"policy_seed{k}"
     policy.save_pretrained(policy_dir)
@@ -131,27 +144,16 @@ def run_seed(cfg: QuickstartConfig, root: Path, k: int, test_seeds: list[int]) -
     }
 
 
-def seed_result(cfg: QuickstartConfig, root: Path, k: int) -> dict:
+def seed_result(cfg: QuickstartConfig, k: int) -> dict:
     """Training seed k on its own test starts (hybrid and BC share them: the comparison is paired)."""
     test_seeds = list(range(TEST_SEED_START + k * cfg.n_test, TEST_SEED_START + (k + 1) * cfg.n_test))
-    result = run_seed(cfg, root, k, test_seeds)
+    result = run_seed(cfg, k, test_seeds)
     return {**result, "test_seeds": [test_seeds[0], test_seeds[-1]], "beta": cfg.policy.beta}
 
 
-def _seed_in_worker(cfg: QuickstartConfig, root: Path, k: int) -> dict:
+def _seed_in_worker(cfg: QuickstartConfig, k: int) -> dict:
     init_worker(logging.WARNING)
-    return seed_result(cfg, root, k)
-
-
-def run_seeds(cfg: QuickstartConfig, root: Path) -> list[dict]:
-    """Every training seed, `cfg.workers` at a time (each seed's result is the same in or out of a worker)."""
-    if cfg.workers == 1:
-        return [seed_result(cfg, root, k) for k in tqdm(range(cfg.n_seeds), desc="seeds", unit="seed")]
-    with ProcessPoolExecutor(min(cfg.workers, cfg.n_seeds), mp_context=get_context("spawn")) as pool:
-        futures = [pool.submit(_seed_in_worker, cfg, root, k) for k in range(cfg.n_seeds)]
-        for _ in tqdm(as_completed(futures), total=len(futures), desc="seeds", unit="seed"):
-            pass
-        return [f.result() for f in futures]
+    return seed_result(cfg, k)
 
 
 def results_table(seeds: list[dict]) -> str:
@@ -172,28 +174,57 @@ def results_table(seeds: list[dict]) -> str:
     return "\n".join(lines)
 
 
-def run_active_round(cfg: QuickstartConfig) -> dict:
+def active_round_config(cfg: QuickstartConfig):
     """A small Table I (experiments.demos): pl, zero and al at N = n_demos, half of them asked for."""
-    from lerobot_safari.experiments.demos import ExperimentConfig, run_experiment
+    from lerobot_safari.experiments.demos import ExperimentConfig
 
     n_heldout = min(2, cfg.n_demos // 2 - 1) if cfg.n_demos >= 4 else 1
-    experiment = ExperimentConfig(
+    return ExperimentConfig(
         env=cfg.env, policy=cfg.policy, methods=["pl", "zero", "al"], n_demos=cfg.n_demos,
         initial_demos=max(n_heldout + 2, cfg.n_demos // 2), n_heldout=n_heldout,
         retrain_every=cfg.active_retrain_every, train_steps=cfg.active_train_steps,
-        final_train_steps=cfg.active_train_steps, n_seeds=cfg.n_seeds, n_test=cfg.n_test,
+        final_train_steps=cfg.active_final_train_steps, n_seeds=cfg.n_seeds, n_test=cfg.n_test,
         output_dir=cfg.output_dir / "active_round", work_dir=cfg.output_dir / "active_round_work",
-        workers=cfg.workers,
     )  # fmt: skip
-    return run_experiment(experiment, made_by=" ".join(["safari-quickstart", *sys.argv[1:]]))
+
+
+def _active_seed_in_worker(experiment, k: int, made_by: str) -> int:
+    from lerobot_safari.experiments.demos.run import run_and_save_seed
+
+    init_worker(logging.WARNING)
+    return run_and_save_seed(experiment, k, made_by)
+
+
+def run_all_seeds(cfg: QuickstartConfig, made_by: str) -> tuple[list[dict], dict | None]:
+    """Every seed of both parts as jobs of one pool of `workers` processes, the longest (the active round's)
+    first, so that both cores stay busy to the end; each seed's result is the same in or out of a worker.
+    Then the active round's table from its seed files (`run_experiment` finds every seed done)."""
+    from lerobot_safari.experiments.demos import run_experiment
+
+    experiment = active_round_config(cfg) if cfg.active_round else None
+    if cfg.workers == 1:
+        seeds = [seed_result(cfg, k) for k in tqdm(range(cfg.n_seeds), desc="seeds", unit="seed")]
+    else:
+        with ProcessPoolExecutor(cfg.workers, mp_context=get_context("spawn")) as pool:
+            jobs = (  # the longest first
+                [pool.submit(_active_seed_in_worker, experiment, k, made_by) for k in range(cfg.n_seeds)]
+                if experiment is not None
+                else []
+            )
+            futures = [pool.submit(_seed_in_worker, cfg, k) for k in range(cfg.n_seeds)]
+            for job in tqdm(as_completed([*jobs, *futures]), total=len(jobs) + len(futures), desc="seeds"):
+                job.result()
+            seeds = [f.result() for f in futures]
+    if experiment is None:
+        return seeds, None
+    print("Active round: half of the demos asked for by the robot (al) vs all passive (pl) vs ZERO")
+    return seeds, run_experiment(experiment, made_by=made_by)
 
 
 def run_quickstart(cfg: QuickstartConfig) -> dict:
     start = time.time()
     cfg.output_dir.mkdir(parents=True, exist_ok=True)
-    root = cfg.output_dir / "dataset"
-    record_quickstart_demos(cfg, root)
-    seeds = run_seeds(cfg, root)
+    seeds, active = run_all_seeds(cfg, " ".join(["safari-quickstart", *sys.argv[1:]]))
     paired = paired_summary(
         [100 * s["success"]["hybrid"] for s in seeds], [100 * s["success"]["bc"] for s in seeds]
     )
@@ -235,11 +266,8 @@ def run_quickstart(cfg: QuickstartConfig) -> dict:
         f"(95% CI {paired['ci95_low']:+.1f} .. {paired['ci95_high']:+.1f}; "
         f"{paired['wins']} wins / {paired['ties']} ties / {paired['losses']} losses over {cfg.n_seeds} seeds)"
     )
-    if cfg.active_round:
-        print("\nActive round: half of the demos asked for by the robot (al) vs all passive (pl) vs ZERO")
-        active = run_active_round(cfg)
+    if active is not None:
         summary["active_round"] = active
-        summary["wall_s"] = time.time() - start
         (cfg.output_dir / "results.json").write_text(json.dumps(summary, indent=2))
         print(f"where the robot asked for help: {cfg.output_dir / 'active_round' / 'query_steps.png'}")
     print(f"results: {cfg.output_dir / 'results.json'}")

@@ -232,6 +232,8 @@ class ActiveSession:
     pretrained: SafariBundle | None = None
     resume: bool = False
     extra_log: dict = field(default_factory=dict)
+    # Any LeRobot policy as the actor, (policy, preprocessor, postprocessor); None: SAFARI acts (active.actor).
+    actor: tuple | None = None
 
 
 def read_state(output_dir: Path) -> dict | None:
@@ -360,7 +362,7 @@ def run_active(session: ActiveSession) -> ActiveSummary:
                     summary.timings["train_s"] += time.perf_counter() - started
                     bundle_demos = want
                 gate = make_gate(active, bundle, threshold_scale(active, summary.episodes))
-                actor, judge = make_roles(bundle, active.actor)
+                actor, judge = make_roles(bundle, active.actor, s.actor)
                 started = time.perf_counter()
                 screened = pool_pending(summary.episodes) if active.pool else []
                 if active.pool and len(screened) >= active.pool:

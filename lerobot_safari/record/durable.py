@@ -174,23 +174,12 @@ class DurableRecorder:
         return cls(dataset)
 
     @classmethod
-    def open(
-        cls,
-        repo_id: str,
-        root,
-        env_cfg=None,
-        use_videos: bool = False,
-        *,
-        features: dict | None = None,
-        fps: int | None = None,
-        robot_type: str | None = None,
-    ) -> "DurableRecorder":
-        """The dataset at `root` reopened for appending when it exists (`resume`), else a new one (`create`)."""
+    def open(cls, repo_id: str, root, env_cfg=None, use_videos: bool = False, **create) -> "DurableRecorder":
+        """The dataset at `root` reopened for appending when it exists (`resume`), else a new one (`create`,
+        with its keyword arguments: features, fps, robot_type)."""
         if Path(root).exists():
-            return cls.resume(repo_id, root, env_cfg, features=features)
-        return cls.create(
-            repo_id, root, env_cfg, use_videos, features=features, fps=fps, robot_type=robot_type
-        )
+            return cls.resume(repo_id, root, env_cfg, features=create.get("features"))
+        return cls.create(repo_id, root, env_cfg, use_videos, **create)
 
     @property
     def num_episodes(self) -> int:

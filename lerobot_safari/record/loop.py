@@ -258,19 +258,23 @@ def record_expert_episodes(
     dart_noise_std: float = 0.1,
     keep_failures: bool = False,
     live=None,
+    durable: bool = True,
 ) -> RecordSummary:
     """Record `num_episodes` expert episodes (the `zero` gate: the expert acts from step 0), one seed each.
 
     The stored action is always the clean expert action; with `mode="dart"` the executed one is noisy.
     Failed expert episodes are discarded unless `keep_failures`, and the next seed is tried. Seeds in
-    `TEST_SEEDS` are refused.
+    `TEST_SEEDS` are refused. A LeRobotDataset is committed episode by episode (`DurableRecorder`) unless
+    `durable=False`: then its episodes are saved as LeRobot saves them, for the caller to `finalize()` once
+    (throw-away datasets, e.g. the quickstart's: a commit costs ~0.8 s, mostly reloading the metadata).
     """
     if mode not in RECORD_MODES:
         raise ValueError(f"mode must be one of {RECORD_MODES}, got {mode!r}")
-    if isinstance(recorder, LeRobotDataset):
+    if isinstance(recorder, LeRobotDataset) and durable:
         recorder = DurableRecorder(recorder)
     devices = sim_devices(env_cfg, task, expert, live)
-    keys = [k for k in devices.frames.features if k in recorder.dataset.meta.features]
+    meta = recorder.dataset.meta if isinstance(recorder, DurableRecorder) else recorder.meta
+    keys = [k for k in devices.frames.features if k in meta.features]
     summary = RecordSummary()
     seeds = iter(seeds)
     try:

@@ -46,15 +46,13 @@ class PolicyInputs:
 
 
 @dataclass
-class Actor:
-    """A LeRobot policy that acts, with its pre- and post-processor; actions come out in robot units. A SAFARI
-    actor shares each frame's state with its judge; any other policy runs through LeRobot's `predict_action`
-    (its own processors, action chunks and `n_action_steps`; `reset()` each episode)."""
+class Role:
+    """A policy in a role of the record loop, reading frames through its preprocessor."""
 
     policy: torch.nn.Module
     preprocessor: Callable
-    postprocessor: Callable
-    inputs: PolicyInputs | None = None  # shared with a judge of the same policy (`make_roles`)
+    # Shared by the actor and the judge of the same policy (`make_roles`); else the role's own.
+    inputs: PolicyInputs | None = field(default=None, kw_only=True)
 
     def __post_init__(self):
         if self.inputs is None:
@@ -62,6 +60,15 @@ class Actor:
 
     def reset(self) -> None:
         self.policy.reset()
+
+
+@dataclass
+class Actor(Role):
+    """A LeRobot policy that acts, with its pre- and post-processor; actions come out in robot units. A SAFARI
+    actor shares each frame's state with its judge; any other policy runs through LeRobot's `predict_action`
+    (its own processors, action chunks and `n_action_steps`; `reset()` each episode)."""
+
+    postprocessor: Callable
 
     @torch.no_grad()
     def action(self, frame: dict) -> np.ndarray:
@@ -95,20 +102,11 @@ class BCHeadActor(Actor):
 
 
 @dataclass
-class Judge:
-    """The SAFARI model that scores u(s_t) (and, with an ensemble, the members' disagreement)."""
+class Judge(Role):
+    """The SAFARI model (a calibrated SafariPolicy) that scores u(s_t) (and, with an ensemble, the members'
+    disagreement)."""
 
-    policy: torch.nn.Module  # a calibrated SafariPolicy
-    preprocessor: Callable
     ensemble: list = field(default_factory=list)  # SafariPolicy members sharing the preprocessor
-    inputs: PolicyInputs | None = None  # shared with an actor of the same policy (`make_roles`)
-
-    def __post_init__(self):
-        if self.inputs is None:
-            self.inputs = PolicyInputs(self.policy, self.preprocessor)
-
-    def reset(self) -> None:
-        self.policy.reset()
 
     @torch.no_grad()
     def uncertainty(self, frame: dict) -> float:
@@ -130,10 +128,13 @@ def ensemble_disagreement(members: list, batch: dict) -> torch.Tensor:
     return actions.var(dim=0, unbiased=False).mean(dim=-1)  # (B,)
 
 
-def make_roles(bundle, actor: str = "bc") -> tuple[Actor, Judge]:
+def make_roles(bundle, actor: str = "bc", foreign: tuple | None = None) -> tuple[Actor, Judge]:
     """The actor ("bc": SAFARI's BC head; "hybrid": eq. (1)) and the judge of one SAFARI bundle, sharing
-    each frame's preprocessing and state."""
+    each frame's preprocessing and state; with `foreign` = (policy, preprocessor, postprocessor) that policy
+    acts instead, the bundle judges."""
     inputs = PolicyInputs(bundle.policy, bundle.preprocessor)
-    judge = Judge(bundle.policy, bundle.preprocessor, bundle.ensemble, inputs)
+    judge = Judge(bundle.policy, bundle.preprocessor, bundle.ensemble, inputs=inputs)
+    if foreign is not None:
+        return Actor(*foreign), judge
     cls = BCHeadActor if actor == "bc" else Actor
-    return cls(bundle.policy, bundle.preprocessor, bundle.postprocessor, inputs), judge
+    return cls(bundle.policy, bundle.preprocessor, bundle.postprocessor, inputs=inputs), judge

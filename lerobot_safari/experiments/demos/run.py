@@ -226,7 +226,8 @@ def seed_done(cfg: ExperimentConfig, k: int, wanted: set[str]) -> bool:
     return path.exists() and wanted <= set(json.loads(path.read_text())["methods"])
 
 
-def _run_and_save(cfg: ExperimentConfig, k: int, made_by: str) -> int:
+def run_and_save_seed(cfg: ExperimentConfig, k: int, made_by: str) -> int:
+    """Experiment seed k in a worker process, its result file written (what run_experiment runs per seed)."""
     init_worker()
     result = run_seed(cfg, k)
     result["command"] = made_by
@@ -266,10 +267,10 @@ def run_experiment(cfg: ExperimentConfig, made_by: str | None = None) -> dict:
 
             if cfg.workers == 1:
                 for k in todo:
-                    finished(k, lambda k=k: _run_and_save(cfg, k, made_by))
+                    finished(k, lambda k=k: run_and_save_seed(cfg, k, made_by))
             else:
                 with ProcessPoolExecutor(cfg.workers, mp_context=get_context("spawn")) as pool:
-                    futures = {pool.submit(_run_and_save, cfg, k, made_by): k for k in todo}
+                    futures = {pool.submit(run_and_save_seed, cfg, k, made_by): k for k in todo}
                     for future in as_completed(futures):
                         finished(futures[future], future.result)
         if failed:
