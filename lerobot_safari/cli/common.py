@@ -64,40 +64,13 @@ def run_with_clean_errors(prog: str, command: Callable[[], None]) -> None:
         raise
 
 
-def pin_cpu_kernels(module: str) -> None:
-    """Re-run this command (`python -m module`) with PINNED_KERNELS set, unless they are set, opted out of,
-    or the CPU lacks AVX2; the variables only take effect before torch starts, hence the re-exec."""
-    import platform
-
-    import torch
-
-    from lerobot_safari.experiments.workers import PINNED_KERNELS
-
-    if os.environ.get("SAFARI_NATIVE_KERNELS") == "1" or platform.machine().lower() not in (
-        "x86_64",
-        "amd64",
-    ):
-        return
-    if all(k in os.environ for k in PINNED_KERNELS):
-        return
-    if torch.backends.cpu.get_cpu_capability() not in ("AVX2", "AVX512"):
-        return
-    env = {**os.environ, **{k: os.environ.get(k, v) for k, v in PINNED_KERNELS.items()}}
-    sys.stdout.flush()
-    os.execve(sys.executable, [sys.executable, "-m", module, *sys.argv[1:]], env)
-
-
-def run_cli(
-    prog: str, command: Callable[[], None], level: int = logging.INFO, pin_kernels_of: str | None = None
-) -> None:
+def run_cli(prog: str, command: Callable[[], None], level: int = logging.INFO) -> None:
     """The `main()` of every SAFARI command: logging at `level` (LeRobot's torchcodec-fallback notice
     silenced), the datasets library's progress bars off (one "Map" bar per committed or loaded episode
-    otherwise), then `command` under `run_with_clean_errors`. `pin_kernels_of` (the command's module): the
-    studies pin their CPU kernels first (`pin_cpu_kernels`)."""
+    otherwise), then `command` under `run_with_clean_errors`. (The studies' console scripts pin the CPU
+    kernels before this module is imported: `lerobot_safari_launch`.)"""
     from lerobot_safari.experiments.workers import silence_dataset_progress
 
-    if pin_kernels_of is not None:
-        pin_cpu_kernels(pin_kernels_of)
     logging.basicConfig(level=level)
     logging.getLogger("lerobot.utils.import_utils").setLevel(logging.ERROR)
     silence_dataset_progress()

@@ -39,7 +39,7 @@ def experiment_cli() -> None:
 
 
 def main() -> None:
-    run_cli("safari-experiment", experiment_cli, pin_kernels_of=__spec__.name)
+    run_cli("safari-experiment", experiment_cli)
 
 
 if __name__ == "__main__":

@@ -18,7 +18,7 @@ def quickstart_cli(cfg: QuickstartConfig) -> None:
 
 
 def main() -> None:
-    run_cli("safari-quickstart", quickstart_cli, logging.WARNING, pin_kernels_of=__spec__.name)
+    run_cli("safari-quickstart", quickstart_cli, logging.WARNING)
 
 
 if __name__ == "__main__":

@@ -49,10 +49,11 @@ class QuickstartConfig:
     n_demos: int = 20
     # Held-out demos per seed, never trained on, for calibrating the thresholds.
     n_heldout: int = 4
+    # Sized to fit ~5 min on 2 cores (docs/results/quickstart/); every comparison is paired on the same
+    # networks and starts, so fewer steps lower both sides alike. Table I's sizes are in configs/.
     n_seeds: int = 3
-    n_test: int = 50
-    # 3000 steps, as Table I's final policies (docs/results/table1/); sized so the quickstart fits ~5 min.
-    train_steps: int = 3000
+    n_test: int = 40
+    train_steps: int = 2000
     batch_size: int = 64
     seed: int = 0
     # The active round: half of the n_demos asked for by the robot (SAFARI's gate) vs all passive, and the
@@ -61,8 +62,8 @@ class QuickstartConfig:
     # The active round's gate policy: trained for active_train_steps on the initial demos and retrained after
     # every active_retrain_every new demos (10 = once, on the 10 initial ones); then each method's final policy
     # (active_final_train_steps), as Table I does.
-    active_train_steps: int = 2000
-    active_final_train_steps: int = 3000
+    active_train_steps: int = 1500
+    active_final_train_steps: int = 2000
     active_retrain_every: int = 10
     # Worker processes (one training seed each, one torch thread each): 2 uses both cores of a small machine.
     workers: int = 2

@@ -3,11 +3,7 @@
 import logging
 import os
 
-# torch and MKL pick their CPU kernels by the CPU (AVX2, AVX-512, ...), and a few points of a 3-seed result
-# move when the weights do. Pinned to AVX2 (measured here: the same weights as this AVX2 machine's default),
-# the studies give the same numbers on any x86-64 CPU with AVX2 or more (`cli.common.pin_cpu_kernels`;
-# SAFARI_NATIVE_KERNELS=1 opts out).
-PINNED_KERNELS = {"ATEN_CPU_CAPABILITY": "avx2", "MKL_CBWR": "AVX2"}
+from lerobot_safari_launch import PINNED_KERNELS  # set by the studies' console scripts before torch starts
 
 
 def silence_dataset_progress() -> None:

@@ -228,6 +228,7 @@ def seed_done(cfg: ExperimentConfig, k: int, wanted: set[str]) -> bool:
 
 def run_and_save_seed(cfg: ExperimentConfig, k: int, made_by: str) -> int:
     """Experiment seed k in a worker process, its result file written (what run_experiment runs per seed)."""
+    cfg.results_dir.mkdir(parents=True, exist_ok=True)
     init_worker()
     result = run_seed(cfg, k)
     result["command"] = made_by

@@ -1,0 +1,111 @@
+"""The guard's per-step overhead: `select_action` of a guarded ACT against the same ACT alone (its own
+processors), batch 1, one CPU thread, interleaved rounds, medians of the thread CPU time per call.
+
+    python scripts/bench_guard.py [--rounds 5 --calls 200] [--output docs/results/speed/guard.json]
+
+The ACT is the small one of tests/test_guard.py (untrained: speed does not depend on the weights); the judge
+is a SAFARI policy of the default sizes with imagination horizon T = 5, on pick-place's split layout.
+"""
+
+import argparse
+import json
+import statistics
+import sys
+import time
+from pathlib import Path
+
+import torch
+from lerobot.configs import FeatureType, PolicyFeature
+from lerobot.policies.act.configuration_act import ACTConfig
+from lerobot.policies.act.modeling_act import ACTPolicy
+from lerobot.policies.factory import make_pre_post_processors
+from lerobot.utils.constants import ACTION, OBS_ENV_STATE, OBS_STATE
+
+from lerobot_safari import SafariConfig, SafariPolicy
+from lerobot_safari.configuration_safari_guard import SafariGuardConfig
+from lerobot_safari.modeling_safari_guard import SafariGuardPolicy
+from lerobot_safari.processor_safari_guard import make_safari_guard_pre_post_processors
+
+FEATURES = {
+    OBS_STATE: PolicyFeature(FeatureType.STATE, (10,)),
+    OBS_ENV_STATE: PolicyFeature(FeatureType.ENV, (18,)),
+}
+OUTPUT = {ACTION: PolicyFeature(FeatureType.ACTION, (4,))}
+
+
+def stats(dims: dict) -> dict:
+    return {k: {"mean": torch.zeros(d), "std": torch.ones(d), "min": -torch.ones(d), "max": torch.ones(d)}
+            for k, d in dims.items()}  # fmt: skip
+
+
+def build():
+    dims = {OBS_STATE: 10, OBS_ENV_STATE: 18, ACTION: 4}
+    act_cfg = ACTConfig(
+        device="cpu", input_features=FEATURES, output_features=OUTPUT, dim_model=64, dim_feedforward=256,
+        n_heads=4, n_encoder_layers=1, n_decoder_layers=1, n_vae_encoder_layers=1, chunk_size=10, n_action_steps=5,
+    )  # fmt: skip
+    actor = ACTPolicy(act_cfg).eval()
+    actor_pre, actor_post = make_pre_post_processors(act_cfg, dataset_stats=stats(dims))
+    judge_cfg = SafariConfig(device="cpu", input_features=FEATURES, output_features=OUTPUT)
+    judge = SafariPolicy(judge_cfg, dataset_stats=stats(dims)).eval()
+    judge.set_calibration(torch.rand(100), torch.rand(100) + 1)
+    judge_pre, judge_post = make_pre_post_processors(judge_cfg, dataset_stats=stats(dims))
+    config = SafariGuardConfig(
+        device="cpu", input_features=FEATURES, output_features=OUTPUT, actor_type="act"
+    )
+    guard = SafariGuardPolicy(
+        config, actor=(actor, actor_pre, actor_post), judge=(judge, judge_pre, judge_post)
+    )
+    guard_pre, guard_post = make_safari_guard_pre_post_processors(config)
+    return actor, actor_pre, actor_post, guard, guard_pre, guard_post
+
+
+def per_call_ms(fn, calls: int) -> float:
+    for _ in range(10):
+        fn()
+    times = []
+    for _ in range(calls):
+        start = time.thread_time()
+        fn()
+        times.append(time.thread_time() - start)
+    return 1000 * statistics.mean(times)  # the mean: ACT computes a chunk every n_action_steps calls
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__)
+    parser.add_argument("--rounds", type=int, default=5)
+    parser.add_argument("--calls", type=int, default=200)
+    parser.add_argument("--output", type=Path, default=None)
+    args = parser.parse_args()
+    torch.set_num_threads(1)
+    actor, actor_pre, actor_post, guard, guard_pre, guard_post = build()
+    raw = {OBS_STATE: torch.randn(10), OBS_ENV_STATE: torch.randn(18)}
+    guard.config.stop_threshold = float("inf")
+
+    @torch.no_grad()
+    def alone():
+        return actor_post(actor.select_action(actor_pre(dict(raw))))
+
+    @torch.no_grad()
+    def guarded():
+        return guard_post(guard.select_action(guard_pre(dict(raw))))
+
+    rounds = {"act alone": [], "guarded act": []}
+    for _ in range(args.rounds):
+        rounds["act alone"].append(per_call_ms(alone, args.calls))
+        rounds["guarded act"].append(per_call_ms(guarded, args.calls))
+    ms = {k: statistics.median(v) for k, v in rounds.items()}
+    out = {
+        "command": " ".join(["python scripts/bench_guard.py", *sys.argv[1:]]),
+        "ms_per_step": ms,
+        "guard_overhead_ms": ms["guarded act"] - ms["act alone"],
+        "imagination_horizon": guard.judge.config.imagination_horizon,
+    }
+    print(json.dumps(out, indent=2))
+    if args.output:
+        args.output.parent.mkdir(parents=True, exist_ok=True)
+        args.output.write_text(json.dumps(out, indent=2))
+
+
+if __name__ == "__main__":
+    main()
