@@ -1,7 +1,7 @@
 """Rewrite the README's headline table and docs/results/README.md from the stored results.
 
-    python scripts/results_index.py          # rewrite both
-    python scripts/results_index.py --check  # exit 1 if either differs from what the stored results give
+python scripts/results_index.py          # rewrite both
+python scripts/results_index.py --check  # exit 1 if either differs from what the stored results give
 """
 
 import argparse

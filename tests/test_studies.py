@@ -72,13 +72,14 @@ def test_every_stored_study_reruns_through_the_front_door_with_the_same_settings
     assert new == draccus.parse(config_class, None, args=old_args)
 
 
-def test_the_registry_covers_every_study_config_class():
+def test_every_study_config_names_the_study_it_is_registered_as():
+    from lerobot_safari.experiments.demos.config import EXPERIMENTS
+
     assert set(SCRIPT_STUDY.values()) <= set(STUDIES)
     for name in STUDIES:
         config_class, _ = load_study(name)
-        if name not in ("table1", "fig5a"):
-            assert (
-                config_class().study == name
-                if name != "stop"
-                else config_class.__dataclass_fields__["study"].default == name
-            )
+        fields = config_class.__dataclass_fields__
+        if "study" in fields:
+            assert fields["study"].default == name
+        else:  # Table I / Fig. 5A / Table II name it in `experiment`
+            assert name in EXPERIMENTS and "experiment" in fields

@@ -21,7 +21,7 @@ from lerobot.envs.configs import EnvConfig
 
 from lerobot_safari.cli.common import run_cli
 from lerobot_safari.configuration_safari_guard import SafariGuardConfig
-from lerobot_safari.modeling_safari_guard import SafariGuardPolicy, load_part
+from lerobot_safari.modeling_safari_guard import SafariGuardPolicy, load_part, resolve_folder
 
 VALIDATION_SEED_START = 3000  # as safari-calibrate: outside the reserved test seeds 1000-1999
 
@@ -61,7 +61,6 @@ class SafariGuardCliConfig:
 
 def build_guard(actor_path, judge_path, safe_action: str = "zero", stop_on_failure: bool = True):
     """The guarded policy of an actor folder and a judge folder, with its own processors."""
-    from lerobot_safari.modeling_safari_guard import resolve_folder
     from lerobot_safari.processor_safari_guard import make_safari_guard_pre_post_processors
 
     actor = load_part(resolve_folder(actor_path))
