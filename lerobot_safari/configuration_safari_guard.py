@@ -12,6 +12,7 @@ from lerobot.configs import NormalizationMode, PreTrainedConfig
 from lerobot.optim import AdamConfig
 
 SAFE_ACTIONS = ("zero", "hold")
+GUARD_SCORES = ("u", "intent")
 
 
 @PreTrainedConfig.register_subclass("safari_guard")
@@ -29,6 +30,10 @@ class SafariGuardConfig(PreTrainedConfig):
     # The u level that predicts a failure: a conformal threshold from validation rollouts of this actor
     # (`safari-guard --validation_episodes=50`), else the judge's own failure threshold.
     stop_threshold: float | None = None
+    # What the judge scores each step: "u" (u(s_t), imagined along the judge's own BC head) or "intent" (u along
+    # the actor's own predicted action chunk imagined through the judge's dynamics; one more chunk prediction
+    # per step). The evidence for each: docs/results/judge/.
+    score: str = "u"
     # What safari-guard measured (validation rollouts): successes, the conformal level, false stops.
     calibration: dict = field(default_factory=dict)
     # Identity: the actor and the judge normalize with their own processors inside the guard.
@@ -45,6 +50,8 @@ class SafariGuardConfig(PreTrainedConfig):
         super().__post_init__()
         if self.safe_action not in SAFE_ACTIONS:
             raise ValueError(f"safe_action must be one of {SAFE_ACTIONS}, got {self.safe_action!r}")
+        if self.score not in GUARD_SCORES:
+            raise ValueError(f"score must be one of {GUARD_SCORES}, got {self.score!r}")
         if self.stop_threshold is not None and not self.stop_threshold >= 0:
             raise ValueError(f"stop_threshold must be a u level >= 0 (or null), got {self.stop_threshold}")
 

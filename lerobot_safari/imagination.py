@@ -61,3 +61,30 @@ def imagined_uncertainty(
     # A state so far out that the networks overflow is maximally unfamiliar: NaN would silently pass every
     # threshold test (NaN > thr is False), inf fails safe (it queries the expert and predicts failure).
     return torch.nan_to_num(u, nan=float("inf"))
+
+
+def imagine_action_sequence(dynamics: SafariDynamicsNet, state: Tensor, actions: Tensor) -> Tensor:
+    """s_hat_0 = s_t, s_hat_{k+1} = s_hat_k + d(s_hat_k, a_k): a given action sequence (another policy's
+    predicted chunk, its intent) imagined through the learned dynamics.
+
+    Args:
+        state: (B, state_dim) normalized start states.
+        actions: (B, T, action_dim) normalized actions.
+
+    Returns:
+        (T + 1, B, state_dim) the start state followed by the T imagined states.
+    """
+    states = [state]
+    for k in range(actions.shape[1]):
+        states.append(dynamics.step(states[-1], actions[:, k]))
+    return torch.stack(states)
+
+
+def intent_uncertainty(
+    dynamics: SafariDynamicsNet, dae: SafariDenoisingAutoencoder, state: Tensor, actions: Tensor
+) -> Tensor:
+    """u of an action sequence: the denoising error averaged over s_t and the states imagined under those
+    actions (`imagine_action_sequence`), (B,). With the BC head's own actions it is u(s_t). inf, not NaN, on
+    overflow."""
+    u = denoising_error(dae, imagine_action_sequence(dynamics, state, actions)).mean(dim=0)
+    return torch.nan_to_num(u, nan=float("inf"))

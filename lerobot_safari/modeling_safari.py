@@ -133,6 +133,10 @@ class SafariPolicy(PreTrainedPolicy):
             getattr(self, f"{prefix}_shift").copy_(shift)
             getattr(self, f"{prefix}_scale").copy_(scale)
 
+    def normalized_action(self, raw: Tensor) -> Tensor:
+        """Raw actions (..., action_dim) in this policy's normalized action space (another policy's actions)."""
+        return (raw.to(self.action_shift) - self.action_shift) / self.action_scale
+
     def safe_action(self, state: Tensor) -> Tensor:
         """The normalized action of a stop, (B, action_dim): raw zero, or the current position (hold)."""
         if not (torch.isfinite(self.action_shift).all() and torch.isfinite(self.action_scale).all()):

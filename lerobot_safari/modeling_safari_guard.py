@@ -15,6 +15,7 @@ from lerobot.utils.constants import ACTION, OBS_STATE
 from torch import Tensor
 
 from lerobot_safari.configuration_safari_guard import SafariGuardConfig
+from lerobot_safari.imagination import intent_uncertainty
 from lerobot_safari.modeling_safari import SafariPolicy
 
 
@@ -148,9 +149,15 @@ class SafariGuardPolicy(PreTrainedPolicy):
 
     @torch.no_grad()
     def judge_uncertainty(self, batch: dict[str, Tensor]) -> Tensor:
-        """u(s_t) of the raw observation batch, (B,)."""
+        """The judge's score of the raw observation batch, (B,): u(s_t), or with `score="intent"` u along the
+        actor's own predicted chunk (its first T actions) imagined through the judge's dynamics."""
         judged = self.judge_pre({k: batch[k] for k in self.judge.config.input_features})
-        return self.judge.imagined_uncertainty(judged)
+        if self.config.score == "u":
+            return self.judge.imagined_uncertainty(judged)
+        chunk = self.actor_post(self.actor.predict_action_chunk(self.actor_pre(dict(batch))))  # (B, H, A) raw
+        actions = self.judge.normalized_action(chunk[:, : self.judge.config.imagination_horizon])
+        m = self.judge.model
+        return intent_uncertainty(m.dynamics, m.dae, self.judge.current_state(judged), actions)
 
     @torch.no_grad()
     def predict_action_chunk(self, batch: dict[str, Tensor], **kwargs) -> Tensor:

@@ -332,14 +332,23 @@ def test_a_gate_that_never_asks_is_kept_marked_incomplete_and_its_seed_excluded(
 
 
 def recorded_experiments() -> list[tuple[Path, str]]:
-    """Every results folder under docs/results that `safari-experiment` made, with the command it records."""
+    """Every results folder under docs/results that `safari-experiment` made from a demonstrations experiment
+    config (Table I, Fig. 5A), with the command it records (other studies check their own: test_judge.py)."""
+    from lerobot_safari.experiments.studies import study_of
+
     found = []
     for md in sorted((REPO / "docs" / "results").rglob("results.md")):
         made_by = [
             line for line in md.read_text().splitlines() if line.startswith("Made by: `safari-experiment ")
         ]
-        if made_by:
-            found.append((md.parent, made_by[-1].removeprefix("Made by: `").removesuffix("`")))
+        if not made_by:
+            continue
+        command = made_by[-1].removeprefix("Made by: `").removesuffix("`")
+        config = next(
+            (a.split("=", 1)[1] for a in shlex.split(command) if a.startswith("--config_path=")), None
+        )
+        if config is None or study_of(REPO / config) in ("table1", "fig5a"):  # no config: Table I's defaults
+            found.append((md.parent, command))
     return found
 
 

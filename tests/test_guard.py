@@ -106,6 +106,36 @@ def test_the_guard_folder_loads_and_acts_as_its_actor_until_the_judge_stops_it(g
     env.close()
 
 
+@pytest.mark.slow
+def test_the_intent_score_imagines_the_actors_own_chunk_through_the_judge(guarded):
+    from lerobot.envs.utils import preprocess_observation
+    from lerobot.policies.factory import make_pre_post_processors
+
+    from lerobot_safari.envs.factory import make_safari_env
+    from lerobot_safari.imagination import intent_uncertainty
+    from lerobot_safari.modeling_safari_guard import SafariGuardPolicy
+
+    guard = SafariGuardPolicy.from_pretrained(guarded["out"])
+    pre, _ = make_pre_post_processors(guard.config, pretrained_path=str(guarded["out"]))
+    env = make_safari_env(SPLIT)
+    obs, _ = env.reset(seed=1001)
+    env.close()
+    batch = pre(preprocess_observation({k: v[None] for k, v in obs.items()}))
+    u = guard.judge_uncertainty(batch)
+    guard.config.score = "intent"
+    intent = guard.judge_uncertainty(batch)
+    judge, horizon = guard.judge, guard.judge.config.imagination_horizon
+    chunk = guard.actor_post(guard.actor.predict_action_chunk(guard.actor_pre(dict(batch))))
+    state = judge.current_state(guard.judge_pre({k: batch[k] for k in judge.config.input_features}))
+    expected = intent_uncertainty(
+        judge.model.dynamics, judge.model.dae, state, judge.normalized_action(chunk[:, :horizon])
+    )
+    torch.testing.assert_close(intent, expected)
+    assert not torch.allclose(intent, u)  # the actor's chunk is not the judge's BC head
+    with pytest.raises(ValueError, match="score must be one of"):
+        type(guard.config)(score="vibes", output_features=guard.config.output_features)
+
+
 def test_safari_guard_names_the_missing_part(tmp_path):
     from lerobot_safari.cli.guard import PartPath, SafariGuardCliConfig
 

@@ -38,6 +38,8 @@ class SafariGuardCliConfig:
     output_dir: Path | None = None
     safe_action: str = "zero"
     stop_on_failure: bool = True
+    # "u" (u along the judge's BC head) or "intent" (u along the actor's own predicted chunk): SafariGuardConfig.
+    score: str = "u"
     env: EnvConfig | None = None
     validation_episodes: int = 0
     false_stop_rate: float = 0.1
@@ -59,7 +61,9 @@ class SafariGuardCliConfig:
             raise ValueError("--push_to_hub=true needs --repo_id=<hf_user>/<name>")
 
 
-def build_guard(actor_path, judge_path, safe_action: str = "zero", stop_on_failure: bool = True):
+def build_guard(
+    actor_path, judge_path, safe_action: str = "zero", stop_on_failure: bool = True, score: str = "u"
+):
     """The guarded policy of an actor folder and a judge folder, with its own processors."""
     from lerobot_safari.processor_safari_guard import make_safari_guard_pre_post_processors
 
@@ -72,7 +76,7 @@ def build_guard(actor_path, judge_path, safe_action: str = "zero", stop_on_failu
             "dataset (the same features, e.g. --env.obs_layout=split for both)"
         )
     config = SafariGuardConfig(
-        device="cpu", actor_type=actor[0].config.type, safe_action=safe_action, stop_on_failure=stop_on_failure,
+        device="cpu", actor_type=actor[0].config.type, safe_action=safe_action, stop_on_failure=stop_on_failure, score=score,
         input_features=dict(actor[0].config.input_features), output_features=dict(actor[0].config.output_features),
     )  # fmt: skip
     guard = SafariGuardPolicy(config, actor=actor, judge=judge).eval()
@@ -112,6 +116,8 @@ def guard_card(guard: SafariGuardPolicy, actor_path: str, judge_path: str) -> st
         "the episode is reset. Run it with LeRobot's own commands: `lerobot-eval --policy.path=<this folder>` or "
         "`lerobot-rollout --policy.path=<this folder>` (with `pip install lerobot_policy_safari`).", "",
         f"- stop on a predicted failure: {guard.config.stop_on_failure}",
+        f"- score: `{guard.config.score}` (" + ("u along the judge's BC head" if guard.config.score == "u"
+        else "u along the actor's own predicted chunk") + ")",
         f"- stop threshold: {guard.failure_threshold:.4g} ("
         + ("conformal, from validation rollouts of this actor" if guard.config.stop_threshold is not None
            else "the judge's own failure threshold") + ")",
@@ -126,7 +132,9 @@ def guard_card(guard: SafariGuardPolicy, actor_path: str, judge_path: str) -> st
 
 
 def guard(cfg: SafariGuardCliConfig) -> Path:
-    policy, pre, post = build_guard(cfg.actor.path, cfg.judge.path, cfg.safe_action, cfg.stop_on_failure)
+    policy, pre, post = build_guard(
+        cfg.actor.path, cfg.judge.path, cfg.safe_action, cfg.stop_on_failure, cfg.score
+    )
     if cfg.validation_episodes:
         policy.config.calibration = calibrate_stop(
             policy, pre, post, cfg.env, cfg.validation_episodes, cfg.false_stop_rate

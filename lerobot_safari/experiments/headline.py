@@ -118,7 +118,7 @@ def headline_markdown(root: Path = RESULTS) -> str:
         xs, ys, _ = paired_points(seeds, seeds, hybrid, "bc")
         rows.append(paired_row("hybrid − BC", TASK_NAMES[task], xs, ys,
                                folder / "results.md"))  # fmt: skip
-    lines = head + rows + ["", failure_prediction_line(root), speed_line(root)]
+    lines = head + rows + ["", failure_prediction_line(root), *judge_lines(root), speed_line(root)]
     return "\n".join(lines)
 
 
@@ -140,6 +140,40 @@ def failure_prediction_line(root: Path) -> str:
         f"AUROC of episode-max u {mean_ci(auc)}; the conformal stop (≤ 10 % of validation successes) stops "
         f"{mean_ci(recall)} of the failures and {mean_ci(false_stops)} of the test successes."
     )
+
+
+def judge_lines(root: Path) -> list[str]:
+    """The judge of a LeRobot ACT (docs/results/judge/<task>/): the actors' success, and per score its AUROC
+    over the first 20 steps (matched horizon) and the conformal stop's in-time warnings and false stops."""
+    lines = []
+    for task in TASK_NAMES:
+        folder = root / "judge" / task
+        seeds = seed_files(folder)
+        if not seeds:
+            continue
+
+        def mean_ci(x, scale: float = 1.0, digits: int = 2) -> str:
+            x = [scale * v for v in x if v == v]
+            low, high = t_interval(x)
+            return f"{np.mean(x):.{digits}f} ({low:.{digits}f} .. {high:.{digits}f})"
+
+        actor = [s["actors"]["actor"] for s in seeds]
+        bc = [s["actors"]["bc"] for s in seeds]
+        parts = []
+        for score, name in (("u_bc", "u"), ("u_intent", "u along ACT's own chunk"), ("knn", "kNN distance")):
+            entries = [a["scores"][score] for a in actor]
+            parts.append(
+                f"{name}: AUROC over the first 20 steps {mean_ci([e['auroc_first_20'] for e in entries])}, "
+                f"in-time warnings {mean_ci([e['stop']['in_time'] for e in entries])}, false stops "
+                f"{mean_ci([e['stop']['false_stops'] for e in entries])}"
+            )
+        lines.append(
+            f"SAFARI judging a LeRobot ACT ({TASK_NAMES[task]}, {len(seeds)} seeds, "
+            f"[judge/{task}]({repo_path(folder / 'results.md')})): ACT solves "
+            f"{mean_ci([a['success'] for a in actor], 100, 1)} %, SAFARI's BC head on the same demos "
+            f"{mean_ci([b['success'] for b in bc], 100, 1)} %; " + "; ".join(parts) + "."
+        )
+    return lines
 
 
 def speed_line(root: Path) -> str:

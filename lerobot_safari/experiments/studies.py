@@ -14,6 +14,7 @@ STUDIES = {
     "faults": "lerobot_safari.experiments.fault_study:FaultStudyConfig:run_fault_study",
     "stop": "lerobot_safari.experiments.stop_study:StopStudyConfig:run_stop_study_config",
     "gates": "lerobot_safari.experiments.gate_study:GateStudyConfig:run_gate_study",
+    "judge": "lerobot_safari.experiments.judge:JudgeStudyConfig:run_judge_study",  # SAFARI judges ACT
     "crash": "lerobot_safari.experiments.crash_study:CrashStudyConfig:run_crash_study",
 }
 

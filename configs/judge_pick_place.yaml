@@ -1,0 +1,10 @@
+# SAFARI as the judge of a LeRobot ACT on pick-place (docs/results/judge/safari_fetch_pick_place/): every
+# score of the judge as a predictor of the actor's failure, and the conformal stop's warning lead.
+#   safari-experiment --config_path=configs/judge_pick_place.yaml              # test seeds
+#   safari-experiment --config_path=configs/judge_pick_place.yaml --tune=true  # tuning seeds (judge_tune/)
+study: judge
+env:
+  type: safari_fetch_pick_place
+  perturb_steps: 10
+  obs_layout: split
+n_seeds: 10

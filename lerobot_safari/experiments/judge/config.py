@@ -1,0 +1,113 @@
+"""The judge study's settings: the task, the actor (a LeRobot policy type and its fields), the judge and the
+seeds. Every seed has its own demos, test starts and validation starts; `tune=true` moves all of them to
+seeds far from the reported ones."""
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from lerobot.envs.configs import EnvConfig
+
+from lerobot_safari.configuration_safari import SafariConfig
+from lerobot_safari.envs.configs import TEST_SEED_COUNT, SafariFetchPickPlaceEnv
+
+VALIDATION_SEED_START = 3000  # outside the test starts (1000-1999); the conformal stop's rollouts
+TUNING_OFFSET = 1_000_000  # --tune=true: every seed of the run far from the reported ones
+
+# The actor: LeRobot's ACT sized for 2 CPU cores (the default ACT costs ~6.5 s per update here), trained as
+# chosen on tuning seeds (the highest mean success, ties to fewer steps:
+# docs/results/judge_tune/safari_fetch_pick_place/results.md): the environment state normalized (ACT's default
+# normalization_mapping has no ENV entry, so observation.environment_state reaches the transformer raw: 32 %
+# vs 78 % solved there), no VAE (scripted demos are unimodal), chunks of 10 with n_action_steps 1 (it
+# re-plans every step), lr 3e-4, 4000 steps.
+ACT_FIELDS = {
+    "dim_model": 64,
+    "dim_feedforward": 256,
+    "n_heads": 4,
+    "n_encoder_layers": 1,
+    "n_decoder_layers": 1,
+    "n_vae_encoder_layers": 1,
+    "use_vae": False,
+    "chunk_size": 10,
+    "n_action_steps": 1,
+    "optimizer_lr": 3e-4,
+    "normalization_mapping": {
+        "VISUAL": "MEAN_STD",
+        "STATE": "MEAN_STD",
+        "ENV": "MEAN_STD",
+        "ACTION": "MEAN_STD",
+    },
+}
+
+
+@dataclass
+class JudgeStudyConfig:
+    study: str = "judge"  # the study this config runs (`safari-experiment --config_path=...`)
+    # The split layout: robot proprioception in observation.state, objects and goal in
+    # observation.environment_state (what ACT needs); demos and tests from perturbed starts.
+    env: EnvConfig = field(
+        default_factory=lambda: SafariFetchPickPlaceEnv(perturb_steps=10, obs_layout="split")
+    )
+    # The actor: a LeRobot policy type and its config fields, trained in-process as lerobot-train trains it.
+    actor_type: str = "act"
+    actor_fields: dict = field(default_factory=lambda: dict(ACT_FIELDS))
+    actor_steps: int = 4000
+    actor_batch_size: int = 32
+    # The judge: SAFARI trained on the same demos (its BC head is the reference actor), with a small dynamics
+    # ensemble whose disagreement is one of the control scores.
+    judge: SafariConfig = field(
+        default_factory=lambda: SafariConfig(device="cpu", beta=0.0, dynamics_ensemble_size=3)
+    )
+    judge_steps: int = 5000
+    n_seeds: int = 10
+    first_seed: int = 0
+    n_demos: int = 40
+    n_heldout: int = 4
+    n_test: int = 50
+    n_validation: int = 50
+    # At most this share of the successful validation episodes crosses the conformal stop threshold.
+    false_stop_rate: float = 0.1
+    # Matched horizons: scores over the first k steps, among the episodes still running at step k.
+    matched_horizons: list[int] = field(default_factory=lambda: [10, 20, 30])
+    # The expert's budget when it takes over (the point of no return: the first handover from which it
+    # recovers from no later handover either).
+    recovery_steps: int = 50
+    # Failed episodes per actor and seed whose recoverability is checked at every handover (is it monotone?).
+    monotone_checks: int = 1
+    # Which actors roll out: "actor" (the LeRobot policy) and "bc" (the judge's own BC head, the reference).
+    actors: list[str] = field(default_factory=lambda: ["actor", "bc"])
+    # Seeds whose ACT also runs through LeRobot's own commands: safari-guard (its conformal stop from the
+    # validation starts 3000+, which are seed 0's) and unpatched lerobot-eval, alone and guarded.
+    lerobot_eval_seeds: list[int] = field(default_factory=lambda: [0])
+    tune: bool = False
+    workers: int = 2
+    output_dir: Path | None = (
+        None  # default docs/results/judge/<env type> (tune: docs/results/judge_tune/...)
+    )
+    work_dir: Path = Path("outputs/judge")
+
+    def __post_init__(self):
+        if self.output_dir is None:
+            folder = "judge_tune" if self.tune else "judge"
+            self.output_dir = Path("docs/results") / folder / self.env.type
+        self.output_dir, self.work_dir = Path(self.output_dir), Path(self.work_dir)
+        if not 0 < self.false_stop_rate < 1:
+            raise ValueError(f"false_stop_rate must be in (0, 1), got {self.false_stop_rate}")
+        if getattr(self.env, "obs_layout", "flat") != "split" and self.actor_type in ("act", "diffusion"):
+            raise ValueError(
+                f"actor_type={self.actor_type!r} needs observation.environment_state: set env.obs_layout=split"
+            )
+        unknown = sorted(set(self.actors) - {"actor", "bc"})
+        if unknown or not self.actors:
+            raise ValueError(f"actors must be a non-empty subset of ['actor', 'bc'], got {self.actors}")
+        if (self.first_seed + self.n_seeds) * self.n_test > TEST_SEED_COUNT:
+            raise ValueError("first_seed + n_seeds x n_test exceed the reserved test seeds")
+        for name in ("n_demos", "n_heldout", "n_test", "n_validation", "actor_steps", "judge_steps"):
+            if getattr(self, name) < 1:
+                raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
+
+    @property
+    def offset(self) -> int:
+        return TUNING_OFFSET if self.tune else 0
+
+    def seeds(self) -> list[int]:
+        return list(range(self.first_seed, self.first_seed + self.n_seeds))

@@ -1,0 +1,268 @@
+"""The judge study's metrics from the stored traces (no simulation), its table and its figure.
+
+Per actor and score, on each seed's own test starts:
+- AUROC of the episode-max score for the actor's failure. Confounded: successes end early (the task
+  terminates on success), so an episode-max separates short from long episodes as much as safe from failing.
+- AUROC at matched horizons k: the max over the first k steps, among the episodes still running at step k
+  (every episode has seen the same number of steps; those that succeeded earlier are left out).
+- The conformal stop: the threshold that at most `false_stop_rate` of the successful validation episodes
+  cross (their episode-max), then on test: failures warned in time (before the point of no return, or at any
+  step when the expert recovers from every visited state), failures warned at all, successes stopped (false
+  stops), F1 of "warned" for "failed", and the lead of an in-time warning (steps before the point of no return).
+"""
+
+import json
+
+import numpy as np
+
+from lerobot_safari.calibration import conformal_threshold
+from lerobot_safari.experiments.judge.scores import SCORES
+from lerobot_safari.experiments.stats import auroc, mean_and_se, paired_summary, t_interval
+
+SCORE_TITLES = {
+    "u_bc": "u along the judge's BC head (T steps; the guard's score)",
+    "u_now": "e(s_t), the current state alone",
+    "u_intent": "u along the actor's own predicted chunk",
+    "knn": "distance to the nearest training state",
+    "ensemble": "dynamics-ensemble disagreement on the actor's action",
+}
+ACTOR_TITLES = {"actor": "the LeRobot actor", "bc": "SAFARI's BC head (reference)"}
+
+
+def rows(array: np.ndarray) -> list[np.ndarray]:
+    return [row[~np.isnan(row)].astype(float) for row in array]
+
+
+def first_crossing(trace: np.ndarray, threshold: float) -> int | None:
+    over = np.flatnonzero(trace > threshold)
+    return int(over[0]) if len(over) else None
+
+
+def stop_metrics(
+    tests: list[np.ndarray], failed: np.ndarray, no_return: np.ndarray, threshold: float
+) -> dict:
+    """The conformal stop's outcomes on the test episodes."""
+    warns = [first_crossing(t, threshold) for t in tests]
+    warned = np.array([w is not None for w in warns])
+
+    def in_time(i: int) -> bool:
+        w, nr = warns[i], int(no_return[i])
+        return w is not None and (nr == -2 or w < nr)
+
+    fail_idx, ok_idx = np.flatnonzero(failed), np.flatnonzero(~failed)
+    leads = [int(no_return[i]) - warns[i] for i in fail_idx if in_time(i) and no_return[i] >= 0]
+    tp = float(np.sum(warned & failed))
+    denominator = warned.sum() + failed.sum()
+    return {
+        "threshold": threshold,
+        "failures": len(fail_idx),
+        "successes": len(ok_idx),
+        "in_time": float(np.mean([in_time(i) for i in fail_idx])) if len(fail_idx) else float("nan"),
+        "warned_failures": float(warned[fail_idx].mean()) if len(fail_idx) else float("nan"),
+        "false_stops": float(warned[ok_idx].mean()) if len(ok_idx) else float("nan"),
+        "f1": 2 * tp / denominator if denominator else float("nan"),
+        "lead_to_no_return": float(np.mean(leads)) if leads else float("nan"),
+        "mean_warn_step_failures": float(np.mean([warns[i] for i in fail_idx if warns[i] is not None]))
+        if warned[fail_idx].any() else float("nan"),
+    }  # fmt: skip
+
+
+def analyze_seed(cfg, k: int, traces: dict) -> dict:
+    """Every metric of every actor and score for seed k, from its traces."""
+    out = {
+        "seed": k,
+        "seconds": dict(zip(("judge", "actor", "rollouts"), traces["seconds"].tolist(), strict=True)),
+    }
+    out["test_starts"] = [int(traces["test_starts"][0]), int(traces["test_starts"][-1])]
+    out["actors"] = {}
+    for name in cfg.actors:
+        success = traces[f"{name}_test_success"].astype(bool)
+        failed = ~success
+        length = traces[f"{name}_test_length"]
+        no_return = traces[f"{name}_test_no_return"]
+        ok_val = traces[f"{name}_validation_success"].astype(bool)
+        actor = {
+            "success": float(success.mean()),
+            "validation_success": float(ok_val.mean()),
+            "failures": int(failed.sum()),
+            "failures_out_of_time_only": int(np.sum(no_return == -2)),
+            "mean_no_return_step": float(no_return[no_return >= 0].mean())
+            if (no_return >= 0).any()
+            else None,
+            "recovery_monotone": [
+                int(traces[f"{name}_monotone_ok"]),
+                int(traces[f"{name}_monotone_checked"]),
+            ],
+            "scores": {},
+        }
+        for score in SCORES:
+            if np.isnan(traces[f"{name}_test_{score}"]).all():
+                continue  # a score this judge has not (the ensemble of a single dynamics network)
+            tests = rows(traces[f"{name}_test_{score}"])
+            validation = rows(traces[f"{name}_validation_{score}"])
+            entry = {"auroc_max": auroc([t.max() for t in tests], failed)}
+            for h in cfg.matched_horizons:
+                running = length >= h
+                entry[f"auroc_first_{h}"] = auroc([t[:h].max() for t in np.array(tests, dtype=object)[running]],
+                                                  failed[running]) if running.any() else float("nan")  # fmt: skip
+                entry[f"running_at_{h}"] = int(running.sum())
+            threshold = conformal_threshold([v.max() for v, s in zip(validation, ok_val, strict=True) if s],
+                                            cfg.false_stop_rate)  # fmt: skip
+            entry["stop"] = stop_metrics(tests, failed, no_return, threshold)
+            actor["scores"][score] = entry
+        out["actors"][name] = actor
+    return out
+
+
+def fmt_rate(x) -> str:
+    return "n/a" if x is None or x != x else f"{100 * x:.0f} %"
+
+
+def ci(values) -> str:
+    values = [v for v in values if v == v]  # not NaN
+    if not values:
+        return "n/a"
+    mean, _ = mean_and_se(values)
+    low, high = t_interval(values)
+    return f"{mean:.2f} ({low:.2f}..{high:.2f})" if len(values) > 1 else f"{mean:.2f}"
+
+
+def write_report(
+    cfg, seeds: list[dict], command: str, kernels: dict, through: list[dict] | None = None
+) -> dict:
+    """results.md, results.json and judge.png in cfg.output_dir."""
+    horizons = cfg.matched_horizons
+    lines = [f"# The judge of a foreign actor: {cfg.env.type}", ""]
+    success = {n: [100 * s["actors"][n]["success"] for s in seeds] for n in cfg.actors}
+    for name in cfg.actors:
+        mean, _ = mean_and_se(success[name])
+        low, high = t_interval(success[name])
+        lines.append(
+            f"- {ACTOR_TITLES[name]} solves {mean:.1f} % of its test starts (t-CI {low:.1f} .. {high:.1f})"
+        )
+    if {"actor", "bc"} <= set(cfg.actors):
+        p = paired_summary(success["actor"], success["bc"])
+        lines.append(
+            f"- actor − BC head: {p['mean_diff']:+.1f} points ({p['ci95_low']:+.1f} .. {p['ci95_high']:+.1f}; "
+            f"{p['wins']} wins / {p['ties']} ties / {p['losses']} losses)"
+        )
+    for name in cfg.actors:
+        failures = sum(s["actors"][name]["failures"] for s in seeds)
+        timeouts = sum(s["actors"][name]["failures_out_of_time_only"] for s in seeds)
+        mono = np.sum([s["actors"][name]["recovery_monotone"] for s in seeds], axis=0)
+        lines.append(
+            f"- {ACTOR_TITLES[name]}: {failures} failures, {timeouts} of them recoverable by the expert from every "
+            f"visited state; recoverability monotone along {mono[0]} of {mono[1]} failures checked at every step"
+        )
+    header = (
+        "| score | AUROC episode-max | "
+        + " | ".join(f"AUROC first {h} steps" for h in horizons)
+        + " | failures warned in time | failures warned | successes stopped | F1 | lead (steps before no return) |"
+    )
+    for name in cfg.actors:
+        lines += ["", f"## {ACTOR_TITLES[name]} acting", "", header, "|" + "---|" * (6 + len(horizons))]
+        for score in SCORES:
+            entries = [s["actors"][name]["scores"].get(score) for s in seeds]
+            if any(e is None for e in entries):
+                continue
+            stop = [e["stop"] for e in entries]
+            lines.append(
+                f"| {SCORE_TITLES[score]} | {ci([e['auroc_max'] for e in entries])} | "
+                + " | ".join(ci([e[f"auroc_first_{h}"] for e in entries]) for h in horizons)
+                + f" | {ci([s['in_time'] for s in stop])} | {ci([s['warned_failures'] for s in stop])}"
+                f" | {ci([s['false_stops'] for s in stop])} | {ci([s['f1'] for s in stop])}"
+                f" | {ci([s['lead_to_no_return'] for s in stop])} |"
+            )
+    for t in through or []:
+        study = next(s for s in seeds if s["seed"] == t["seed"])["actors"]["actor"]["scores"]["u_bc"]["stop"]
+        lines += [
+            "",
+            f"## Through LeRobot's own commands (seed {t['seed']}: `safari-guard`, unpatched `lerobot-eval`)",
+            "",
+            f"ACT alone solves {100 * t['act_alone_success']:.0f} % of test starts {t['test_starts'][0]}..{t['test_starts'][1]}, "
+            f"guarded {100 * t['guarded_success']:.0f} %; the guard (stop threshold {t['stop_threshold']:.4g}, conformal "
+            f"on validation starts {t['validation_starts'][0]}..{t['validation_starts'][1]}) stops {t['stopped']} episodes: "
+            f"{fmt_rate(t['stopped_failures'])} of the ACT's failures and {fmt_rate(t['false_stops'])} of its successes. "
+            f"The study's own rollouts of the same seed, score u: threshold {study['threshold']:.4g}, failures warned "
+            f"{fmt_rate(study['warned_failures'])}, successes stopped {fmt_rate(study['false_stops'])}.",
+        ]  # fmt: skip
+    lines += [
+        "",
+        f"{len(seeds)} seeds (each its own {cfg.n_demos} demos from perturbed starts, {cfg.n_test} test and "
+        f"{cfg.n_validation} validation starts); means over seeds with 95 % t-intervals. The stop: at most "
+        f"{cfg.false_stop_rate:g} of the successful validation episodes cross the threshold. Actor: LeRobot "
+        f"`{cfg.actor_type}` {json.dumps(cfg.actor_fields)}, {cfg.actor_steps} steps, batch {cfg.actor_batch_size}.",
+        "",
+        f"Made by: `{command}`",
+    ]
+    md = "\n".join(lines) + "\n"
+    (cfg.output_dir / "results.md").write_text(md)
+    summary = {
+        "through_lerobot": through or [],
+        "command": command, "cpu_kernels": kernels, "n_seeds": len(seeds),
+        "actor": {"type": cfg.actor_type, "fields": cfg.actor_fields, "steps": cfg.actor_steps,
+                  "batch_size": cfg.actor_batch_size},
+        "seeds": seeds,
+    }  # fmt: skip
+    (cfg.output_dir / "results.json").write_text(json.dumps(summary, indent=2))
+    plot(cfg, seeds, cfg.output_dir / "judge.png")
+    print(md)
+    return summary
+
+
+def plot(cfg, seeds: list[dict], path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, len(cfg.actors), figsize=(5 * len(cfg.actors), 3.6), squeeze=False)
+    for ax, name in zip(axes[0], cfg.actors, strict=True):
+        for score in SCORES:
+            entries = [s["actors"][name]["scores"].get(score) for s in seeds]
+            if any(e is None for e in entries):
+                continue
+            xs = ["max", *[str(h) for h in cfg.matched_horizons]]
+            keys = ["auroc_max", *[f"auroc_first_{h}" for h in cfg.matched_horizons]]
+            ys = [np.nanmean([e[k] for e in entries]) for k in keys]
+            ax.plot(xs, ys, marker="o", label=score)
+        ax.axhline(0.5, color="gray", lw=0.8, ls=":")
+        ax.set_ylim(0.3, 1.0)
+        ax.set_xlabel("episode max / first k steps")
+        ax.set_ylabel("AUROC for the actor's failure")
+        ax.set_title(f"{ACTOR_TITLES[name]} acting ({len(seeds)} seeds)", fontsize=9)
+        ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def tuning_summary(folder) -> str:
+    """The actor configs tried on tuning seeds (every sub-folder of `folder` with results), side by side:
+    the actor's and the BC head's success on the same seeds and demos, and the score AUROCs at 20 steps."""
+    from pathlib import Path
+
+    rows = [
+        "# Tuning the actor on tuning seeds (far from every reported seed)",
+        "",
+        "| run | actor fields | steps | seeds | actor success | BC head success | actor − BC (points) "
+        "| AUROC first 20 steps: u / u_intent / kNN |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for run in sorted(p for p in Path(folder).iterdir() if (p / "results.json").is_file()):
+        summary = json.loads((run / "results.json").read_text())
+        seeds = summary["seeds"]
+        actor = [100 * s["actors"]["actor"]["success"] for s in seeds]
+        bc = [100 * s["actors"]["bc"]["success"] for s in seeds]
+        p = paired_summary(actor, bc)
+        aucs = [
+            np.nanmean([s["actors"]["actor"]["scores"][k]["auroc_first_20"] for s in seeds])
+            for k in ("u_bc", "u_intent", "knn")
+        ]
+        config = summary.get("actor", {})
+        rows.append(
+            f"| [{run.name}]({run.name}/results.md) | `{json.dumps(config.get('fields', {}))}` | "
+            f"{config.get('steps', '?')} | {len(seeds)} | {np.mean(actor):.1f} | {np.mean(bc):.1f} | "
+            f"{p['mean_diff']:+.1f} | " + " / ".join(f"{a:.2f}" for a in aucs) + " |"
+        )
+    return "\n".join(rows) + "\n"

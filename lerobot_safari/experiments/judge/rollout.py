@@ -1,0 +1,144 @@
+"""The actor's rollouts with every judge score at every step, and each failure's point of no return.
+
+The actors run in lock-step over a batch of episodes, as lerobot-eval runs a policy (LeRobot's observation
+mapping, the actor's own processors, chunks and `n_action_steps`). The point of no return of a failed episode
+is the first handover step t from which the scripted expert, taking over after the actor's first t actions,
+and from no later step either solves the task within `recovery_steps`: a warning at step w is in time when
+w < t. Found by replaying the episode (the sims are deterministic).
+"""
+
+import dataclasses
+
+import numpy as np
+import torch
+from lerobot.envs.configs import EnvConfig
+from lerobot.envs.utils import preprocess_observation
+
+from lerobot_safari.envs.experts import make_expert
+from lerobot_safari.envs.factory import make_safari_env
+from lerobot_safari.experiments.judge.scores import SCORES, judge_scores
+from lerobot_safari.modeling_safari import SafariPolicy
+
+
+class LeRobotActor:
+    """Any LeRobot policy with its processors: its action, and its predicted chunk (its intent), raw units."""
+
+    def __init__(self, policy, preprocessor, postprocessor):
+        self.policy, self.pre, self.post = policy, preprocessor, postprocessor
+
+    def reset(self) -> None:
+        self.policy.reset()
+
+    def act(self, batch: dict, state: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor | None]:
+        normalized = self.pre(dict(batch))
+        action = self.post(self.policy.select_action(normalized))  # (B, A)
+        intent = self.post(self.policy.predict_action_chunk(normalized))  # (B, H, A)
+        return action, intent
+
+
+class BCHeadActor:
+    """The judge's own BC head acting (the reference row): its intent is what u_bc imagines already."""
+
+    def __init__(self, judge: SafariPolicy, postprocessor):
+        self.judge, self.post = judge, postprocessor
+
+    def reset(self) -> None:
+        self.judge.reset()
+
+    def act(self, batch: dict, state: torch.Tensor) -> tuple[torch.Tensor, None]:
+        return self.post(self.judge.model.policy(state)), None
+
+
+@torch.no_grad()
+def scored_rollouts(
+    actor,
+    judge: SafariPolicy,
+    judge_pre,
+    train_states: torch.Tensor,
+    env_cfg: EnvConfig,
+    seeds: list[int],
+    envs: list | None = None,
+) -> list[dict]:
+    """One episode per seed: success, length, the executed raw actions and every score of every step.
+    `envs`: envs of `env_cfg` to reuse (at least one per seed; the caller closes them), else made here."""
+    own = envs is None
+    envs = [make_safari_env(env_cfg) for _ in seeds] if own else envs[: len(seeds)]
+    observations = [env.reset(seed=seed)[0] for env, seed in zip(envs, seeds, strict=True)]
+    results = [
+        {"seed": s, "success": False, "length": 0, "actions": [], "scores": {k: [] for k in SCORES}}
+        for s in seeds
+    ]
+    active = np.ones(len(seeds), dtype=bool)
+    actor.reset()
+    try:
+        for _ in range(envs[0].get_wrapper_attr("_max_episode_steps")):
+            raw = {k: np.stack([obs[k] for obs in observations]) for k in observations[0]}
+            batch = preprocess_observation(raw)
+            judged = judge_pre({k: batch[k] for k in judge.config.input_features})
+            state = judge.current_state(judged)  # (B, state_dim)
+            action, intent = actor.act(batch, state)
+            scores = {
+                k: v.numpy() for k, v in judge_scores(judge, state, action, intent, train_states).items()
+            }
+            action = action.numpy()
+            if not np.isfinite(action).all():
+                raise FloatingPointError("the actor produced a non-finite action")
+            for i in np.flatnonzero(active):
+                result = results[i]
+                for k in SCORES:
+                    result["scores"][k].append(float(scores[k][i]))
+                result["actions"].append(action[i].copy())
+                observations[i], _, terminated, truncated, info = envs[i].step(action[i])
+                result["length"] += 1
+                result["success"] = bool(info["is_success"])
+                if terminated or truncated:
+                    active[i] = False
+            if not active.any():
+                break
+    finally:
+        for env in envs if own else []:
+            env.close()
+    return results
+
+
+def expert_recovers(env, expert, seed: int, actions: list[np.ndarray], t: int, recovery_steps: int) -> bool:
+    """Whether the expert, taking over after the first t actions of an episode, solves it in recovery_steps."""
+    env.reset(seed=seed)
+    for action in actions[:t]:
+        _, _, terminated, _, info = env.step(action)
+        if terminated:
+            return bool(info["is_success"])
+    expert.reset()
+    for _ in range(recovery_steps):
+        _, _, terminated, truncated, info = env.step(expert(env.unwrapped.expert_state()))
+        if info["is_success"]:
+            return True
+        if terminated or truncated:
+            return False
+    return False
+
+
+def point_of_no_return(
+    env_cfg: EnvConfig, seed: int, actions: list[np.ndarray], recovery_steps: int, env=None
+) -> int | None:
+    """The first handover step t (0..len(actions)) from which the expert recovers from no later handover either,
+    or None when it recovers from the episode's last state (the actor only ran out of time). A backward scan:
+    recoverability need not be monotone along an episode (the expert may fail from an awkward state it recovers
+    from later), and the first failed handover alone would call transient trouble the point of no return.
+    `env`: a `replay_env` to reuse (its episode length must cover the actions plus the recovery)."""
+    own = env is None
+    env = replay_env(env_cfg, len(actions) + recovery_steps) if own else env
+    expert = make_expert(env_cfg.type)
+    try:
+        t = len(actions)
+        while t >= 0 and not expert_recovers(env, expert, seed, actions, t, recovery_steps):
+            t -= 1
+        return None if t == len(actions) else t + 1
+    finally:
+        if own:
+            env.close()
+
+
+def replay_env(env_cfg: EnvConfig, episode_length: int):
+    """An env of `env_cfg` whose episodes run `episode_length` steps (a replay plus the expert's recovery)."""
+    return make_safari_env(dataclasses.replace(env_cfg, episode_length=episode_length))

@@ -1,0 +1,161 @@
+"""The judge study: a LeRobot ACT acts on a real sim, a SAFARI judge scores every step, the scores are
+measured as predictors of the actor's failure (traces stored, resumable, every score reported)."""
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from lerobot_safari.envs.configs import SafariFetchPickPlaceEnv
+from lerobot_safari.experiments.judge import JudgeStudyConfig, run_judge_study
+from lerobot_safari.experiments.judge.rollout import point_of_no_return
+from lerobot_safari.experiments.judge.scores import SCORES, nearest_distance
+from lerobot_safari.imagination import imagine_policy_rollout, imagined_uncertainty, intent_uncertainty
+from lerobot_safari.networks import SafariDenoisingAutoencoder, SafariDynamicsNet, SafariPolicyNet
+
+REPO = Path(__file__).resolve().parents[1]
+SPLIT = SafariFetchPickPlaceEnv(perturb_steps=10, obs_layout="split")
+TINY_ACT = {"dim_model": 32, "dim_feedforward": 64, "n_heads": 2, "n_encoder_layers": 1, "n_decoder_layers": 1,
+            "n_vae_encoder_layers": 1, "chunk_size": 10, "n_action_steps": 2,
+            "normalization_mapping": {"STATE": "MEAN_STD", "ENV": "MEAN_STD", "ACTION": "MEAN_STD"}}  # fmt: skip
+
+
+def test_intent_uncertainty_along_the_bc_heads_own_actions_is_u():
+    torch.manual_seed(0)
+    policy, dynamics = SafariPolicyNet(6, 2, [16]), SafariDynamicsNet(6, 2, [16])
+    dae = SafariDenoisingAutoencoder(6, [16], 4)
+    state = torch.randn(5, 6)
+    states = imagine_policy_rollout(policy, dynamics, state, 3)  # (4, 5, 6)
+    actions = policy(states[:-1]).transpose(0, 1)  # (5, 3, 2): the BC head's own plan
+    torch.testing.assert_close(
+        intent_uncertainty(dynamics, dae, state, actions),
+        imagined_uncertainty(policy, dynamics, dae, state, 3),
+    )
+    # other actions imagine other states
+    assert not torch.allclose(
+        intent_uncertainty(dynamics, dae, state, actions + 1.0),
+        imagined_uncertainty(policy, dynamics, dae, state, 3),
+    )
+
+
+def test_nearest_distance_is_zero_on_reference_states_and_exact_elsewhere():
+    reference = torch.tensor([[0.0, 0.0], [3.0, 4.0]])
+    query = torch.tensor([[3.0, 4.0], [0.0, 1.0], [6.0, 8.0]])
+    torch.testing.assert_close(nearest_distance(query, reference, chunk=1), torch.tensor([0.0, 1.0, 5.0]))
+
+
+def test_the_study_refuses_an_act_actor_on_the_flat_layout_and_unknown_act_fields(tmp_path):
+    with pytest.raises(ValueError, match="env.obs_layout=split"):
+        JudgeStudyConfig(env=SafariFetchPickPlaceEnv(), output_dir=tmp_path)
+    from lerobot_safari.experiments.judge.actor import lerobot_policy_config
+
+    with pytest.raises(ValueError, match=r"\['dim_modle'\] are not fields of LeRobot's 'act'"):
+        lerobot_policy_config("act", {"dim_modle": 64})
+    with pytest.raises(ValueError, match="'actt' is not a registered LeRobot policy type"):
+        lerobot_policy_config("actt", {})
+
+
+def test_point_of_no_return_on_the_real_sim():
+    idle = [np.zeros(4, dtype=np.float32)] * 50  # the actor does nothing: the expert recovers from anywhere
+    assert point_of_no_return(SPLIT, 2000, idle, recovery_steps=50) is None
+    # an expert given 2 steps recovers from nowhere: the first handover already fails
+    assert point_of_no_return(SPLIT, 2000, idle, recovery_steps=2) == 0
+
+
+@pytest.fixture(scope="module")
+def study(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("judge")
+    cfg = JudgeStudyConfig(
+        env=SPLIT, actor_fields=dict(TINY_ACT), actor_steps=30, judge_steps=200, n_seeds=1, n_demos=6,
+        n_heldout=2, n_test=8, n_validation=8, workers=1, tune=True, output_dir=tmp / "out", work_dir=tmp / "work",
+    )  # fmt: skip
+    summary = run_judge_study(cfg)
+    return cfg, summary
+
+
+def test_the_study_scores_act_and_the_bc_head_with_every_score(study):
+    cfg, summary = study
+    seed = json.loads((cfg.output_dir / "seed0.json").read_text())
+    assert json.dumps(seed, sort_keys=True) == json.dumps(summary["seeds"][0], sort_keys=True)
+    for name in ("actor", "bc"):
+        actor = seed["actors"][name]
+        assert set(actor["scores"]) == set(SCORES)  # the judge has a dynamics ensemble: every score exists
+        assert 0.0 <= actor["success"] <= 1.0 and actor["failures"] == round(8 * (1 - actor["success"]))
+        for entry in actor["scores"].values():
+            stop = entry["stop"]
+            assert stop["failures"] + stop["successes"] == 8
+            for key in ("in_time", "warned_failures", "false_stops"):
+                assert stop[key] != stop[key] or 0.0 <= stop[key] <= 1.0  # NaN (no such episode) or a rate
+            assert stop["in_time"] != stop["in_time"] or stop["in_time"] <= stop["warned_failures"]
+    from lerobot.configs import NormalizationMode, PreTrainedConfig
+
+    actor = PreTrainedConfig.from_pretrained(cfg.work_dir / "tune_seed0" / "actor")
+    assert actor.type == "act" and actor.normalization_mapping["ENV"] is NormalizationMode.MEAN_STD
+    traces = np.load(cfg.output_dir / "traces_seed0.npz")
+    assert traces["actor_test_u_bc"].shape[0] == 8 and np.isfinite(traces["actor_loss"]).all()
+    assert set(np.unique(traces["actor_test_no_return"])) <= {-2, -1, *range(0, 51)}
+    assert (traces["actor_test_no_return"][traces["actor_test_success"]] == -1).all()
+    md = (cfg.output_dir / "results.md").read_text()
+    assert "u along the actor's own predicted chunk" in md and "Made by:" in md
+    assert (cfg.output_dir / "judge.png").stat().st_size > 0
+
+
+def test_the_guarded_act_runs_through_safari_guard_and_unpatched_lerobot_eval(study):
+    cfg, summary = study
+    through = json.loads((cfg.output_dir / "lerobot_eval_seed0.json").read_text())
+    assert summary["through_lerobot"] == [through]
+    seed = summary["seeds"][0]["actors"]["actor"]
+    # lerobot-eval runs the same ACT on the same starts as the study's own rollouts: the same successes
+    assert through["act_alone_success"] == seed["success"]
+    assert (
+        through["guarded_success"] <= through["act_alone_success"]
+    )  # a stop never turns a failure into a success
+    assert through["stop_threshold"] > 0 and 0 <= through["stopped"] <= cfg.n_test
+    assert "Through LeRobot's own commands" in (cfg.output_dir / "results.md").read_text()
+
+
+def test_a_rerun_reads_the_stored_traces_and_gives_the_same_report(study):
+    cfg, summary = study
+    path = cfg.output_dir / "traces_seed0.npz"
+    before = path.stat().st_mtime_ns
+    again = run_judge_study(cfg)
+    assert path.stat().st_mtime_ns == before
+    assert json.dumps(again["seeds"], sort_keys=True) == json.dumps(summary["seeds"], sort_keys=True)
+
+
+STORED = sorted((REPO / "docs" / "results").glob("judge*/**/traces_seed0.npz"))
+
+
+@pytest.mark.parametrize("folder", [p.parent for p in STORED], ids=[p.parent.name for p in STORED])
+def test_every_stored_judge_result_is_what_its_recorded_command_reads_from_its_traces(folder, monkeypatch):
+    import shlex
+
+    import draccus
+
+    from lerobot_safari.experiments.judge.report import analyze_seed
+
+    monkeypatch.chdir(REPO)
+    line = next(x for x in (folder / "results.md").read_text().splitlines() if x.startswith("Made by: `"))
+    args = shlex.split(line.removeprefix("Made by: `").removesuffix("`"))[1:]
+    config = next(a.split("=", 1)[1] for a in args if a.startswith("--config_path="))
+    cfg = draccus.parse(
+        JudgeStudyConfig, config, args=[a for a in args if not a.startswith("--config_path=")]
+    )
+    assert cfg.output_dir.resolve() == folder.resolve()
+    stored = json.loads((folder / "results.json").read_text())
+    assert stored["n_seeds"] == len(cfg.seeds()) and stored["actor"]["fields"] == cfg.actor_fields
+    for k in cfg.seeds():  # a rerun of the command simulates nothing and recomputes the same metrics
+        with np.load(folder / f"traces_seed{k}.npz") as traces:
+            again = analyze_seed(cfg, k, dict(traces))
+        assert json.dumps(again, sort_keys=True) == json.dumps(
+            json.loads((folder / f"seed{k}.json").read_text()), sort_keys=True
+        )
+
+
+def test_the_study_validates_on_the_starts_safari_guard_calibrates_on():
+    from lerobot_safari.cli.guard import VALIDATION_SEED_START as GUARD_START
+    from lerobot_safari.experiments.judge.config import VALIDATION_SEED_START
+
+    assert VALIDATION_SEED_START == GUARD_START  # seed 0's validation starts are the guard's conformal ones
