@@ -10,6 +10,7 @@ from lerobot.envs.configs import EnvConfig
 
 from lerobot_safari.configuration_safari import SafariConfig
 from lerobot_safari.envs.configs import TEST_SEED_COUNT, TEST_SEED_START, SafariFetchPickPlaceEnv
+from lerobot_safari.experiments.launch import SubmititConfig, check_launcher
 from lerobot_safari.record.active import ActiveConfig
 
 # method -> how its extra demos are collected: ("passive" | "dart", {}) or ("active", ActiveConfig overrides);
@@ -80,6 +81,10 @@ class ExperimentConfig:
     tune: bool = False
     # Parallel worker processes (one experiment seed each, one torch thread each).
     workers: int = 1
+    # Where the seeds run: "local" (this process, or `workers` processes here) or "submitit" (one job per
+    # seed on Slurm, or submitit's local executor; its fields under `submitit.`). Resumes per seed either way.
+    launcher: str = "local"
+    submitit: SubmititConfig = field(default_factory=SubmititConfig)
     # A CI smoke run: 1 seed, few demos, tests and training steps.
     quick: bool = False
     output_dir: Path | None = None  # default: docs/results/<experiment>/<task>
@@ -117,6 +122,7 @@ class ExperimentConfig:
         for name in ("n_seeds", "n_test", "train_steps", "final_train_steps", "workers"):
             if getattr(self, name) < 1:
                 raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
+        check_launcher(self.launcher)
 
     @property
     def results_dir(self) -> Path:

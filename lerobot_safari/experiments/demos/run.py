@@ -8,8 +8,7 @@ import logging
 import os
 import shutil
 import time
-from concurrent.futures import ProcessPoolExecutor, as_completed
-from multiprocessing import get_context
+from functools import partial
 from pathlib import Path
 
 import numpy as np
@@ -32,6 +31,7 @@ from lerobot_safari.experiments.demos.config import (
     seed_runs,
 )
 from lerobot_safari.experiments.demos.report import markdown, plot, plot_query_steps, summarize
+from lerobot_safari.experiments.launch import run_seeds
 from lerobot_safari.experiments.made_by import made_by
 from lerobot_safari.experiments.workers import init_worker
 from lerobot_safari.record.active import run_sim_active
@@ -266,14 +266,9 @@ def run_experiment(cfg: ExperimentConfig, made_by: str | None = None) -> dict:
                     failed[k] = f"{type(e).__name__}: {e}"
                 bar.update(1)
 
-            if cfg.workers == 1:
-                for k in todo:
-                    finished(k, lambda k=k: run_and_save_seed(cfg, k, made_by))
-            else:
-                with ProcessPoolExecutor(cfg.workers, mp_context=get_context("spawn")) as pool:
-                    futures = {pool.submit(run_and_save_seed, cfg, k, made_by): k for k in todo}
-                    for future in as_completed(futures):
-                        finished(futures[future], future.result)
+            job = partial(run_and_save_seed, cfg, made_by=made_by)
+            for k, result in run_seeds(job, todo, cfg.launcher, cfg.workers, cfg.submitit, cfg.experiment):
+                finished(k, result)
         if failed:
             raise RuntimeError(f"experiment seeds failed: {failed}")
     seeds = [json.loads(p.read_text()) for p in sorted(out.glob("seed_*.json"))]

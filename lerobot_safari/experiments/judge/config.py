@@ -9,6 +9,7 @@ from lerobot.envs.configs import EnvConfig
 
 from lerobot_safari.configuration_safari import SafariConfig
 from lerobot_safari.envs.configs import TEST_SEED_COUNT, SafariFetchPickPlaceEnv
+from lerobot_safari.experiments.launch import SubmititConfig, check_launcher
 
 VALIDATION_SEED_START = 3000  # outside the test starts (1000-1999); the conformal stop's rollouts
 TUNING_OFFSET = 1_000_000  # --tune=true: every seed of the run far from the reported ones
@@ -80,6 +81,10 @@ class JudgeStudyConfig:
     lerobot_eval_seeds: list[int] = field(default_factory=lambda: [0])
     tune: bool = False
     workers: int = 2
+    # Where the seeds run: "local" (this process, or `workers` processes here) or "submitit" (one job per
+    # seed on Slurm, or submitit's local executor; its fields under `submitit.`). Resumes per seed either way.
+    launcher: str = "local"
+    submitit: SubmititConfig = field(default_factory=SubmititConfig)
     output_dir: Path | None = (
         None  # default docs/results/judge/<env type> (tune: docs/results/judge_tune/...)
     )
@@ -90,6 +95,7 @@ class JudgeStudyConfig:
             folder = "judge_tune" if self.tune else "judge"
             self.output_dir = Path("docs/results") / folder / self.env.type
         self.output_dir, self.work_dir = Path(self.output_dir), Path(self.work_dir)
+        check_launcher(self.launcher)
         if not 0 < self.false_stop_rate < 1:
             raise ValueError(f"false_stop_rate must be in (0, 1), got {self.false_stop_rate}")
         if getattr(self.env, "obs_layout", "flat") != "split" and self.actor_type in ("act", "diffusion"):

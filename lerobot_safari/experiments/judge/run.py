@@ -5,12 +5,10 @@ own test and validation starts, and each failure's point of no return; then the 
 import json
 import logging
 import time
-from concurrent.futures import ProcessPoolExecutor, as_completed
-from multiprocessing import get_context
+from functools import partial
 from pathlib import Path
 
 import numpy as np
-import torch
 from tqdm import tqdm
 
 from lerobot_safari.envs.configs import TEST_SEED_START
@@ -29,6 +27,7 @@ from lerobot_safari.experiments.judge.rollout import (
 )
 from lerobot_safari.experiments.judge.scores import SCORES
 from lerobot_safari.experiments.judge.through_lerobot import guarded_through_lerobot
+from lerobot_safari.experiments.launch import run_seeds
 from lerobot_safari.experiments.made_by import made_by
 from lerobot_safari.experiments.seeds import seed_policy
 from lerobot_safari.experiments.workers import cpu_kernels, init_worker
@@ -161,7 +160,7 @@ def save_seed(cfg: JudgeStudyConfig, k: int) -> int:
 
 
 def _seed_in_worker(cfg: JudgeStudyConfig, k: int) -> int:
-    init_worker(logging.WARNING)
+    init_worker(logging.WARNING)  # one torch thread, in this process or a worker's
     return save_seed(cfg, k)
 
 
@@ -169,15 +168,10 @@ def run_judge_study(cfg: JudgeStudyConfig) -> dict:
     """Every seed (`workers` processes, one thread each), then the metrics and the report from the traces."""
     cfg.output_dir.mkdir(parents=True, exist_ok=True)
     todo = [k for k in cfg.seeds() if not traces_path(cfg, k).exists()]
-    if cfg.workers == 1 or len(todo) <= 1:
-        torch.set_num_threads(1)
-        for k in tqdm(todo, desc="judge study seeds", unit="seed"):
-            save_seed(cfg, k)
-    else:
-        with ProcessPoolExecutor(cfg.workers, mp_context=get_context("spawn")) as pool:
-            jobs = [pool.submit(_seed_in_worker, cfg, k) for k in todo]
-            for job in tqdm(as_completed(jobs), total=len(jobs), desc="judge study seeds", unit="seed"):
-                job.result()
+    workers = 1 if len(todo) <= 1 else cfg.workers
+    jobs = run_seeds(partial(_seed_in_worker, cfg), todo, cfg.launcher, workers, cfg.submitit, "judge")
+    for _, result in tqdm(jobs, total=len(todo), desc="judge study seeds", unit="seed"):
+        result()
     seeds = []
     for k in cfg.seeds():
         with np.load(traces_path(cfg, k)) as stored:
