@@ -45,6 +45,48 @@ def floored_state_stats(config: SafariConfig, dataset_stats: dict | None) -> dic
     return out
 
 
+INSTANCE_SCALE_DIMS = ("barely_varied", "all")
+
+
+def instance_floored_stats(
+    config: SafariConfig, dataset_stats: dict, instance_std: dict | None, dims: str = "barely_varied"
+) -> dict:
+    """The statistics with state dims scaled at least by their spread over task instances: `instance_std`, per
+    state feature, the std of each dim over the initial states of several task instances (what the robot sees
+    at each instance's start, before anyone acts, so no demo is needed). A between-instance difference (another
+    goal, another object position) then reads as about one std, however few demos were trained on, where the
+    training std of one or two demos makes it tens to 10^15 stds.
+
+    dims="barely_varied": only the dims `floored_state_stats` would floor (std below `state_std_floor` x the
+    feature's median), scaled by the larger of the two floors; "all": every dim's std at least its spread."""
+    if dims not in INSTANCE_SCALE_DIMS:
+        raise ValueError(f"instance scale dims must be one of {INSTANCE_SCALE_DIMS}, got {dims!r}")
+    if not dataset_stats or not instance_std:
+        return dataset_stats
+    out = dict(dataset_stats)
+    for key, spread in instance_std.items():
+        if key not in dataset_stats or "std" not in dataset_stats[key]:
+            continue
+        original = dataset_stats[key]["std"]
+        std = torch.as_tensor(original, dtype=torch.float64).flatten()
+        spread = torch.as_tensor(spread, dtype=torch.float64).flatten()
+        if spread.shape != std.shape:
+            raise ValueError(f"instance_std[{key!r}] has {spread.numel()} dims, the dataset's {std.numel()}")
+        if dims == "all":
+            scaled = torch.maximum(std, spread)
+        else:
+            typical = std[std > 0].median() if (std > 0).any() else torch.tensor(0.0, dtype=torch.float64)
+            barely = std < config.state_std_floor * typical
+            scaled = torch.where(barely, torch.maximum(spread, typical), std)
+        shape = np.asarray(original).shape
+        if isinstance(original, torch.Tensor):
+            scaled = scaled.reshape(shape).to(original.dtype)
+        else:
+            scaled = scaled.reshape(shape).numpy().astype(np.asarray(original).dtype)
+        out[key] = {**dataset_stats[key], "std": scaled}
+    return out
+
+
 def affine_normalization(stats: dict, mode, like: Tensor) -> tuple[Tensor, Tensor]:
     """(shift, scale) with normalized = (raw - shift) / scale, as LeRobot's NormalizerProcessorStep computes
     for MEAN_STD, MIN_MAX and IDENTITY (eps 1e-8); NaN (the "not set yet" marker) where statistics are missing."""

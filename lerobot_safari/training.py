@@ -26,6 +26,7 @@ from tqdm import trange
 from lerobot_safari.calibration import OUT_OF_SCALE_STD, in_scale_frames, out_of_scale_dims
 from lerobot_safari.configuration_safari import SafariConfig
 from lerobot_safari.modeling_safari import OBS_STATE_IS_PAD, SAFARI_STATE, SafariPolicy
+from lerobot_safari.normalization import instance_floored_stats
 from lerobot_safari.processor_safari import make_safari_pre_post_processors
 
 
@@ -66,16 +67,23 @@ def episodes_stats(meta: LeRobotDatasetMetadata, episodes: list[int], keys: list
 
 
 def make_policy_for_dataset(
-    config: SafariConfig, meta: LeRobotDatasetMetadata, seed: int, train_episodes: list[int] | None = None
+    config: SafariConfig,
+    meta: LeRobotDatasetMetadata,
+    seed: int,
+    train_episodes: list[int] | None = None,
+    instance_std: dict | None = None,
+    instance_dims: str = "barely_varied",
 ):
     """A fresh SafariPolicy and its processors, with features from the dataset and normalization statistics
-    from `train_episodes` (default: every episode, as lerobot-train does)."""
+    from `train_episodes` (default: every episode, as lerobot-train does); `instance_std` (the spread of each
+    state dim over task instances' initial states) floors the state scales (`instance_floored_stats`)."""
     config.input_features, config.output_features = policy_features_from_meta(meta)
     keys = [*config.input_features, ACTION]
     if train_episodes is None:
         stats = {k: meta.stats[k] for k in keys}
     else:
         stats = episodes_stats(meta, train_episodes, keys)
+    stats = instance_floored_stats(config, stats, instance_std, instance_dims)
     torch.manual_seed(seed)
     policy = SafariPolicy(config, dataset_stats=stats)
     preprocessor, postprocessor = make_safari_pre_post_processors(config, dataset_stats=stats)
@@ -334,16 +342,21 @@ def train_and_calibrate(
     batch_size: int = 64,
     seed: int = 0,
     progress: bool = True,
+    instance_std: dict | None = None,
+    instance_dims: str = "barely_varied",
 ) -> TrainedSafari:
-    """A fresh SAFARI policy trained on `train_episodes` (normalization from those episodes only) and
-    calibrated on `heldout_episodes`, which it never sees."""
+    """A fresh SAFARI policy trained on `train_episodes` (normalization from those episodes only, state scales
+    floored by `instance_std` where given) and calibrated on `heldout_episodes`, which it never sees."""
     overlap = sorted(set(train_episodes) & set(heldout_episodes))
     if overlap:
         raise ValueError(f"held-out episodes must not be trained on; both lists contain {overlap}")
     if not heldout_episodes:
         raise ValueError("calibration needs at least one held-out episode, got none")
     meta = LeRobotDatasetMetadata(repo_id, root=root)
-    policy, pre, post = make_policy_for_dataset(config, meta, seed=seed, train_episodes=train_episodes)
+    policy, pre, post = make_policy_for_dataset(
+        config, meta, seed=seed, train_episodes=train_episodes, instance_std=instance_std,
+        instance_dims=instance_dims,
+    )  # fmt: skip
     data = load_transitions(repo_id, root, train_episodes, config, pre)
     train_policy(policy, data, steps, batch_size, seed=seed, progress=progress)
     calibration = calibrate_policy(

@@ -32,10 +32,12 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 import numpy as np
+from lerobot.utils.constants import OBS_ENV_STATE, OBS_STATE
 from tqdm import tqdm
 
 from lerobot_safari.configuration_safari import SafariConfig
 from lerobot_safari.envs.configs import TEST_SEEDS
+from lerobot_safari.normalization import INSTANCE_SCALE_DIMS
 from lerobot_safari.record.bundle import (  # noqa: F401  (re-exported: the active phase's API in one place)
     SafariBundle,
     checkpoint_dir,
@@ -101,6 +103,14 @@ class ActiveConfig:
     prefix: str = "drop"
     # Retrain after every this many new demos (1 = the paper); 0 = never retrain (keep the first policy).
     retrain_every: int = 1
+    # The gate's scale from few demos: before its first episode the robot looks at this many task instances
+    # (their initial states: each instance reset, nobody acts; on hardware the operator sets up each scene),
+    # and a state dim is scaled at least by its spread over them (`normalization.instance_floored_stats`), so
+    # that another goal or object position reads as about one std, not 10^15, with 1-4 training demos.
+    # 0 = off (the training stds alone, floored by the feature median: `state_std_floor`).
+    scale_instances: int = 0
+    # Which dims that spread floors: "barely_varied" (those the training demos left nearly constant) or "all".
+    scale_dims: str = "barely_varied"
     # Training of each SAFARI policy (gradient steps, minibatch size).
     train_steps: int = 5000
     batch_size: int = 64
@@ -133,7 +143,9 @@ class ActiveConfig:
                 "most uncertain instance from its start: it needs active.gate='uncertainty' and "
                 f"active.demo_from='start', got active.gate={self.gate!r}, active.demo_from={self.demo_from!r}"
             )
-        for name in ("grace_steps", "retrain_every", "n_heldout", "initial_demos", "max_tries", "pool"):
+        for name in (
+            "grace_steps", "retrain_every", "n_heldout", "initial_demos", "max_tries", "pool", "scale_instances"
+        ):  # fmt: skip
             if getattr(self, name) < 0:
                 raise ValueError(f"active.{name} must be >= 0, got {getattr(self, name)}")
         for name in ("train_steps", "batch_size", "ensemble_size", "n_heldout"):
@@ -141,6 +153,14 @@ class ActiveConfig:
                 raise ValueError(f"active.{name} must be >= 1, got {getattr(self, name)}")
         if not 0 < self.miss_decay <= 1:
             raise ValueError(f"active.miss_decay must be in (0, 1] (1 = off), got {self.miss_decay}")
+        if self.scale_dims not in INSTANCE_SCALE_DIMS:
+            raise ValueError(
+                f"active.scale_dims must be one of {INSTANCE_SCALE_DIMS}, got {self.scale_dims!r}"
+            )
+        if self.scale_instances == 1:
+            raise ValueError(
+                "active.scale_instances must be 0 (off) or >= 2 (a spread needs two instances), got 1"
+            )
         if self.oracle_epsilon <= 0:
             raise ValueError(f"active.oracle_epsilon must be > 0, got {self.oracle_epsilon}")
         if self.start_relative is not None and self.start_relative <= 0:
@@ -234,6 +254,8 @@ class ActiveSession:
     extra_log: dict = field(default_factory=dict)
     # Any LeRobot policy as the actor, (policy, preprocessor, postprocessor); None: SAFARI acts (active.actor).
     actor: tuple | None = None
+    # The spread of each state dim over the task instances looked at (active.scale_instances), per feature.
+    instance_std: dict | None = None
 
 
 def read_state(output_dir: Path) -> dict | None:
@@ -351,18 +373,27 @@ def run_active(session: ActiveSession) -> ActiveSummary:
         )
     max_tries = active.max_tries or 20 * target
     bundle, bundle_demos = None, -1
+    # ZERO: the expert acts from step 0 and no policy ever acts or judges, so none is trained (its frames'
+    # uncertainty is recorded as NaN)
+    zero = active.gate == "zero" and not active.pool
+    if active.scale_instances and not zero and "instance_std" not in state:
+        looked = try_seeds(next_seed, active.scale_instances)
+        state["instance_std"] = instance_spread(s.devices, looked)
+        state["instance_seeds"] = looked
+        write_state(out, state)
+    s.instance_std = state.get("instance_std")
     try:
         name = f"{active.gate}, pool {active.pool}" if active.pool else active.gate
         with tqdm(total=target, initial=summary.demos_added, desc=f"active ({name})", unit="demo") as bar:
             while summary.demos_added < target and summary.tries < max_tries:
                 want = policies_schedule(n_initial, summary.demos_added, active.retrain_every)
-                if bundle_demos != want:
+                if bundle_demos != want and not zero:
                     started = time.perf_counter()
                     bundle = acting_bundle(s, want, n_initial, heldout)
                     summary.timings["train_s"] += time.perf_counter() - started
-                    bundle_demos = want
+                bundle_demos = want
                 gate = make_gate(active, bundle, threshold_scale(active, summary.episodes))
-                actor, judge = make_roles(bundle, active.actor, s.actor)
+                actor, judge = (None, None) if zero else make_roles(bundle, active.actor, s.actor)
                 started = time.perf_counter()
                 screened = pool_pending(summary.episodes) if active.pool else []
                 if active.pool and len(screened) >= active.pool:
@@ -372,7 +403,7 @@ def run_active(session: ActiveSession) -> ActiveSummary:
                     log = commit_active_episode(s, rollouts, record, rollout_spec, summary, bundle_demos)
                     log.query_u, log.pool_of = chosen.mean_u, active.pool
                 else:
-                    seed = next_seed if next_seed not in TEST_SEEDS else TEST_SEEDS.stop
+                    seed = try_seeds(next_seed, 1)[0]
                     next_seed = seed + 1
                     on_query = getattr(s.devices.episodes, "alert", None)
                     restart = active.demo_from == "start"
@@ -414,6 +445,27 @@ def run_active(session: ActiveSession) -> ActiveSummary:
     return summary
 
 
+def try_seeds(start: int, n: int) -> list[int]:
+    """The seeds of the next `n` active episodes from `start` on (the reserved test seeds skipped)."""
+    seeds, seed = [], start
+    while len(seeds) < n:
+        seed = seed if seed not in TEST_SEEDS else TEST_SEEDS.stop
+        seeds.append(seed)
+        seed += 1
+    return seeds
+
+
+def instance_spread(devices: Devices, seeds: list[int]) -> dict[str, list[float]]:
+    """The std of every state dim over the initial states of these task instances: each one started (a sim
+    reset to its seed; on hardware the operator sets up the scene) and observed, with nobody acting."""
+    firsts = []
+    for seed in tqdm(seeds, desc="looking at task instances", unit="instance", leave=False):
+        devices.episodes.start(seed)
+        firsts.append(devices.frames.frame(devices.robot.get_observation()))
+    keys = [k for k in (OBS_STATE, OBS_ENV_STATE) if k in firsts[0]]
+    return {k: np.stack([np.asarray(f[k], dtype=np.float64) for f in firsts]).std(0).tolist() for k in keys}
+
+
 def pool_pending(episodes: list[ActiveEpisodeLog]) -> list[ActiveEpisodeLog]:
     """The budgeted gate's screening episodes since its last query (the trailing episodes without one)."""
     pending = []
@@ -441,8 +493,9 @@ def acting_bundle(s: ActiveSession, n_demos: int, n_initial: int, heldout: list[
         return load_bundle(folder)
     train_eps = [e for e in range(n_demos) if e not in heldout]
     bundle = train_bundle(
-        s.config, s.active, s.repo_id, s.demos.root, train_eps, heldout, seed=s.seed + n_demos
-    )
+        s.config, s.active, s.repo_id, s.demos.root, train_eps, heldout, seed=s.seed + n_demos,
+        instance_std=s.instance_std,
+    )  # fmt: skip
     save_bundle(bundle, folder)
     tqdm.write(
         f"trained SAFARI on {len(train_eps)} demos (+{len(heldout)} held out): query threshold "

@@ -83,11 +83,22 @@ def train_bundle(
     train_eps: list[int],
     heldout_eps: list[int],
     seed: int,
+    instance_std: dict | None = None,
 ) -> SafariBundle:
     """Train and calibrate the SAFARI judge (and, for the ensemble gate, its members) on the current demos
-    (`active`: the phase's ActiveConfig: gate, train_steps, batch_size, ensemble_size)."""
+    (`active`: the phase's ActiveConfig: gate, train_steps, batch_size, ensemble_size, scale_dims;
+    `instance_std`: the spread of each state dim over the task instances the robot looked at)."""
+    scales = {"instance_std": instance_std, "instance_dims": active.scale_dims}
     trained = train_and_calibrate(
-        config, repo_id, root, train_eps, heldout_eps, active.train_steps, active.batch_size, seed=seed
+        config,
+        repo_id,
+        root,
+        train_eps,
+        heldout_eps,
+        active.train_steps,
+        active.batch_size,
+        seed=seed,
+        **scales,
     )
     bundle = SafariBundle(trained.policy, trained.preprocessor, trained.postprocessor)
     if active.gate == "ensemble":
@@ -101,6 +112,7 @@ def train_bundle(
                 active.train_steps,
                 active.batch_size,
                 seed=seed + k,
+                **scales,
             ).policy
             for k in range(1, active.ensemble_size)
         ]

@@ -70,6 +70,10 @@ class ExperimentConfig:
     # fig5a: the active method that collects the gamma share (al: SAFARI's gate; any active method of METHODS).
     gamma_method: str = "al"
     retrain_every: int = 1
+    # The gate's scale from few demos (active.scale_instances / scale_dims): task instances looked at before
+    # the first active episode, and which state dims their spread floors. 0 = off.
+    scale_instances: int = 0
+    scale_dims: str = "barely_varied"
     # Gradient steps of the gate's policy (each retraining) and of each method's final policy.
     train_steps: int = 3000
     final_train_steps: int = 3000
@@ -145,7 +149,10 @@ def demo_seed_start(cfg: ExperimentConfig, k: int) -> int:
 
 
 def active_config(cfg: ExperimentConfig, overrides: dict) -> ActiveConfig:
-    settings = {"retrain_every": cfg.retrain_every, **overrides}
+    settings = {
+        "retrain_every": cfg.retrain_every, "scale_instances": cfg.scale_instances, "scale_dims": cfg.scale_dims,
+        **overrides,
+    }  # fmt: skip
     return ActiveConfig(
         **settings, train_steps=cfg.train_steps, batch_size=cfg.batch_size, n_heldout=cfg.n_heldout
     )
@@ -175,13 +182,17 @@ def comparable(settings: dict | None) -> dict | None:
     """Settings without the policy fields that do not enter a result."""
     if not settings or not isinstance(settings.get("policy"), dict):
         return settings
-    passive = settings.get("method", [None])[0] in ("passive", "dart")
+    method = settings.get("method", [None, {}])
+    passive = method[0] in ("passive", "dart")
     policy = {
         k: v
         for k, v in settings["policy"].items()
         if not unused_policy_field(k) and not (passive and k in GATE_POLICY_FIELDS)
     }
-    return {**settings, "policy": policy}
+    out = {**settings, "policy": policy}
+    if passive or (len(method) > 1 and method[1].get("gate") == "zero"):  # no gate policy is trained
+        out = {k: v for k, v in out.items() if k not in SETTING_PRE_VALUES}
+    return out
 
 
 def run_settings(cfg: ExperimentConfig, method: str) -> dict:
@@ -191,6 +202,7 @@ def run_settings(cfg: ExperimentConfig, method: str) -> dict:
         "n_heldout": cfg.n_heldout, "retrain_every": cfg.retrain_every, "train_steps": cfg.train_steps,
         "final_train_steps": cfg.final_train_steps, "batch_size": cfg.batch_size, "n_test": cfg.n_test,
         "tune": cfg.tune, "policy": json.loads(json.dumps(dataclasses.asdict(cfg.policy), default=str)),
+        "scale_instances": cfg.scale_instances, "scale_dims": cfg.scale_dims,
     }  # fmt: skip
 
 
@@ -199,6 +211,8 @@ def run_settings(cfg: ExperimentConfig, method: str) -> dict:
 PRE_FIELD_VALUES = {"state_std_floor": 0.0, "calibration_outlier_std": 0.0}
 # The same for env fields: a result stored without the field was made with this value.
 ENV_PRE_FIELD_VALUES = {"obs_layout": "flat"}
+# The same for the experiment's own settings.
+SETTING_PRE_VALUES = {"scale_instances": 0, "scale_dims": "barely_varied"}
 
 
 def check_reusable(result: dict, cfg: ExperimentConfig, name: str, where: Path) -> dict:
@@ -218,6 +232,9 @@ def check_reusable(result: dict, cfg: ExperimentConfig, name: str, where: Path) 
             if k not in stored["env"] and expected["env"].get(k) == v
         }
         expected = {**expected, "env": {k: v for k, v in expected["env"].items() if k not in added}}
+    if stored:
+        added = {k for k, v in SETTING_PRE_VALUES.items() if k not in stored and expected.get(k) == v}
+        expected = {k: v for k, v in expected.items() if k not in added}
     if stored != expected:
         differ = sorted(k for k in expected if (stored or {}).get(k) != expected[k])
         raise ValueError(
