@@ -1,5 +1,6 @@
 """Uncertainty of a state and of the states the policy is about to visit (paper, Sec. III.B)."""
 
+import numpy as np
 import torch
 from torch import Tensor
 
@@ -61,6 +62,32 @@ def imagined_uncertainty(
     # A state so far out that the networks overflow is maximally unfamiliar: NaN would silently pass every
     # threshold test (NaN > thr is False), inf fails safe (it queries the expert and predicts failure).
     return torch.nan_to_num(u, nan=float("inf"))
+
+
+def imagined_uncertainty_cpu(
+    policy: SafariPolicyNet,
+    dynamics: SafariDynamicsNet,
+    dae: SafariDenoisingAutoencoder,
+    state: Tensor,
+    horizon: int,
+) -> Tensor:
+    """`imagined_uncertainty` for acting on the CPU without gradients, the same equations in numpy
+    (`MLP.numpy_forward`): at batch 1 it costs a fraction of the torch pass (scripts/bench_guard.py), equal to it
+    up to float32 rounding (tests/test_imagination.py). (..., state_dim) -> (...,)."""
+    s = state.detach().to(torch.float32).cpu().numpy()
+    shape = s.shape
+    s = s.reshape(-1, shape[-1])
+    states = [s]
+    with np.errstate(over="ignore", invalid="ignore"):
+        for _ in range(horizon):
+            action = policy.net.numpy_forward(s)
+            s = s + dynamics.net.numpy_forward(np.concatenate([s, action], axis=-1))
+            states.append(s)
+        x = np.stack(states)  # (T + 1, B, state_dim)
+        code = np.maximum(dae.encoder.numpy_forward(x), 0.0)
+        u = np.square(x - dae.decoder.numpy_forward(code)).sum(axis=-1).mean(axis=0)
+    u = torch.from_numpy(u.reshape(shape[:-1]))
+    return torch.nan_to_num(u, nan=float("inf"))  # as imagined_uncertainty: an overflow fails safe
 
 
 def imagine_action_sequence(dynamics: SafariDynamicsNet, state: Tensor, actions: Tensor) -> Tensor:

@@ -15,7 +15,7 @@ from lerobot.utils.constants import ACTION, OBS_STATE
 from torch import Tensor
 
 from lerobot_safari.configuration_safari_guard import SafariGuardConfig
-from lerobot_safari.imagination import intent_uncertainty
+from lerobot_safari.imagination import imagined_uncertainty_cpu, intent_uncertainty
 from lerobot_safari.modeling_safari import SafariPolicy
 
 
@@ -153,7 +153,13 @@ class SafariGuardPolicy(PreTrainedPolicy):
         actor's own predicted chunk (its first T actions) imagined through the judge's dynamics."""
         judged = self.judge_pre({k: batch[k] for k in self.judge.config.input_features})
         if self.config.score == "u":
-            return self.judge.imagined_uncertainty(judged)
+            state, m = self.judge.policy_state(judged), self.judge.model
+            if state.device.type != "cpu":
+                return self.judge.imagined_uncertainty(state)
+            # the numpy pass: the per-step overhead on a robot's CPU (equal up to float32 rounding)
+            return imagined_uncertainty_cpu(
+                m.policy, m.dynamics, m.dae, state, self.judge.config.imagination_horizon
+            )
         chunk = self.actor_post(self.actor.predict_action_chunk(self.actor_pre(dict(batch))))  # (B, H, A) raw
         actions = self.judge.normalized_action(chunk[:, : self.judge.config.imagination_horizon])
         m = self.judge.model

@@ -1,5 +1,6 @@
 """The three SAFARI heads, all built by one `mlp()` builder and all acting on normalized tensors."""
 
+import numpy as np
 import torch
 from torch import Tensor, nn
 
@@ -29,6 +30,27 @@ class MLP(nn.Sequential):
             if i < last:
                 x = x.relu_()
         return x.view(*shape[:-1], x.shape[-1])
+
+    def numpy_forward(self, x: np.ndarray) -> np.ndarray:
+        """The acting pass on a float32 array (..., in_dim) on the CPU, with the same cached weights: numpy's
+        per-op cost at batch 1-32 (~1 us) is a fraction of torch's dispatch (~5-10 us), which dominates
+        these small networks there (the guard's per-step budget, scripts/bench_guard.py)."""
+        layers = self._numpy_layers()
+        last = len(layers) - 1
+        for i, (weight_t, bias) in enumerate(layers):
+            x = x @ weight_t
+            x += bias
+            if i < last:
+                np.maximum(x, 0.0, out=x)
+        return x
+
+    def _numpy_layers(self) -> list[tuple[np.ndarray, np.ndarray]]:
+        layers = self._acting_layers()
+        cache = self.__dict__.get("_numpy_cache")
+        if cache is None or cache[0] is not layers:  # the acting cache was rebuilt: new arrays over it
+            views = [(w.detach().cpu().numpy(), b.detach().cpu().numpy()) for w, b in layers]
+            cache = self.__dict__["_numpy_cache"] = (layers, views)
+        return cache[1]
 
     def _acting_layers(self) -> list[tuple[Tensor, Tensor]]:
         first = self._modules["0"]._parameters["weight"]  # plain dict lookups: this runs ~20 times a step
