@@ -4,7 +4,7 @@ import numpy as np
 import torch
 from torch import Tensor
 
-from lerobot_safari.networks import SafariDenoisingAutoencoder, SafariDynamicsNet, SafariPolicyNet
+from lerobot_safari.networks import SafariDenoisingAutoencoder, SafariDynamicsNet, SafariPolicyNet, numpy_mlp
 
 
 def denoising_error(dae: SafariDenoisingAutoencoder, state: Tensor) -> Tensor:
@@ -77,11 +77,11 @@ def imagined_uncertainty_cpu(
     s = state.detach().to(torch.float32).cpu().numpy()
     shape = s.shape
     s = s.reshape(-1, shape[-1])
+    f, d = policy.net.numpy_layers(), dynamics.net.numpy_layers()  # fetched once per call, not per step
     states = [s]
     with np.errstate(over="ignore", invalid="ignore"):
         for _ in range(horizon):
-            action = policy.net.numpy_forward(s)
-            s = s + dynamics.net.numpy_forward(np.concatenate([s, action], axis=-1))
+            s = s + numpy_mlp(d, np.concatenate([s, numpy_mlp(f, s)], axis=-1))
             states.append(s)
         x = np.stack(states)  # (T + 1, B, state_dim)
         code = np.maximum(dae.encoder.numpy_forward(x), 0.0)

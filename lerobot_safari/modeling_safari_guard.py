@@ -178,10 +178,12 @@ class SafariGuardPolicy(PreTrainedPolicy):
         failed = uncertainty > self.failure_threshold
         before = self._failure_predicted
         if before is None or before.shape != failed.shape:
-            before = torch.zeros_like(failed)
+            before = self._failure_predicted = torch.zeros_like(failed)
             self.stop_steps = [None] * failed.shape[0]
-        self._failure_predicted = before | failed
-        newly = (self._failure_predicted & ~before).nonzero().flatten().tolist()
+        newly = []
+        if bool(failed.any()):  # the common step predicts nothing: no mask arithmetic then
+            self._failure_predicted = before | failed
+            newly = (self._failure_predicted & ~before).nonzero().flatten().tolist()
         for i in newly:
             self.stop_steps[i] = self._steps
         if newly and self.config.stop_on_failure:
@@ -192,7 +194,7 @@ class SafariGuardPolicy(PreTrainedPolicy):
                 [round(float(uncertainty[i]), 3) for i in newly], self.failure_threshold,
                 f"; sending the safe action ({self.config.safe_action}) until reset",
             )  # fmt: skip
-        if self.config.stop_on_failure and bool(self._failure_predicted.any()):
+        if self.config.stop_on_failure and any(step is not None for step in self.stop_steps):
             action = torch.where(
                 self._failure_predicted[:, None].to(action.device), self.safe_action(batch, action), action
             )

@@ -35,19 +35,13 @@ class MLP(nn.Sequential):
         """The acting pass on a float32 array (..., in_dim) on the CPU, with the same cached weights: numpy's
         per-op cost at batch 1-32 (~1 us) is a fraction of torch's dispatch (~5-10 us), which dominates
         these small networks there (the guard's per-step budget, scripts/bench_guard.py)."""
-        layers = self._numpy_layers()
-        last = len(layers) - 1
-        for i, (weight_t, bias) in enumerate(layers):
-            x = x @ weight_t
-            x += bias
-            if i < last:
-                np.maximum(x, 0.0, out=x)
-        return x
+        return numpy_mlp(self.numpy_layers(), x)
 
-    def _numpy_layers(self) -> list[tuple[np.ndarray, np.ndarray]]:
+    def numpy_layers(self) -> list[tuple[np.ndarray, np.ndarray]]:
+        """The acting cache's (W^T, b) as numpy arrays over the same memory (rebuilt with it)."""
         layers = self._acting_layers()
         cache = self.__dict__.get("_numpy_cache")
-        if cache is None or cache[0] is not layers:  # the acting cache was rebuilt: new arrays over it
+        if cache is None or cache[0] is not layers:
             views = [(w.detach().cpu().numpy(), b.detach().cpu().numpy()) for w, b in layers]
             cache = self.__dict__["_numpy_cache"] = (layers, views)
         return cache[1]
@@ -66,6 +60,17 @@ class MLP(nn.Sequential):
                 layers = [(m.weight.detach().t().contiguous(), m.bias.detach()) for m in linears]
             cache = self.__dict__["_acting_cache"] = (first, params, key, layers)
         return cache[3]
+
+
+def numpy_mlp(layers: list[tuple[np.ndarray, np.ndarray]], x: np.ndarray) -> np.ndarray:
+    """x through (W^T, b) layers with ReLU between them (`MLP.numpy_layers`)."""
+    last = len(layers) - 1
+    for i, (weight_t, bias) in enumerate(layers):
+        x = x @ weight_t
+        x += bias
+        if i < last:
+            np.maximum(x, 0.0, out=x)
+    return x
 
 
 def mlp(in_dim: int, hidden_dims: list[int], out_dim: int) -> MLP:

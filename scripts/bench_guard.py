@@ -23,6 +23,7 @@ from lerobot.utils.constants import ACTION, OBS_ENV_STATE, OBS_STATE
 
 from lerobot_safari import SafariConfig, SafariPolicy
 from lerobot_safari.configuration_safari_guard import SafariGuardConfig
+from lerobot_safari.imagination import imagined_uncertainty, imagined_uncertainty_cpu
 from lerobot_safari.modeling_safari_guard import SafariGuardPolicy
 from lerobot_safari.processor_safari_guard import make_safari_guard_pre_post_processors
 
@@ -90,16 +91,33 @@ def main() -> None:
     def guarded():
         return guard_post(guard.select_action(guard_pre(dict(raw))))
 
-    rounds = {"act alone": [], "guarded act": []}
+    # u(s_t) alone, as the guard computes it on the CPU (numpy) and as the torch pass computes it
+    judge, horizon = guard.judge, guard.judge.config.imagination_horizon
+    state = judge.policy_state(
+        guard.judge_pre({k: guard_pre(dict(raw))[k] for k in judge.config.input_features})
+    )
+    m = judge.model
+
+    @torch.no_grad()
+    def u_torch():
+        return imagined_uncertainty(m.policy, m.dynamics, m.dae, state, horizon)
+
+    @torch.no_grad()
+    def u_numpy():
+        return imagined_uncertainty_cpu(m.policy, m.dynamics, m.dae, state, horizon)
+
+    calls = {"act alone": alone, "guarded act": guarded, "u, torch pass": u_torch, "u, numpy pass": u_numpy}
+    rounds = {k: [] for k in calls}
     for _ in range(args.rounds):
-        rounds["act alone"].append(per_call_ms(alone, args.calls))
-        rounds["guarded act"].append(per_call_ms(guarded, args.calls))
+        for name, fn in calls.items():
+            rounds[name].append(per_call_ms(fn, args.calls))
     ms = {k: statistics.median(v) for k, v in rounds.items()}
     out = {
         "command": " ".join(["python scripts/bench_guard.py", *sys.argv[1:]]),
         "ms_per_step": ms,
         "guard_overhead_ms": ms["guarded act"] - ms["act alone"],
-        "imagination_horizon": guard.judge.config.imagination_horizon,
+        "u_torch_over_numpy": ms["u, torch pass"] / ms["u, numpy pass"],
+        "imagination_horizon": horizon,
     }
     print(json.dumps(out, indent=2))
     if args.output:
