@@ -188,7 +188,8 @@ def write_report(
         ]  # fmt: skip
     lines += [
         "",
-        f"{len(seeds)} seeds (each its own {cfg.n_demos} demos from perturbed starts, {cfg.n_test} test and "
+        f"{len(seeds)} seeds (each its own {cfg.n_demos} demos from "
+        f"{'perturbed' if cfg.env.perturb_steps else 'nominal'} starts, {cfg.n_test} test and "
         f"{cfg.n_validation} validation starts); means over seeds with 95 % t-intervals. The stop: at most "
         f"{cfg.false_stop_rate:g} of the successful validation episodes cross the threshold. Actor: LeRobot "
         f"`{cfg.actor_type}` {json.dumps(cfg.actor_fields)}, {cfg.actor_steps} steps, batch {cfg.actor_batch_size}.",
