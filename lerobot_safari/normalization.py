@@ -34,8 +34,8 @@ def floored_state_stats(config: SafariConfig, dataset_stats: dict | None) -> dic
         std = torch.as_tensor(dataset_stats[key]["std"], dtype=torch.float64)
         if not (std > 0).any():
             continue
-        typical = std[std > 0].median()
-        floored = torch.where(std < config.state_std_floor * typical, typical, std)
+        typical, barely = barely_varied(std, config.state_std_floor)
+        floored = torch.where(barely, typical, std)
         original = dataset_stats[key]["std"]
         if isinstance(original, torch.Tensor):
             floored = floored.to(original.dtype)
@@ -43,6 +43,12 @@ def floored_state_stats(config: SafariConfig, dataset_stats: dict | None) -> dic
             floored = floored.numpy().astype(np.asarray(original).dtype)
         out[key] = {**dataset_stats[key], "std": floored}
     return out
+
+
+def barely_varied(std: Tensor, floor: float) -> tuple[Tensor, Tensor]:
+    """(the median std of the varying dims, the mask of dims whose std is below `floor` x that median)."""
+    typical = std[std > 0].median() if (std > 0).any() else torch.zeros((), dtype=std.dtype)
+    return typical, std < floor * typical
 
 
 INSTANCE_SCALE_DIMS = ("barely_varied", "all")
@@ -75,8 +81,7 @@ def instance_floored_stats(
         if dims == "all":
             scaled = torch.maximum(std, spread)
         else:
-            typical = std[std > 0].median() if (std > 0).any() else torch.tensor(0.0, dtype=torch.float64)
-            barely = std < config.state_std_floor * typical
+            typical, barely = barely_varied(std, config.state_std_floor)
             scaled = torch.where(barely, torch.maximum(spread, typical), std)
         shape = np.asarray(original).shape
         if isinstance(original, torch.Tensor):
