@@ -18,10 +18,10 @@ from pathlib import Path
 
 import numpy as np
 from lerobot.envs.configs import EnvConfig
-from lerobot.robots import Robot, RobotConfig
+from lerobot.robots import RobotConfig
 
 from lerobot_safari.envs.configs import ACTION_NAMES
-from lerobot_safari.envs.factory import make_safari_env
+from lerobot_safari.record.sim_devices import SIM_ACTION_NAMES, SafariSimRobot
 
 
 @RobotConfig.register_subclass("safari_sim")
@@ -62,19 +62,17 @@ def state_names(env_cfg: EnvConfig) -> list[str]:
     return list(names) if names else [f"state_{i}" for i in range(dim)]
 
 
-class SafariRolloutRobot(Robot):
-    """A LeRobot `Robot` over a SAFARI gym env with scalar `.pos` features (see the module docstring)."""
+class SafariRolloutRobot(SafariSimRobot):
+    """The record loop's sim robot (`SafariSimRobot`: env lifecycle, seeded reset, step) with scalar `.pos`
+    features and episodes that restart themselves (see the module docstring)."""
 
     config_class = SafariRolloutRobotConfig
     name = "safari_sim"
 
     def __init__(self, config: SafariRolloutRobotConfig):
         super().__init__(config)
-        self.config = config
         self.state_keys = [f"{n}.pos" for n in state_names(config.env)]
         self.action_keys = [f"{n}.pos" for n in ACTION_NAMES]
-        self.env = None
-        self._state: np.ndarray | None = None
         self.seed = config.first_seed
         self.steps = self.zero_actions = 0
         self.episodes: list[dict] = []
@@ -87,32 +85,17 @@ class SafariRolloutRobot(Robot):
     def action_features(self) -> dict:
         return dict.fromkeys(self.action_keys, float)
 
-    @property
-    def is_connected(self) -> bool:
-        return self.env is not None
-
     def connect(self, calibrate: bool = True) -> None:
-        self.env = make_safari_env(self.config.env)
+        super().connect(calibrate)
         self._start(self.config.first_seed)
 
-    @property
-    def is_calibrated(self) -> bool:
-        return True
-
-    def calibrate(self) -> None:
-        """A sim needs no calibration."""
-
-    def configure(self) -> None:
-        """A sim needs no configuration."""
-
     def _start(self, seed: int) -> None:
-        obs, _ = self.env.reset(seed=seed)
-        self._state = np.asarray(obs["agent_pos"], dtype=np.float32)
+        self.reset(seed)
         self.seed, self.steps, self.zero_actions = seed, 0, 0
 
     def get_observation(self) -> dict[str, float]:
-        self._require_connected()
-        return {k: float(v) for k, v in zip(self.state_keys, self._state, strict=True)}
+        state = super().get_observation()["agent_pos"]
+        return {k: float(v) for k, v in zip(self.state_keys, state, strict=True)}
 
     def send_action(self, action: dict[str, float]) -> dict[str, float]:
         """One sim step with the action's `.pos` entries; a dict without them (rollout's return to the initial
@@ -123,12 +106,11 @@ class SafariRolloutRobot(Robot):
         vector = np.array([float(action[k]) for k in self.action_keys], dtype=np.float32)
         if not np.all(np.isfinite(vector)):
             raise FloatingPointError(f"refusing to step the sim with a non-finite action {vector}")
-        obs, _, terminated, truncated, info = self.env.step(vector)
-        self._state = np.asarray(obs["agent_pos"], dtype=np.float32)
+        super().send_action(dict(zip(SIM_ACTION_NAMES, vector.tolist(), strict=True)))
         self.steps += 1
         self.zero_actions += int(not vector.any())
-        if terminated or truncated:
-            self._log_episode(bool(info["is_success"]))
+        if self.done:
+            self._log_episode(self.success)
             self._start(self.seed + 1)
         return {k: float(v) for k, v in zip(self.action_keys, vector, strict=True)}
 
@@ -145,12 +127,3 @@ class SafariRolloutRobot(Robot):
             path.parent.mkdir(parents=True, exist_ok=True)
             with path.open("a") as f:
                 f.write(json.dumps(record) + "\n")
-
-    def disconnect(self) -> None:
-        if self.env is not None:
-            self.env.close()
-            self.env = None
-
-    def _require_connected(self) -> None:
-        if self.env is None:
-            raise RuntimeError("SafariRolloutRobot is not connected: call connect() first")
