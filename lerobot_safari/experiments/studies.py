@@ -15,6 +15,7 @@ STUDIES = {
     "stop": "lerobot_safari.experiments.stop_study:StopStudyConfig:run_stop_study_config",
     "gates": "lerobot_safari.experiments.gate_study:GateStudyConfig:run_gate_study",
     "judge": "lerobot_safari.experiments.judge:JudgeStudyConfig:run_judge_study",  # SAFARI judges ACT
+    "dagger": "lerobot_safari.experiments.judge.dagger:DaggerStudyConfig:run_dagger_study",  # DAgger for ACT
     "crash": "lerobot_safari.experiments.crash_study:CrashStudyConfig:run_crash_study",
 }
 

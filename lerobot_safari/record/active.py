@@ -120,6 +120,9 @@ class ActiveConfig:
     initial_demos: int = 10
     # Stop after this many active episodes even if fewer demos were collected (0: 20 x the requested demos).
     max_tries: int = 0
+    # Stop once the expert has controlled this many frames (failed takeovers included), whatever the demo
+    # count: a budget of the person's time, equal across gates when they are compared (0 = off).
+    expert_frames: int = 0
     # Checkpoints, full active episodes and the active-phase state. Default: <dataset.root>_active.
     output_dir: Path | None = None
 
@@ -144,7 +147,8 @@ class ActiveConfig:
                 f"active.demo_from='start', got active.gate={self.gate!r}, active.demo_from={self.demo_from!r}"
             )
         for name in (
-            "grace_steps", "retrain_every", "n_heldout", "initial_demos", "max_tries", "pool", "scale_instances"
+            "grace_steps", "retrain_every", "n_heldout", "initial_demos", "max_tries", "pool", "scale_instances",
+            "expert_frames",
         ):  # fmt: skip
             if getattr(self, name) < 0:
                 raise ValueError(f"active.{name} must be >= 0, got {getattr(self, name)}")
@@ -385,7 +389,7 @@ def run_active(session: ActiveSession) -> ActiveSummary:
     try:
         name = f"{active.gate}, pool {active.pool}" if active.pool else active.gate
         with tqdm(total=target, initial=summary.demos_added, desc=f"active ({name})", unit="demo") as bar:
-            while summary.demos_added < target and summary.tries < max_tries:
+            while summary.demos_added < target and summary.tries < max_tries and not spent(active, summary):
                 want = policies_schedule(n_initial, summary.demos_added, active.retrain_every)
                 if bundle_demos != want and not zero:
                     started = time.perf_counter()
@@ -435,7 +439,7 @@ def run_active(session: ActiveSession) -> ActiveSummary:
                 tqdm.write(format_log(log, summary, target))
     finally:
         rollouts.close()
-    if summary.demos_added < target:
+    if summary.demos_added < target and not spent(active, summary):
         logging.warning(
             "stopped after %d active episodes with %d of %d demos (active.max_tries)",
             summary.tries,
@@ -443,6 +447,11 @@ def run_active(session: ActiveSession) -> ActiveSummary:
             target,
         )
     return summary
+
+
+def spent(active: ActiveConfig, summary: ActiveSummary) -> bool:
+    """Whether the expert's frame budget (active.expert_frames) is used up."""
+    return bool(active.expert_frames) and summary.expert_frames >= active.expert_frames
 
 
 def try_seeds(start: int, n: int) -> list[int]:
@@ -583,15 +592,17 @@ def run_sim_active(
     task: str = "t",
     pretrained: SafariBundle | None = None,
     resume: bool = False,
+    actor: tuple | None = None,
 ) -> ActiveSummary:
     """The active phase in a sim on the demos already at `root` (the in-process form of
     `safari-record --mode=active`, for experiments and tests): sim robot, scripted expert, durable datasets.
-    `resume` continues the phase already in `output_dir` (its demos at `root`)."""
+    `resume` continues the phase already in `output_dir` (its demos at `root`); `actor` = (policy,
+    preprocessor, postprocessor): that LeRobot policy acts instead of SAFARI (`--actor.path`)."""
     devices = sim_devices(env_cfg, task)
     demos = DurableRecorder.resume(repo_id, root, env_cfg)
     session = ActiveSession(
         config=config, active=active, demos=demos, repo_id=repo_id, devices=devices, seed=seed,
-        num_demos=num_demos, output_dir=output_dir, pretrained=pretrained, resume=resume,
+        num_demos=num_demos, output_dir=output_dir, pretrained=pretrained, resume=resume, actor=actor,
     )  # fmt: skip
     try:
         return run_active(session)

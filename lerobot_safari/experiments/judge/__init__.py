@@ -9,6 +9,8 @@ predictor of the actor's failure (AUROC, at matched horizons, the conformal stop
                 recover)
     report.py   per-seed metrics from the stored traces, the table, the figure
     run.py      per seed (resumable): demos, actor, judge, rollouts, traces
+    dagger.py   robot-gated DAgger for the actor: judge-gated vs random takeovers, ZERO and PL at equal expert
+                frames, the actor fine-tuned from its checkpoint (configs/dagger_pick_place.yaml)
 """
 
 from lerobot_safari.experiments.judge.config import JudgeStudyConfig

@@ -48,12 +48,19 @@ def train_lerobot_policy(
     seed: int,
     output_dir: Path,
     progress: bool = False,
+    init_from: Path | None = None,
 ) -> tuple[Path, list[float]]:
-    """Train a fresh policy on `episodes` and save it (with its processors) as a LeRobot pretrained folder.
+    """Train a fresh policy on `episodes` (or, with `init_from`, fine-tune that pretrained folder's policy, as
+    `lerobot-train --policy.path=` does: its config and weights, a fresh optimizer, normalization statistics
+    from these episodes) and save it with its processors as a LeRobot pretrained folder.
 
     Returns (the folder, the loss of every step)."""
     meta = LeRobotDatasetMetadata(repo_id, root=root)
-    config = lerobot_policy_config(policy_type, fields)
+    if init_from is None:
+        config = lerobot_policy_config(policy_type, fields)
+    else:
+        config = PreTrainedConfig.from_pretrained(init_from)
+        config.pretrained_path = Path(init_from)
     torch.manual_seed(seed)
     policy = make_policy(config, ds_meta=meta)  # features from the dataset, as lerobot-train builds it
     keys = [*config.input_features, ACTION]

@@ -52,15 +52,16 @@ class BCHeadActor:
 @torch.no_grad()
 def scored_rollouts(
     actor,
-    judge: SafariPolicy,
+    judge: SafariPolicy | None,
     judge_pre,
-    train_states: torch.Tensor,
+    train_states: torch.Tensor | None,
     env_cfg: EnvConfig,
     seeds: list[int],
     envs: list | None = None,
 ) -> list[dict]:
-    """One episode per seed: success, length, the executed raw actions and every score of every step.
-    `envs`: envs of `env_cfg` to reuse (at least one per seed; the caller closes them), else made here."""
+    """One episode per seed: success, length, the executed raw actions and every score of every step (none
+    without a judge: the actor alone). `envs`: envs of `env_cfg` to reuse (at least one per seed; the caller
+    closes them), else made here."""
     own = envs is None
     envs = [make_safari_env(env_cfg) for _ in seeds] if own else envs[: len(seeds)]
     observations = [env.reset(seed=seed)[0] for env, seed in zip(envs, seeds, strict=True)]
@@ -74,18 +75,20 @@ def scored_rollouts(
         for _ in range(envs[0].get_wrapper_attr("_max_episode_steps")):
             raw = {k: np.stack([obs[k] for obs in observations]) for k in observations[0]}
             batch = preprocess_observation(raw)
-            judged = judge_pre({k: batch[k] for k in judge.config.input_features})
-            state = judge.current_state(judged)  # (B, state_dim)
+            state, scores = None, {}
+            if judge is not None:
+                state = judge.current_state(judge_pre({k: batch[k] for k in judge.config.input_features}))
             action, intent = actor.act(batch, state)
-            scores = {
-                k: v.numpy() for k, v in judge_scores(judge, state, action, intent, train_states).items()
-            }
+            if judge is not None:
+                scores = {
+                    k: v.numpy() for k, v in judge_scores(judge, state, action, intent, train_states).items()
+                }
             action = action.numpy()
             if not np.isfinite(action).all():
                 raise FloatingPointError("the actor produced a non-finite action")
             for i in np.flatnonzero(active):
                 result = results[i]
-                for k in SCORES:
+                for k in scores:
                     result["scores"][k].append(float(scores[k][i]))
                 result["actions"].append(action[i].copy())
                 observations[i], _, terminated, truncated, info = envs[i].step(action[i])

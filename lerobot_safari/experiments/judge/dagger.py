@@ -1,0 +1,419 @@
+"""Robot-gated DAgger for a LeRobot actor: the judge asks for help, the actor learns from the corrections.
+
+Per seed: its own initial expert demos (nominal starts), the LeRobot actor (ACT) and the SAFARI judge trained on
+the same ones (the judge calibrated on the held-out last `n_heldout`). Then every arm spends the same budget of
+expert-controlled frames (`expert_frames`, failed takeovers included) on the seed's own active starts, the actor
+is fine-tuned from its checkpoint on the initial demos plus the arm's new data (the same steps and seed for
+every arm), and tested on the seed's own test starts (perturbed, as the active episodes):
+
+    judge   the actor acts, the judge's uncertainty gate hands over to the expert (robot-gated; the data are the
+            expert's takeovers, the full episodes kept with `intervention` as lerobot-rollout's dagger writes it)
+    random  the actor acts, the expert takes over at a step drawn uniformly (a person watching, at random)
+    zero    the expert demonstrates whole episodes from the same perturbed starts (ZERO)
+    pl      the expert demonstrates whole episodes from nominal starts, as the initial demos (passive)
+    none    no new data, the same fine-tuning (the control for the fine-tuning itself)
+
+A false alarm is a takeover in an episode that the actor, left alone from the same start, solves (found by
+rolling the pre-fine-tuning actor out from each active start: the sims are deterministic).
+
+    safari-experiment --config_path=configs/dagger_pick_place.yaml
+"""
+
+import copy
+import dataclasses
+import json
+import logging
+import shutil
+import time
+from dataclasses import dataclass, field
+from functools import partial
+from pathlib import Path
+
+import numpy as np
+from lerobot.datasets import LeRobotDatasetMetadata
+from lerobot.envs.configs import EnvConfig
+from tqdm import tqdm
+
+from lerobot_safari.configuration_safari import SafariConfig
+from lerobot_safari.envs.configs import TEST_SEED_COUNT, TEST_SEED_START, SafariFetchPickPlaceEnv
+from lerobot_safari.experiments.judge.actor import train_lerobot_policy
+from lerobot_safari.experiments.judge.config import ACT_FIELDS, TUNING_OFFSET
+from lerobot_safari.experiments.judge.rollout import LeRobotActor, scored_rollouts
+from lerobot_safari.experiments.launch import SubmititConfig, check_launcher, run_seeds
+from lerobot_safari.experiments.made_by import made_by
+from lerobot_safari.experiments.seeds import seed_policy
+from lerobot_safari.experiments.stats import paired_summary, t_interval
+from lerobot_safari.experiments.workers import cpu_kernels, init_worker
+from lerobot_safari.hub import write_policy_folder
+
+REPO_ID = "local/safari_dagger"
+# arm -> (the active phase's gate or None: no new data, its episodes from perturbed starts)
+ARMS = {
+    "judge": ("uncertainty", True),
+    "random": ("random", True),
+    "zero": ("zero", True),
+    "pl": ("zero", False),
+    "none": (None, True),
+}
+ARM_TITLES = {
+    "judge": "judge-gated takeovers (SAFARI asks)",
+    "random": "random takeovers (a person watching)",
+    "zero": "ZERO: full demos from perturbed starts",
+    "pl": "PL: full demos from nominal starts",
+    "none": "no new data (fine-tuning alone)",
+}
+
+
+@dataclass
+class DaggerStudyConfig:
+    study: str = "dagger"  # the study this config runs (`safari-experiment --config_path=...`)
+    # The split layout (what ACT needs); test and active starts after `perturb_steps` random actions, the
+    # initial demos (and PL's) from nominal starts.
+    env: EnvConfig = field(
+        default_factory=lambda: SafariFetchPickPlaceEnv(perturb_steps=10, obs_layout="split")
+    )
+    # The actor: a LeRobot policy type and its fields (the judge study's ACT), its training and fine-tuning.
+    actor_type: str = "act"
+    actor_fields: dict = field(default_factory=lambda: dict(ACT_FIELDS))
+    actor_steps: int = 4000
+    finetune_steps: int = 2000
+    actor_batch_size: int = 32
+    # The judge: SAFARI on the same initial demos, calibrated on the held-out ones; it is not retrained.
+    judge: SafariConfig = field(default_factory=lambda: SafariConfig(device="cpu", beta=0.0))
+    judge_steps: int = 5000
+    n_demos: int = 10  # initial demos the actor and the judge train on
+    n_heldout: int = 2  # more initial demos, never trained on: the judge's query threshold
+    # Every arm's budget: frames the expert controls (the last episode may overrun it).
+    expert_frames: int = 300
+    max_tries: int = 200  # active episodes per arm at most (a gate that rarely asks stops here)
+    arms: list[str] = field(default_factory=lambda: list(ARMS))
+    n_seeds: int = 10
+    first_seed: int = 0
+    n_test: int = 50
+    tune: bool = False  # every seed far from the reported ones (docs/results/judge_tune/dagger/)
+    workers: int = 2
+    launcher: str = "local"
+    submitit: SubmititConfig = field(default_factory=SubmititConfig)
+    output_dir: Path | None = None  # default docs/results/judge/dagger/<env type>
+    work_dir: Path = Path("outputs/dagger")
+
+    def __post_init__(self):
+        if self.output_dir is None:
+            folder = "judge_tune" if self.tune else "judge"
+            self.output_dir = Path("docs/results") / folder / "dagger" / self.env.type
+        self.output_dir, self.work_dir = Path(self.output_dir), Path(self.work_dir)
+        check_launcher(self.launcher)
+        if getattr(self.env, "obs_layout", "flat") != "split" and self.actor_type in ("act", "diffusion"):
+            raise ValueError(
+                f"actor_type={self.actor_type!r} needs observation.environment_state: set env.obs_layout=split"
+            )
+        unknown = sorted(set(self.arms) - set(ARMS))
+        if unknown or not self.arms:
+            raise ValueError(f"arms must be a non-empty subset of {list(ARMS)}, got {self.arms}")
+        if (self.first_seed + self.n_seeds) * self.n_test > TEST_SEED_COUNT:
+            raise ValueError("first_seed + n_seeds x n_test exceed the reserved test seeds")
+        for name in (
+            "n_demos", "n_heldout", "n_test", "actor_steps", "finetune_steps", "judge_steps", "expert_frames",
+            "max_tries", "n_seeds",
+        ):  # fmt: skip
+            if getattr(self, name) < 1:
+                raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
+
+    @property
+    def offset(self) -> int:
+        return TUNING_OFFSET if self.tune else 0
+
+    def seeds(self) -> list[int]:
+        return list(range(self.first_seed, self.first_seed + self.n_seeds))
+
+    def test_starts(self, k: int) -> list[int]:
+        first = self.offset + TEST_SEED_START + k * self.n_test
+        return list(range(first, first + self.n_test))
+
+    def active_start(self, k: int) -> int:
+        """The first active episode's seed of experiment seed k (every arm the same starts: paired)."""
+        return self.offset + 40_000 + k * 1000
+
+
+def nominal(env_cfg: EnvConfig) -> EnvConfig:
+    return dataclasses.replace(env_cfg, perturb_steps=0)
+
+
+def actor_success(folder: Path, env_cfg: EnvConfig, seeds: list[int]) -> list[bool]:
+    """Whether the actor in this LeRobot policy folder, alone, solves each start."""
+    from lerobot_safari.modeling_safari_guard import load_part
+
+    if not seeds:
+        return []
+    actor = LeRobotActor(*load_part(folder))
+    return [r["success"] for r in scored_rollouts(actor, None, None, None, env_cfg, seeds)]
+
+
+def prepare_seed(cfg: DaggerStudyConfig, k: int, work: Path) -> dict:
+    """Seed k's initial demos, judge and actor (kept in `work`; made once), and the actor's test before any
+    new data."""
+    done = work / "base.json"
+    if done.exists():
+        return json.loads(done.read_text())
+    started = time.perf_counter()
+    demo_seeds = range(cfg.offset + 20_000 + k * 1000, 2**31 - 1)
+    trained = seed_policy(
+        nominal(cfg.env), cfg.judge, work / "initial", REPO_ID, cfg.n_demos, cfg.n_heldout, demo_seeds,
+        cfg.judge_steps, seed=k,
+    )  # fmt: skip
+    write_policy_folder(trained.policy, trained.preprocessor, trained.postprocessor, work / "judge")
+    judge_s = time.perf_counter() - started
+    _, losses = train_lerobot_policy(
+        cfg.actor_type, cfg.actor_fields, REPO_ID, work / "initial", trained.train_episodes, cfg.actor_steps,
+        cfg.actor_batch_size, seed=k, output_dir=work / "actor",
+    )  # fmt: skip
+    actor_s = time.perf_counter() - started - judge_s
+    successes = actor_success(work / "actor", cfg.env, cfg.test_starts(k))
+    base = {
+        "train_episodes": trained.train_episodes,
+        "query_threshold": float(trained.policy.query_threshold),
+        "actor_final_loss": float(np.mean(losses[-100:])),
+        "success": float(np.mean(successes)),
+        "test_successes": successes,
+        "timings": {"judge_s": judge_s, "actor_s": actor_s, "test_s": time.perf_counter() - started - judge_s - actor_s},
+    }  # fmt: skip
+    done.write_text(json.dumps(base, indent=2))
+    return base
+
+
+def collect(cfg: DaggerStudyConfig, k: int, arm: str, work: Path, demos: Path) -> dict:
+    """The arm's active phase on top of the initial demos at `demos`: its log's figures."""
+    from lerobot_safari.modeling_safari_guard import load_part
+    from lerobot_safari.record.active import ActiveConfig, run_sim_active
+    from lerobot_safari.record.bundle import load_bundle_from_policy_path
+
+    gate, perturbed = ARMS[arm]
+    env = cfg.env if perturbed else nominal(cfg.env)
+    policy_acts = gate != "zero"
+    active = ActiveConfig(
+        gate=gate, retrain_every=0, n_heldout=cfg.n_heldout, expert_frames=cfg.expert_frames,
+        max_tries=cfg.max_tries, train_steps=cfg.judge_steps,
+    )  # fmt: skip
+    summary = run_sim_active(
+        copy.deepcopy(cfg.judge), active, env, REPO_ID, demos, work / "arms" / arm / "active",
+        num_demos=cfg.expert_frames, seed=cfg.active_start(k),
+        pretrained=load_bundle_from_policy_path(work / "judge") if policy_acts else None,
+        actor=load_part(work / "actor") if policy_acts else None,
+    )  # fmt: skip
+    episodes = summary.episodes
+    asked = [e for e in episodes if e.query_step is not None]
+    # Would the actor alone have solved the starts where the expert took over?
+    alone = actor_success(work / "actor", env, [e.seed for e in asked])
+    false_alarms = int(sum(alone))
+    return {
+        "expert_frames": summary.expert_frames,
+        "incomplete": summary.expert_frames < cfg.expert_frames,
+        "tries": summary.tries,
+        "takeovers": len(asked),
+        "demos_added": summary.demos_added,
+        "failed_takeovers": summary.failed_takeovers,
+        "false_alarms": false_alarms,
+        "false_alarms_per_100_episodes": 100 * false_alarms / max(summary.tries, 1),
+        # episodes the actor failed without the expert being asked
+        "missed_failures": sum(e.query_step is None and not e.success for e in episodes),
+        "query_steps": [e.query_step for e in asked],
+        "collect_s": summary.timings["episodes_s"],
+    }
+
+
+def run_arm(cfg: DaggerStudyConfig, k: int, arm: str, work: Path, base: dict) -> dict:
+    """One arm of seed k: its new data, the actor fine-tuned on initial + new demos, its test (kept on disk)."""
+    done = work / "arms" / f"{arm}.json"
+    if done.exists():
+        return json.loads(done.read_text())
+    folder = work / "arms" / arm
+    if folder.exists():
+        shutil.rmtree(folder)
+    demos = folder / "demos"
+    shutil.copytree(work / "initial", demos)
+    out = {"arm": arm}
+    if ARMS[arm][0] is None:
+        out.update(expert_frames=0, incomplete=False, tries=0, takeovers=0, demos_added=0, false_alarms=0)
+    else:
+        out.update(collect(cfg, k, arm, work, demos))
+    n_initial = cfg.n_demos + cfg.n_heldout
+    total = LeRobotDatasetMetadata(REPO_ID, root=demos).total_episodes
+    episodes = [*base["train_episodes"], *range(n_initial, total)]  # the held-out demos stay out
+    started = time.perf_counter()
+    train_lerobot_policy(
+        cfg.actor_type, {}, REPO_ID, demos, episodes, cfg.finetune_steps, cfg.actor_batch_size,
+        seed=1000 * k + 7, output_dir=folder / "actor", init_from=work / "actor",
+    )  # fmt: skip
+    out["finetune_s"] = time.perf_counter() - started
+    successes = actor_success(folder / "actor", cfg.env, cfg.test_starts(k))
+    out.update(trained_episodes=len(episodes), success=float(np.mean(successes)), test_successes=successes)
+    done.write_text(json.dumps(out, indent=2))
+    return out
+
+
+def seed_file(cfg: DaggerStudyConfig, k: int) -> Path:
+    return cfg.output_dir / f"seed{k}.json"
+
+
+def save_seed(cfg: DaggerStudyConfig, k: int) -> int:
+    """Seed k (resumable per arm in its work folder); its result file written atomically."""
+    init_worker(logging.WARNING)  # one torch thread, in this process or a worker's
+    path = seed_file(cfg, k)
+    stored = json.loads(path.read_text()) if path.exists() else {}
+    arms = stored.get("arms", {})
+    if all(a in arms for a in cfg.arms):
+        return k
+    work = cfg.work_dir / (f"tune_seed{k}" if cfg.tune else f"seed{k}")
+    work.mkdir(parents=True, exist_ok=True)
+    started = time.perf_counter()
+    base = stored.get("base") or prepare_seed(cfg, k, work)
+    for arm in cfg.arms:
+        arms.setdefault(arm, run_arm(cfg, k, arm, work, base))
+    result = {
+        "seed": k,
+        "test_starts": [cfg.test_starts(k)[0], cfg.test_starts(k)[-1]],
+        "base": base,
+        "arms": arms,
+    }
+    result["seconds"] = stored.get("seconds", 0.0) + time.perf_counter() - started
+    tmp = path.with_suffix(".json.tmp")
+    tmp.write_text(json.dumps(result, indent=2))
+    tmp.replace(path)
+    return k
+
+
+def ci(values, scale: float = 100.0, digits: int = 1) -> str:
+    x = scale * np.asarray(values, dtype=float)
+    low, high = t_interval(x)
+    return f"{x.mean():.{digits}f} ({low:.{digits}f} .. {high:.{digits}f})"
+
+
+def frames_per_point(seeds: list[dict], arm: str) -> float:
+    """Expert frames spent per success point gained over the actor before fine-tuning (pooled over seeds)."""
+    frames = np.mean([s["arms"][arm]["expert_frames"] for s in seeds])
+    gain = 100 * np.mean([s["arms"][arm]["success"] - s["base"]["success"] for s in seeds])
+    return float(frames / gain) if gain > 0 else float("nan")
+
+
+def summarize(cfg: DaggerStudyConfig, seeds: list[dict]) -> dict:
+    arms = [a for a in cfg.arms if all(a in s["arms"] for s in seeds)]
+    table = {}
+    for arm in arms:
+        runs = [s["arms"][arm] for s in seeds]
+        success = [r["success"] for r in runs]
+        table[arm] = {
+            "success": float(np.mean(success)),
+            "success_ci95": list(t_interval(success)),
+            "gain_over_actor": paired_summary(
+                [100 * x for x in success], [100 * s["base"]["success"] for s in seeds]
+            ),
+            "expert_frames": float(np.mean([r["expert_frames"] for r in runs])),
+            "frames_per_point_gained": frames_per_point(seeds, arm),
+            "false_alarms_per_100_episodes": float(np.mean([r.get("false_alarms_per_100_episodes", 0.0) for r in runs])),
+            "tries": float(np.mean([r["tries"] for r in runs])),
+            "incomplete_seeds": [s["seed"] for s, r in zip(seeds, runs, strict=True) if r["incomplete"]],
+        }  # fmt: skip
+    paired = {}
+    if "judge" in arms:
+        for other in arms:
+            if other != "judge":
+                paired[f"judge - {other}"] = paired_summary(
+                    [100 * s["arms"]["judge"]["success"] for s in seeds],
+                    [100 * s["arms"][other]["success"] for s in seeds],
+                )
+    return {
+        "arms": table,
+        "paired": paired,
+        "actor_before": float(np.mean([s["base"]["success"] for s in seeds])),
+    }
+
+
+def markdown(cfg: DaggerStudyConfig, seeds: list[dict], summary: dict, command: str) -> str:
+    before = [s["base"]["success"] for s in seeds]
+    lines = [
+        f"# Robot-gated DAgger for a LeRobot actor: {cfg.env.type}",
+        "",
+        f"The actor before any new data solves {ci(before)} % of its test starts. Every arm then spends "
+        f"{cfg.expert_frames} expert frames; the actor is fine-tuned from its checkpoint ({cfg.finetune_steps} "
+        "steps) on its initial demos plus the arm's new data.",
+        "",
+        "| arm | success % (t-CI) | gain over the actor before (points) | expert frames | frames per point gained "
+        "| false alarms per 100 episodes | episodes | seeds short of the budget |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for arm, row in summary["arms"].items():
+        g = row["gain_over_actor"]
+        alarms = f"{row['false_alarms_per_100_episodes']:.1f}" if ARMS[arm][0] is not None else "—"
+        lines.append(
+            f"| {ARM_TITLES[arm]} | {ci([s['arms'][arm]['success'] for s in seeds])} | {g['mean_diff']:+.1f} "
+            f"({g['ci95_low']:+.1f} .. {g['ci95_high']:+.1f}) | {row['expert_frames']:.0f} | "
+            f"{row['frames_per_point_gained']:.1f} | {alarms} | {row['tries']:.1f} | "
+            f"{len(row['incomplete_seeds'])} |"
+        )
+    if summary["paired"]:
+        lines += [
+            "",
+            "| paired (points, per seed) | mean | 95 % t-CI | wins / ties / losses |",
+            "|---|---|---|---|",
+        ]
+        for name, p in summary["paired"].items():
+            lines.append(
+                f"| {name} | {p['mean_diff']:+.1f} | {p['ci95_low']:+.1f} .. {p['ci95_high']:+.1f} | "
+                f"{p['wins']} / {p['ties']} / {p['losses']} |"
+            )
+    lines += [
+        "",
+        f"{len(seeds)} seeds, each its own {cfg.n_demos} initial demos (+{cfg.n_heldout} held out for the judge's "
+        f"threshold, nominal starts), active starts and {cfg.n_test} test starts (after {cfg.env.perturb_steps} "
+        "random actions). A false alarm: a takeover in an episode the actor alone solves from the same start. "
+        f"Actor: LeRobot `{cfg.actor_type}` {json.dumps(cfg.actor_fields)}, {cfg.actor_steps} steps, batch "
+        f"{cfg.actor_batch_size}.",
+        "",
+        f"Made by: `{command}`",
+    ]
+    return "\n".join(lines) + "\n"
+
+
+def plot(summary: dict, path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    arms = list(summary["arms"])
+    means = [100 * summary["arms"][a]["success"] for a in arms]
+    low = [100 * summary["arms"][a]["success_ci95"][0] for a in arms]
+    high = [100 * summary["arms"][a]["success_ci95"][1] for a in arms]
+    errors = np.nan_to_num([np.subtract(means, low), np.subtract(high, means)])
+    fig, ax = plt.subplots(figsize=(6, 3.4))
+    ax.bar(arms, means, yerr=errors, capsize=4, color="#4c72b0")
+    ax.axhline(100 * summary["actor_before"], color="gray", ls=":", label="actor before new data")
+    ax.set_ylabel("test success (%)")
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def run_dagger_study(cfg: DaggerStudyConfig) -> dict:
+    """Every seed (`workers` processes, one thread each; resumable per seed and arm), then the report."""
+    cfg.output_dir.mkdir(parents=True, exist_ok=True)
+    todo = [
+        k for k in cfg.seeds()
+        if not seed_file(cfg, k).exists()
+        or not set(cfg.arms) <= set(json.loads(seed_file(cfg, k).read_text())["arms"])
+    ]  # fmt: skip
+    workers = 1 if len(todo) <= 1 else cfg.workers
+    jobs = run_seeds(partial(save_seed, cfg), todo, cfg.launcher, workers, cfg.submitit, "dagger")
+    for _, result in tqdm(jobs, total=len(todo), desc="dagger study seeds", unit="seed"):
+        result()
+    seeds = [json.loads(seed_file(cfg, k).read_text()) for k in cfg.seeds()]
+    summary = summarize(cfg, seeds)
+    command = made_by()
+    md = markdown(cfg, seeds, summary, command)
+    (cfg.output_dir / "results.md").write_text(md)
+    stored = {"command": command, "cpu_kernels": cpu_kernels(), "n_seeds": len(seeds), **summary}
+    (cfg.output_dir / "results.json").write_text(json.dumps(stored, indent=2))
+    plot(summary, cfg.output_dir / "dagger.png")
+    print(md)
+    return stored

@@ -1,0 +1,106 @@
+"""Robot-gated DAgger for a LeRobot ACT on the real pick-place sim: every arm spends the same expert-frame
+budget, the judge's and the random takeovers keep policy frames and corrections with `intervention`, the actor
+is fine-tuned from its checkpoint, and the study resumes without simulating again."""
+
+import json
+
+import numpy as np
+import pytest
+from lerobot.datasets import LeRobotDataset
+
+from lerobot_safari.envs.configs import SafariFetchPickPlaceEnv
+from lerobot_safari.experiments.judge.dagger import ARMS, DaggerStudyConfig, run_dagger_study
+from lerobot_safari.modeling_safari_guard import load_part
+from lerobot_safari.record.active import ActiveConfig
+from lerobot_safari.record.features import INTERVENTION
+
+TINY_ACT = {"dim_model": 32, "dim_feedforward": 64, "n_heads": 2, "n_encoder_layers": 1, "n_decoder_layers": 1,
+            "n_vae_encoder_layers": 1, "chunk_size": 10, "n_action_steps": 1, "use_vae": False,
+            "normalization_mapping": {"STATE": "MEAN_STD", "ENV": "MEAN_STD", "ACTION": "MEAN_STD"}}  # fmt: skip
+BUDGET = 40
+
+
+@pytest.fixture(scope="module")
+def study(tmp_path_factory):
+    root = tmp_path_factory.mktemp("dagger")
+    cfg = DaggerStudyConfig(
+        env=SafariFetchPickPlaceEnv(perturb_steps=10, obs_layout="split"), actor_fields=TINY_ACT,
+        actor_steps=30, finetune_steps=20, judge_steps=100, n_demos=3, n_heldout=1, expert_frames=BUDGET,
+        max_tries=30, n_seeds=1, n_test=4, tune=True, workers=1, output_dir=root / "out", work_dir=root / "work",
+    )  # fmt: skip
+    return cfg, run_dagger_study(cfg)
+
+
+def test_every_arm_spends_the_same_expert_frame_budget(study):
+    cfg, summary = study
+    seed = json.loads((cfg.output_dir / "seed0.json").read_text())
+    assert set(seed["arms"]) == set(ARMS)
+    episode_length = cfg.env.episode_length
+    for arm, run in seed["arms"].items():
+        if ARMS[arm][0] is None:
+            assert run["expert_frames"] == 0 and run["trained_episodes"] == cfg.n_demos
+            continue
+        # stopped by the budget (not the try limit), overrunning it by at most one episode
+        assert not run["incomplete"], arm
+        assert BUDGET <= run["expert_frames"] < BUDGET + episode_length, arm
+        assert run["trained_episodes"] == cfg.n_demos + run["demos_added"], arm
+    # ZERO and PL: the expert from step 0 of every episode; the random gate: a takeover in every episode
+    assert all(s == 0 for s in seed["arms"]["zero"]["query_steps"])
+    assert seed["arms"]["random"]["takeovers"] == seed["arms"]["random"]["tries"]
+    assert set(summary["arms"]) == set(ARMS) and set(summary["paired"]) == {
+        f"judge - {a}" for a in ARMS if a != "judge"
+    }
+    for name in ("results.md", "results.json", "dagger.png"):
+        assert (cfg.output_dir / name).stat().st_size > 0
+
+
+def test_takeover_episodes_keep_policy_frames_and_corrections_with_intervention(study):
+    cfg, _ = study
+    seed = json.loads((cfg.output_dir / "seed0.json").read_text())
+    for arm in ("judge", "random"):
+        active = cfg.work_dir / "tune_seed0" / "arms" / arm / "active" / "rollouts"
+        data = LeRobotDataset("local/safari_dagger_rollouts", root=active).hf_dataset.with_format("numpy")
+        flags = np.asarray(data[INTERVENTION]).reshape(-1).astype(bool)
+        episodes = np.asarray(data["episode_index"])
+        assert len(np.unique(episodes)) == seed["arms"][arm]["tries"]
+        assert flags.sum() == seed["arms"][arm]["expert_frames"]
+        for e in np.unique(episodes):  # policy frames, then (after a takeover) only the expert's
+            f = flags[episodes == e]
+            assert not np.any(f[:-1] & ~f[1:]), f"{arm} episode {e}: the expert handed back"
+    random_steps = seed["arms"]["random"]["query_steps"]
+    assert any(step > 0 for step in random_steps), "random takeovers should let the actor act first"
+    demos = LeRobotDataset(
+        "local/safari_dagger", root=cfg.work_dir / "tune_seed0" / "arms" / "judge" / "demos"
+    )
+    assert demos.num_episodes == cfg.n_demos + cfg.n_heldout + seed["arms"]["judge"]["demos_added"]
+
+
+def test_the_actor_is_fine_tuned_from_its_checkpoint(study):
+    cfg, _ = study
+    work = cfg.work_dir / "tune_seed0"
+    base = load_part(work / "actor")[0].state_dict()
+    tuned_policy = load_part(work / "arms" / "pl" / "actor")[0]
+    assert tuned_policy.config.type == "act"
+    tuned = tuned_policy.state_dict()
+    moved = sum(float((tuned[k] - base[k]).abs().sum()) for k in base if base[k].is_floating_point())
+    assert moved > 0, "fine-tuning changed nothing"
+    # 20 steps from the checkpoint stay near it (a fresh initialization would be about `scale` away)
+    scale = sum(float(base[k].abs().sum()) for k in base if base[k].is_floating_point())
+    assert moved < 0.2 * scale
+
+
+def test_a_rerun_resumes_without_simulating(study):
+    cfg, summary = study
+    before = (cfg.output_dir / "seed0.json").stat().st_mtime_ns
+    again = run_dagger_study(cfg)
+    assert (cfg.output_dir / "seed0.json").stat().st_mtime_ns == before
+    assert json.dumps(again["arms"]) == json.dumps(summary["arms"])  # NaN-aware (one seed: no interval)
+
+
+def test_bad_settings_name_the_field(tmp_path):
+    with pytest.raises(ValueError, match="active.expert_frames must be >= 0"):
+        ActiveConfig(expert_frames=-1)
+    with pytest.raises(ValueError, match=r"arms must be a non-empty subset"):
+        DaggerStudyConfig(arms=["judge", "dagger"], output_dir=tmp_path)
+    with pytest.raises(ValueError, match="env.obs_layout=split"):
+        DaggerStudyConfig(env=SafariFetchPickPlaceEnv(), output_dir=tmp_path)
