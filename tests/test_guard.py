@@ -174,3 +174,17 @@ def test_robot_gated_dagger_with_act_acting_and_safari_judging(guarded):
             not flags[: step if step is not None else len(flags)].any() and flags[step or len(flags) :].all()
         )
     assert "LeRobot policy" in (root / "README.md").read_text()
+    # ACT then learns from its corrections, from its checkpoint, with LeRobot's own trainer
+    run(
+        "lerobot-train", f"--policy.path={guarded['actor']}", "--dataset.repo_id=local/guard_demos",
+        f"--dataset.root={root}", f"--output_dir={guarded['tmp'] / 'act_dagger'}", "--steps=2", "--batch_size=8",
+        "--save_freq=2", "--num_workers=0", "--policy.device=cpu", "--policy.push_to_hub=false", cwd=guarded["tmp"],
+    )  # fmt: skip
+    from lerobot_safari.modeling_safari_guard import load_part
+
+    before = load_part(guarded["actor"])[0].state_dict()
+    after = load_part(guarded["tmp"] / "act_dagger" / "checkpoints" / "last" / "pretrained_model")[
+        0
+    ].state_dict()
+    assert before.keys() == after.keys()
+    assert any(not torch.equal(before[k], after[k]) for k in before if before[k].is_floating_point())

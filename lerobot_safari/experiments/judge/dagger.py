@@ -311,6 +311,8 @@ def summarize(cfg: DaggerStudyConfig, seeds: list[dict]) -> dict:
             "frames_per_point_gained": frames_per_point(seeds, arm),
             "false_alarms_per_100_episodes": float(np.mean([r.get("false_alarms_per_100_episodes", 0.0) for r in runs])),
             "tries": float(np.mean([r["tries"] for r in runs])),
+            "takeovers": float(np.mean([r["takeovers"] for r in runs])),
+            "mean_takeover_step": float(np.mean([q for r in runs for q in r.get("query_steps", [])] or [np.nan])),
             "incomplete_seeds": [s["seed"] for s, r in zip(seeds, runs, strict=True) if r["incomplete"]],
         }  # fmt: skip
     paired = {}
@@ -338,8 +340,8 @@ def markdown(cfg: DaggerStudyConfig, seeds: list[dict], summary: dict, command: 
         "steps) on its initial demos plus the arm's new data.",
         "",
         "| arm | success % (t-CI) | gain over the actor before (points) | expert frames | frames per point gained "
-        "| false alarms per 100 episodes | episodes | seeds short of the budget |",
-        "|---|---|---|---|---|---|---|---|",
+        "| false alarms per 100 episodes | episodes | takeovers (mean step) | seeds short of the budget |",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
     for arm, row in summary["arms"].items():
         g = row["gain_over_actor"]
@@ -348,6 +350,7 @@ def markdown(cfg: DaggerStudyConfig, seeds: list[dict], summary: dict, command: 
             f"| {ARM_TITLES[arm]} | {ci([s['arms'][arm]['success'] for s in seeds])} | {g['mean_diff']:+.1f} "
             f"({g['ci95_low']:+.1f} .. {g['ci95_high']:+.1f}) | {row['expert_frames']:.0f} | "
             f"{row['frames_per_point_gained']:.1f} | {alarms} | {row['tries']:.1f} | "
+            f"{row['takeovers']:.1f} ({row['mean_takeover_step']:.1f}) | "
             f"{len(row['incomplete_seeds'])} |"
         )
     if summary["paired"]:
