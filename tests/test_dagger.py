@@ -2,6 +2,7 @@
 budget, the judge's and the random takeovers keep policy frames and corrections with `intervention`, the actor
 is fine-tuned from its checkpoint, and the study resumes without simulating again."""
 
+import dataclasses
 import json
 
 import numpy as np
@@ -26,7 +27,8 @@ def study(tmp_path_factory):
     cfg = DaggerStudyConfig(
         env=SafariFetchPickPlaceEnv(perturb_steps=10, obs_layout="split"), actor_fields=TINY_ACT,
         actor_steps=30, finetune_steps=20, judge_steps=100, n_demos=3, n_heldout=1, expert_frames=BUDGET,
-        max_tries=30, n_seeds=1, n_test=4, tune=True, workers=1, output_dir=root / "out", work_dir=root / "work",
+        max_tries=30, n_seeds=1, n_test=4, n_validation=4, tune=True, workers=1, output_dir=root / "out",
+        work_dir=root / "work",
     )  # fmt: skip
     return cfg, run_dagger_study(cfg)
 
@@ -97,9 +99,41 @@ def test_a_rerun_resumes_without_simulating(study):
     assert json.dumps(again["arms"]) == json.dumps(summary["arms"])  # NaN-aware (one seed: no interval)
 
 
+def test_the_judge_arm_records_its_threshold_and_reruns_alone_under_the_other_rule(study):
+    cfg, _ = study
+    arms = cfg.work_dir / "tune_seed0" / "arms"
+    first = json.loads((cfg.output_dir / "seed0.json").read_text())["arms"]
+    validation = json.loads((cfg.work_dir / "tune_seed0" / "validation.json").read_text())
+    assert validation["episodes"] == cfg.n_validation
+    judge = first["judge"]
+    assert judge["gate_threshold"] == "validation"
+    if np.isfinite(validation["threshold"]):
+        assert (
+            judge["query_threshold_from"] == "validation"
+            and judge["query_threshold"] == validation["threshold"]
+        )
+    else:  # too few successful validation episodes for a conformal level: the judge's own threshold
+        assert judge["query_threshold_from"].startswith("heldout")
+    others = {a: (arms / f"{a}.json").stat().st_mtime_ns for a in ARMS if a != "judge"}
+    heldout = dataclasses.replace(cfg, gate_threshold="heldout")
+    again = json.loads(json.dumps(run_dagger_study(heldout)))
+    rerun = json.loads((cfg.output_dir / "seed0.json").read_text())["arms"]
+    assert (
+        rerun["judge"]["gate_threshold"] == "heldout" and rerun["judge"]["query_threshold_from"] == "heldout"
+    )
+    base = json.loads((cfg.work_dir / "tune_seed0" / "base.json").read_text())
+    assert rerun["judge"]["query_threshold"] == base["query_threshold"]
+    assert {a: (arms / f"{a}.json").stat().st_mtime_ns for a in others} == others  # only the judge arm reran
+    assert all(rerun[a] == first[a] for a in others) and set(again["arms"]) == set(ARMS)
+
+
 def test_bad_settings_name_the_field(tmp_path):
     with pytest.raises(ValueError, match="active.expert_frames must be >= 0"):
         ActiveConfig(expert_frames=-1)
+    with pytest.raises(ValueError, match="active.query_threshold must be a finite number > 0"):
+        ActiveConfig(query_threshold=0.0)
+    with pytest.raises(ValueError, match="gate_threshold must be one of"):
+        DaggerStudyConfig(gate_threshold="conformal", output_dir=tmp_path)
     with pytest.raises(ValueError, match=r"arms must be a non-empty subset"):
         DaggerStudyConfig(arms=["judge", "dagger"], output_dir=tmp_path)
     with pytest.raises(ValueError, match="env.obs_layout=split"):

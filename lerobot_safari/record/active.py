@@ -77,6 +77,11 @@ class ActiveConfig:
     # Uncertainty gate: if set (r > 1), also require u(s_t) > r * u(s_0), so that an unfamiliar start alone
     # does not trigger a query but a drifting policy does.
     start_relative: float | None = None
+    # Uncertainty gate: a fixed query threshold in place of the judge's calibrated one (None: the judge's, from
+    # its held-out demos), e.g. the conformal threshold over the acting policy's own successful validation
+    # rollouts that `safari-guard --validation_episodes` prints: a foreign actor's starts may lie farther from
+    # the demos than the held-out ones, and then the judge's threshold asks at step 0 of every episode.
+    query_threshold: float | None = None
     # Uncertainty gate: after every active episode that failed without asking, the query threshold x this for
     # the rest of the phase (1 = off, the paper): a stall remedy (docs/results/fig5a/miss_decay_0.75/).
     miss_decay: float = 1.0
@@ -167,6 +172,12 @@ class ActiveConfig:
             )
         if self.oracle_epsilon <= 0:
             raise ValueError(f"active.oracle_epsilon must be > 0, got {self.oracle_epsilon}")
+        if self.query_threshold is not None and not (
+            math.isfinite(self.query_threshold) and self.query_threshold > 0
+        ):
+            raise ValueError(
+                f"active.query_threshold must be a finite number > 0, got {self.query_threshold}"
+            )
         if self.start_relative is not None and self.start_relative <= 0:
             raise ValueError(f"active.start_relative must be > 0, got {self.start_relative}")
 
@@ -214,7 +225,8 @@ def make_gate(active: ActiveConfig, bundle: SafariBundle, scale: float = 1.0) ->
     if active.pool:  # the budgeted gate's screening episodes: the policy acts to the end, u is scored
         return NeverGate()
     if active.gate == "uncertainty":
-        threshold = scale * bundle.policy.query_threshold
+        base = bundle.policy.query_threshold if active.query_threshold is None else active.query_threshold
+        threshold = scale * base
         return UncertaintyGate(threshold, active.grace_steps, active.start_relative)
     if active.gate == "zero":
         return ZeroGate()

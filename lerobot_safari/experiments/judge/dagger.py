@@ -37,7 +37,7 @@ from tqdm import tqdm
 from lerobot_safari.configuration_safari import SafariConfig
 from lerobot_safari.envs.configs import TEST_SEED_COUNT, TEST_SEED_START, SafariFetchPickPlaceEnv
 from lerobot_safari.experiments.judge.actor import train_lerobot_policy
-from lerobot_safari.experiments.judge.config import ACT_FIELDS, TUNING_OFFSET
+from lerobot_safari.experiments.judge.config import ACT_FIELDS, TUNING_OFFSET, VALIDATION_SEED_START
 from lerobot_safari.experiments.judge.rollout import LeRobotActor, scored_rollouts
 from lerobot_safari.experiments.launch import SubmititConfig, check_launcher, run_seeds
 from lerobot_safari.experiments.made_by import made_by
@@ -45,6 +45,7 @@ from lerobot_safari.experiments.seeds import seed_policy
 from lerobot_safari.experiments.stats import paired_summary, t_interval
 from lerobot_safari.experiments.workers import cpu_kernels, init_worker
 from lerobot_safari.hub import write_policy_folder
+from lerobot_safari.training import load_frames
 
 REPO_ID = "local/safari_dagger"
 # arm -> (the active phase's gate or None: no new data, its episodes from perturbed starts)
@@ -55,6 +56,7 @@ ARMS = {
     "pl": ("zero", False),
     "none": (None, True),
 }
+GATE_THRESHOLDS = ("validation", "heldout")
 ARM_TITLES = {
     "judge": "judge-gated takeovers (SAFARI asks)",
     "random": "random takeovers (a person watching)",
@@ -83,6 +85,12 @@ class DaggerStudyConfig:
     judge_steps: int = 5000
     n_demos: int = 10  # initial demos the actor and the judge train on
     n_heldout: int = 2  # more initial demos, never trained on: the judge's query threshold
+    # The judge's query threshold: "validation" the conformal level over the actor's own successful validation
+    # rollouts (at most `false_alarm_rate` of them would have asked; as safari-guard calibrates its stop), or
+    # "heldout" the judge's own calibration on its held-out demos (the paper's gate).
+    gate_threshold: str = "validation"
+    n_validation: int = 50
+    false_alarm_rate: float = 0.1
     # Every arm's budget: frames the expert controls (the last episode may overrun it).
     expert_frames: int = 300
     max_tries: int = 200  # active episodes per arm at most (a gate that rarely asks stops here)
@@ -107,6 +115,10 @@ class DaggerStudyConfig:
             raise ValueError(
                 f"actor_type={self.actor_type!r} needs observation.environment_state: set env.obs_layout=split"
             )
+        if self.gate_threshold not in GATE_THRESHOLDS:
+            raise ValueError(f"gate_threshold must be one of {GATE_THRESHOLDS}, got {self.gate_threshold!r}")
+        if not 0 < self.false_alarm_rate < 1:
+            raise ValueError(f"false_alarm_rate must be in (0, 1), got {self.false_alarm_rate}")
         unknown = sorted(set(self.arms) - set(ARMS))
         if unknown or not self.arms:
             raise ValueError(f"arms must be a non-empty subset of {list(ARMS)}, got {self.arms}")
@@ -114,7 +126,7 @@ class DaggerStudyConfig:
             raise ValueError("first_seed + n_seeds x n_test exceed the reserved test seeds")
         for name in (
             "n_demos", "n_heldout", "n_test", "actor_steps", "finetune_steps", "judge_steps", "expert_frames",
-            "max_tries", "n_seeds",
+            "max_tries", "n_seeds", "n_validation",
         ):  # fmt: skip
             if getattr(self, name) < 1:
                 raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
@@ -129,6 +141,10 @@ class DaggerStudyConfig:
     def test_starts(self, k: int) -> list[int]:
         first = self.offset + TEST_SEED_START + k * self.n_test
         return list(range(first, first + self.n_test))
+
+    def validation_starts(self, k: int) -> list[int]:
+        first = self.offset + VALIDATION_SEED_START + k * self.n_validation
+        return list(range(first, first + self.n_validation))
 
     def active_start(self, k: int) -> int:
         """The first active episode's seed of experiment seed k (every arm the same starts: paired)."""
@@ -181,6 +197,42 @@ def prepare_seed(cfg: DaggerStudyConfig, k: int, work: Path) -> dict:
     return base
 
 
+def validation_threshold(cfg: DaggerStudyConfig, k: int, work: Path) -> dict:
+    """The conformal query threshold over the actor's successful validation rollouts (episode-max u, the judge's
+    score along its BC head); kept in `work` (made once)."""
+    from lerobot_safari.calibration import conformal_threshold
+    from lerobot_safari.modeling_safari_guard import load_part
+
+    done = work / "validation.json"
+    if done.exists():
+        return json.loads(done.read_text())
+    judge, judge_pre, _ = load_part(work / "judge")
+    actor = LeRobotActor(*load_part(work / "actor"))
+    base = json.loads((work / "base.json").read_text())
+    frames = load_frames(REPO_ID, work / "initial", base["train_episodes"], judge.config, judge_pre)
+    train_states = judge.policy_state(frames).detach()
+    results = scored_rollouts(actor, judge, judge_pre, train_states, cfg.env, cfg.validation_starts(k))
+    maxes = [max(r["scores"]["u_bc"]) for r in results if r["success"]]
+    out = {
+        "threshold": conformal_threshold(maxes, cfg.false_alarm_rate),
+        "successes": len(maxes),
+        "episodes": len(results),
+    }
+    done.write_text(json.dumps(out, indent=2))
+    return out
+
+
+def query_threshold(cfg: DaggerStudyConfig, k: int, work: Path) -> tuple[float | None, str]:
+    """The judge arm's fixed query threshold (None: the judge's own, from its held-out demos) and where it
+    came from; too few successful validation episodes for the conformal level fall back to the judge's own."""
+    if cfg.gate_threshold == "heldout":
+        return None, "heldout"
+    threshold = validation_threshold(cfg, k, work)["threshold"]
+    if not np.isfinite(threshold):
+        return None, "heldout (too few successful validation episodes)"
+    return threshold, "validation"
+
+
 def collect(cfg: DaggerStudyConfig, k: int, arm: str, work: Path, demos: Path) -> dict:
     """The arm's active phase on top of the initial demos at `demos`: its log's figures."""
     from lerobot_safari.modeling_safari_guard import load_part
@@ -190,9 +242,11 @@ def collect(cfg: DaggerStudyConfig, k: int, arm: str, work: Path, demos: Path) -
     gate, perturbed = ARMS[arm]
     env = cfg.env if perturbed else nominal(cfg.env)
     policy_acts = gate != "zero"
+    threshold, source = query_threshold(cfg, k, work) if gate == "uncertainty" else (None, None)
     active = ActiveConfig(
         gate=gate, retrain_every=0, n_heldout=cfg.n_heldout, expert_frames=cfg.expert_frames,
         max_tries=cfg.max_tries, train_steps=cfg.judge_steps,
+        query_threshold=threshold,
     )  # fmt: skip
     summary = run_sim_active(
         copy.deepcopy(cfg.judge), active, env, REPO_ID, demos, work / "arms" / arm / "active",
@@ -205,7 +259,15 @@ def collect(cfg: DaggerStudyConfig, k: int, arm: str, work: Path, demos: Path) -
     # Would the actor alone have solved the starts where the expert took over?
     alone = actor_success(work / "actor", env, [e.seed for e in asked])
     false_alarms = int(sum(alone))
-    return {
+    out = {}
+    if source:  # the judge's gate: the threshold it asked above
+        judges_own = json.loads((work / "base.json").read_text())["query_threshold"]
+        out = {
+            "gate_threshold": cfg.gate_threshold,
+            "query_threshold_from": source,
+            "query_threshold": judges_own if threshold is None else threshold,
+        }
+    return out | {
         "expert_frames": summary.expert_frames,
         "incomplete": summary.expert_frames < cfg.expert_frames,
         "tries": summary.tries,
@@ -224,7 +286,7 @@ def collect(cfg: DaggerStudyConfig, k: int, arm: str, work: Path, demos: Path) -
 def run_arm(cfg: DaggerStudyConfig, k: int, arm: str, work: Path, base: dict) -> dict:
     """One arm of seed k: its new data, the actor fine-tuned on initial + new demos, its test (kept on disk)."""
     done = work / "arms" / f"{arm}.json"
-    if done.exists():
+    if done.exists() and not (arm == "judge" and stale_judge_arm(cfg, json.loads(done.read_text()))):
         return json.loads(done.read_text())
     folder = work / "arms" / arm
     if folder.exists():
@@ -251,8 +313,20 @@ def run_arm(cfg: DaggerStudyConfig, k: int, arm: str, work: Path, base: dict) ->
     return out
 
 
+def stale_judge_arm(cfg: DaggerStudyConfig, run: dict | None) -> bool:
+    """Whether a stored judge arm was made with another gate_threshold rule (stored without one: heldout)."""
+    return run is not None and run.get("gate_threshold", "heldout") != cfg.gate_threshold
+
+
 def seed_file(cfg: DaggerStudyConfig, k: int) -> Path:
     return cfg.output_dir / f"seed{k}.json"
+
+
+def seed_done(cfg: DaggerStudyConfig, k: int) -> bool:
+    if not seed_file(cfg, k).exists():
+        return False
+    arms = json.loads(seed_file(cfg, k).read_text())["arms"]
+    return set(cfg.arms) <= set(arms) and not stale_judge_arm(cfg, arms.get("judge"))
 
 
 def save_seed(cfg: DaggerStudyConfig, k: int) -> int:
@@ -261,9 +335,12 @@ def save_seed(cfg: DaggerStudyConfig, k: int) -> int:
     path = seed_file(cfg, k)
     stored = json.loads(path.read_text()) if path.exists() else {}
     arms = stored.get("arms", {})
+    work = cfg.work_dir / (f"tune_seed{k}" if cfg.tune else f"seed{k}")
+    if stale_judge_arm(cfg, arms.get("judge")):  # made with the other threshold rule: only that arm reruns
+        arms.pop("judge")
+        (work / "arms" / "judge.json").unlink(missing_ok=True)
     if all(a in arms for a in cfg.arms):
         return k
-    work = cfg.work_dir / (f"tune_seed{k}" if cfg.tune else f"seed{k}")
     work.mkdir(parents=True, exist_ok=True)
     started = time.perf_counter()
     base = stored.get("base") or prepare_seed(cfg, k, work)
@@ -353,6 +430,20 @@ def markdown(cfg: DaggerStudyConfig, seeds: list[dict], summary: dict, command: 
             f"{row['takeovers']:.1f} ({row['mean_takeover_step']:.1f}) | "
             f"{len(row['incomplete_seeds'])} |"
         )
+    if "judge" in summary["arms"]:
+        judge = [s["arms"]["judge"] for s in seeds]
+        fallback = sum(r.get("query_threshold_from", "heldout") != cfg.gate_threshold for r in judge)
+        rule = {
+            "validation": f"the conformal level over the actor's successful validation rollouts (at most "
+            f"{cfg.false_alarm_rate:g} of them would have asked)",
+            "heldout": "the judge's own calibration on its held-out demos (the paper's gate)",
+        }[cfg.gate_threshold]
+        lines += [
+            "",
+            f"The judge's query threshold: {rule}; per seed "
+            + ", ".join(f"{r.get('query_threshold', float('nan')):.3g}" for r in judge)
+            + (f" ({fallback} seeds fell back to the judge's own: too few successful validation episodes)." if fallback else "."),
+        ]  # fmt: skip
     if summary["paired"]:
         lines += [
             "",
@@ -401,11 +492,7 @@ def plot(summary: dict, path: Path) -> None:
 def run_dagger_study(cfg: DaggerStudyConfig) -> dict:
     """Every seed (`workers` processes, one thread each; resumable per seed and arm), then the report."""
     cfg.output_dir.mkdir(parents=True, exist_ok=True)
-    todo = [
-        k for k in cfg.seeds()
-        if not seed_file(cfg, k).exists()
-        or not set(cfg.arms) <= set(json.loads(seed_file(cfg, k).read_text())["arms"])
-    ]  # fmt: skip
+    todo = [k for k in cfg.seeds() if not seed_done(cfg, k)]
     workers = 1 if len(todo) <= 1 else cfg.workers
     jobs = run_seeds(partial(save_seed, cfg), todo, cfg.launcher, workers, cfg.submitit, "dagger")
     for _, result in tqdm(jobs, total=len(todo), desc="dagger study seeds", unit="seed"):
