@@ -8,7 +8,7 @@ import torch
 
 from lerobot_safari.envs.configs import SafariFetchPickPlaceEnv
 from lerobot_safari.envs.experts import make_expert
-from tests.test_cli import run
+from tests.test_cli import run, run_fails
 
 SPLIT = SafariFetchPickPlaceEnv(perturb_steps=10, obs_layout="split")
 # A small ACT that trains in reach of 2 CPU cores (docs/guard.md says why this size).
@@ -174,6 +174,21 @@ def test_robot_gated_dagger_with_act_acting_and_safari_judging(guarded):
             not flags[: step if step is not None else len(flags)].any() and flags[step or len(flags) :].all()
         )
     assert "LeRobot policy" in (root / "README.md").read_text()
+    # the deployed guard itself collects: its actor acts, its judge asks where the guard would stop
+    guard_root, guard_out = guarded["tmp"] / "guard_dagger_demos", guarded["tmp"] / "guard_dagger_active"
+    shutil.copytree(guarded["tmp"] / "demos", guard_root)
+    common = [
+        "safari-record", "--mode=active", "--env.type=safari_fetch_pick_place", "--env.obs_layout=split",
+        "--env.perturb_steps=10", "--dataset.repo_id=local/guard_demos", f"--dataset.root={guard_root}",
+        f"--guard.path={guarded['out']}", "--dataset.num_episodes=1", "--active.max_tries=2",
+        f"--active.output_dir={guard_out}",
+    ]  # fmt: skip
+    assert "pass --active.retrain_every=0" in run_fails(*common, cwd=guarded["tmp"])
+    run(*common, "--active.retrain_every=0", cwd=guarded["tmp"])
+    stop = json.loads((guarded["out"] / "config.json").read_text())["stop_threshold"]
+    assert json.loads((guard_out / "active_state.json").read_text())["query_threshold"] == stop
+    for log in [json.loads(line) for line in (guard_out / "episodes.jsonl").read_text().splitlines()]:
+        assert log["threshold"] is None or log["threshold"] == pytest.approx(stop)
     # ACT then learns from its corrections, from its checkpoint, with LeRobot's own trainer
     run(
         "lerobot-train", f"--policy.path={guarded['actor']}", "--dataset.repo_id=local/guard_demos",

@@ -103,6 +103,14 @@ class ActorPath:
 
 
 @dataclass
+class GuardPath:
+    # A safari-guard folder or Hub id (active mode): its actor acts, its judge judges, and its conformal stop
+    # threshold (from this actor's validation rollouts) is the query threshold: the robot asks for help where
+    # the deployed guard would stop. In place of --actor.path and --policy.path.
+    path: str | None = None
+
+
+@dataclass
 class SafariRecordConfig:
     env: EnvConfig = field(default_factory=SafariFetchPickPlaceEnv)
     dataset: SafariDatasetRecordConfig = field(default_factory=SafariDatasetRecordConfig)
@@ -132,6 +140,7 @@ class SafariRecordConfig:
     # runs it, while SAFARI (--policy.*) judges every step and the expert takes over when the gate fires.
     # Default: SAFARI's own BC head (or --active.actor=hybrid) acts.
     actor: ActorPath = field(default_factory=lambda: ActorPath())
+    guard: GuardPath = field(default_factory=lambda: GuardPath())
     # Hardware only: control rate, episode and reset time limits, spoken alerts (LeRobot's log_say).
     fps: int = 30
     episode_time_s: float = 60.0
@@ -222,6 +231,8 @@ def record_active(cfg: SafariRecordConfig) -> Path:
     """The active phase in a sim (scripted expert) or on hardware (a human with a LeRobot teleoperator)."""
     root = Path(cfg.dataset.root)
     output_dir = Path(cfg.active.output_dir) if cfg.active.output_dir else root.parent / f"{root.name}_active"
+    if cfg.guard.path:
+        use_guard(cfg)
     config = cfg.policy if cfg.policy is not None else SafariConfig(device="cpu")
     pretrained = (
         load_bundle_from_policy_path(config.pretrained_path, config) if config.pretrained_path else None
@@ -324,6 +335,47 @@ def record_active(cfg: SafariRecordConfig) -> Path:
     if cfg.dataset.push_to_hub:
         push_dataset(demos.dataset, description, cfg.dataset.tags, cfg.dataset.private)
     return root
+
+
+def use_guard(cfg: SafariRecordConfig) -> None:
+    """--guard.path: the guard's actor (--actor.path), its judge (--policy.path) and its stop threshold as the
+    query threshold (--active.query_threshold, unless given)."""
+    from lerobot.configs import PreTrainedConfig
+
+    from lerobot_safari.modeling_safari_guard import resolve_folder
+
+    if cfg.actor.path or (cfg.policy is not None and cfg.policy.pretrained_path):
+        raise ValueError("--guard.path brings its own actor and judge: drop --actor.path and --policy.path")
+    folder = resolve_folder(cfg.guard.path)
+    guard = PreTrainedConfig.from_pretrained(folder)
+    if guard.type != "safari_guard":
+        raise ValueError(
+            f"--guard.path={cfg.guard.path} is a {guard.type!r} policy, not a safari-guard folder"
+        )
+    if guard.score != "u":
+        raise ValueError(
+            f"--guard.path={cfg.guard.path} stops on score {guard.score!r}; the active loop asks on u: write the "
+            "guard with --score=u, or pass --actor.path and --policy.path"
+        )
+    actor, judge = (
+        Path(p) if Path(p).is_absolute() else folder / p for p in (guard.actor_path, guard.judge_path)
+    )
+    cfg.actor.path = str(actor)
+    cfg.policy = PreTrainedConfig.from_pretrained(judge)
+    cfg.policy.pretrained_path = judge
+    if cfg.active.query_threshold is None and guard.stop_threshold is not None:
+        cfg.active.query_threshold = float(guard.stop_threshold)
+        if cfg.active.retrain_every != 0:
+            raise ValueError(
+                f"--guard.path={cfg.guard.path}: its stop threshold belongs to its judge; retraining the judge "
+                "(--active.retrain_every) would change u's scale under it: pass --active.retrain_every=0"
+            )
+    elif cfg.active.query_threshold is None:
+        logging.warning(
+            "%s has no calibrated stop threshold (safari-guard --validation_episodes): the judge's own query "
+            "threshold applies",
+            cfg.guard.path,
+        )
 
 
 def load_actor(path: str, features: dict):

@@ -339,6 +339,7 @@ def run_active(session: ActiveSession) -> ActiveSummary:
             "gate": active.gate,
             "prefix": active.prefix,
             "pool": active.pool,
+            "query_threshold": active.query_threshold,  # None: the judge's own
         }
         if (out / "rollouts").exists():
             raise FileExistsError(
