@@ -45,6 +45,24 @@ def reference_level(config: SafariConfig, err_train_value: Tensor, quantiles: Te
     return interpolate_quantile(quantiles, config.heldout_quantile)
 
 
+def per_step_reference(u: np.ndarray, steps: np.ndarray, window: int, q: float) -> np.ndarray:
+    """The u typical at each point of an episode: r(t) = the q-quantile of u over the held-out frames whose step
+    lies in [t - window, t + window], for t = 0 .. the last held-out step (shape (last + 1,))."""
+    u, steps = np.asarray(u, dtype=np.float64).ravel(), np.asarray(steps).ravel()
+    if u.size == 0 or u.size != steps.size:
+        raise ValueError(
+            f"per-step reference needs one step per held-out u, got {u.size} u and {steps.size} steps"
+        )
+    if window < 0:
+        raise ValueError(f"window must be >= 0, got {window}")
+    out = np.empty(int(steps.max()) + 1)
+    for t in range(len(out)):
+        near = u[np.abs(steps - t) <= window]
+        # a step no held-out frame reaches within the window (a gap): the nearest frames' level
+        out[t] = np.quantile(near, q) if near.size else u[np.argmin(np.abs(steps - t))]
+    return out
+
+
 def query_threshold(config: SafariConfig, err_train_value: Tensor, quantiles: Tensor) -> Tensor:
     """u above which the robot asks for a demonstration: u_thr x reference."""
     return config.u_thr * reference_level(config, err_train_value, quantiles)

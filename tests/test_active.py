@@ -242,6 +242,34 @@ def test_miss_decay_lowers_a_threshold_the_policy_never_reaches_until_the_gate_a
     assert summary.demos_added == 1 or summary.failed_takeovers > 0
 
 
+def test_step_reference_gate_keeps_the_held_out_u_per_step_and_asks_above_it(trained, demo_root, tmp_path):
+    root = tmp_path / "demos"
+    shutil.copytree(demo_root, root)
+    env_cfg = SafariFetchPickPlaceEnv(perturb_steps=10)
+    active = ActiveConfig(
+        gate="uncertainty", train_steps=300, retrain_every=0, max_tries=4, step_reference_window=2
+    )
+    bundle = SafariBundle(trained["policy"], trained["pre"], trained["post"])
+    config = trained["policy"].config
+    run_sim_active(config, active, env_cfg, REPO_ID, root, tmp_path / "active", 1, 300, pretrained=bundle)
+    # the held-out demos' u per step, one entry per step of the longest held-out demo
+    data = LeRobotDataset(REPO_ID, root=demo_root).hf_dataset.with_format("numpy")
+    heldout = np.isin(np.asarray(data["episode_index"]), [10, 11])
+    reference = np.asarray(bundle.step_reference)
+    assert len(reference) == np.asarray(data["frame_index"])[heldout].max() + 1 and (reference > 0).all()
+    logs = [json.loads(line) for line in (tmp_path / "active" / "episodes.jsonl").read_text().splitlines()]
+    assert any(log["query_step"] is not None for log in logs)
+    for log in logs:
+        if log["query_step"] is not None:  # asked above that step's threshold
+            t = min(log["query_step"], len(reference) - 1)
+            expected = max(bundle.policy.query_threshold, config.u_thr * reference[t])
+            assert log["threshold"] == pytest.approx(expected, rel=1e-5) and log["query_u"] > log["threshold"]
+    with pytest.raises(ValueError, match="choose one"):
+        ActiveConfig(query_threshold=3.0, retrain_every=0, step_reference_window=2)
+    with pytest.raises(ValueError, match="pass active.retrain_every=0"):
+        ActiveConfig(query_threshold=3.0)
+
+
 def test_demo_from_names_its_choices():
     with pytest.raises(ValueError, match=r"active.demo_from must be one of \('query', 'start'\)"):
         ActiveConfig(demo_from="midway")

@@ -25,6 +25,19 @@ def test_conformal_threshold_keeps_false_stops_at_most_alpha():
     assert rate > 0.05  # and it is not needlessly loose
 
 
+def test_per_step_reference_is_the_held_out_quantile_over_its_window():
+    from lerobot_safari.calibration import per_step_reference
+
+    # two held-out episodes: u by step
+    u = np.array([1.0, 2.0, 3.0, 10.0, 1.0, 1.0, 1.0, 1.0, 20.0])
+    steps = np.array([0, 1, 2, 3, 4, 0, 1, 2, 3])
+    np.testing.assert_allclose(per_step_reference(u, steps, 0, 1.0), [1, 2, 3, 20, 1])
+    np.testing.assert_allclose(per_step_reference(u, steps, 1, 1.0), [2, 3, 20, 20, 20])
+    np.testing.assert_allclose(per_step_reference(u, steps, 0, 0.5), [1, 1.5, 2, 15, 1])
+    with pytest.raises(ValueError, match="one step per held-out u"):
+        per_step_reference(u, steps[:-1], 1, 0.9)
+
+
 def test_out_of_scale_dims_names_the_dims_beyond_the_limit():
     import torch
 

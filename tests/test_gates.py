@@ -57,6 +57,17 @@ def test_uncertainty_gate_threshold_grace_and_start_relative():
         UncertaintyGate(1.0, grace_steps=-1)
 
 
+def test_uncertainty_gate_judges_u_against_the_threshold_of_its_step():
+    # the judge's threshold 2; the held-out demos' u was high at steps 2-3 (a grasp): 10 there
+    gate = UncertaintyGate(2.0, step_thresholds=[1.0, 1.0, 10.0, 10.0, 1.0])
+    assert [gate.threshold_at(t) for t in (0, 2, 3, 4, 9)] == [2.0, 10.0, 10.0, 2.0, 2.0]  # never below 2
+    assert first_query(gate, [1.5, 1.5, 8.0, 9.0, 2.5]) == 4  # u 8-9 at the grasp is typical there
+    assert gate.threshold == 2.0  # what the query is logged against
+    assert (
+        first_query(UncertaintyGate(2.0), [1.5, 1.5, 8.0, 9.0, 2.5]) == 2
+    )  # the paper's gate asks at the grasp
+
+
 def test_oracle_gate_compares_policy_and_expert_actions():
     gate = OracleGate(0.5)
     a = np.zeros(4, np.float32)

@@ -44,6 +44,7 @@ from lerobot_safari.record.bundle import (  # noqa: F401  (re-exported: the acti
     load_bundle,
     load_bundle_from_policy_path,
     save_bundle,
+    step_reference,
     train_bundle,
 )
 from lerobot_safari.record.durable import DurableRecorder
@@ -82,6 +83,11 @@ class ActiveConfig:
     # rollouts that `safari-guard --validation_episodes` prints: a foreign actor's starts may lie farther from
     # the demos than the held-out ones, and then the judge's threshold asks at step 0 of every episode.
     query_threshold: float | None = None
+    # Uncertainty gate: judge u against the u typical at that point of an episode (0 = off, the paper): at policy
+    # step t the threshold is max(the judge's threshold, u_thr x the held-out demos' heldout_quantile of u over
+    # their steps t - w .. t + w), so that a phase where u is high in every episode (nut-peg's grasp, where the
+    # imagined nut turns) does not ask by itself. The held-out demos' per-step u is kept with each checkpoint.
+    step_reference_window: int = 0
     # Uncertainty gate: after every active episode that failed without asking, the query threshold x this for
     # the rest of the phase (1 = off, the paper): a stall remedy (docs/results/fig5a/miss_decay_0.75/).
     miss_decay: float = 1.0
@@ -153,7 +159,7 @@ class ActiveConfig:
             )
         for name in (
             "grace_steps", "retrain_every", "n_heldout", "initial_demos", "max_tries", "pool", "scale_instances",
-            "expert_frames",
+            "expert_frames", "step_reference_window",
         ):  # fmt: skip
             if getattr(self, name) < 0:
                 raise ValueError(f"active.{name} must be >= 0, got {getattr(self, name)}")
@@ -177,6 +183,16 @@ class ActiveConfig:
         ):
             raise ValueError(
                 f"active.query_threshold must be a finite number > 0, got {self.query_threshold}"
+            )
+        if self.query_threshold is not None and self.step_reference_window:
+            raise ValueError(
+                "active.query_threshold fixes the threshold; active.step_reference_window sets one per step from "
+                "the judge's held-out demos: choose one"
+            )
+        if self.query_threshold is not None and self.retrain_every != 0:
+            raise ValueError(
+                "active.query_threshold is a u level of one judge; retraining it (active.retrain_every="
+                f"{self.retrain_every}) changes u's scale under it: pass active.retrain_every=0"
             )
         if self.start_relative is not None and self.start_relative <= 0:
             raise ValueError(f"active.start_relative must be > 0, got {self.start_relative}")
@@ -227,7 +243,10 @@ def make_gate(active: ActiveConfig, bundle: SafariBundle, scale: float = 1.0) ->
     if active.gate == "uncertainty":
         base = bundle.policy.query_threshold if active.query_threshold is None else active.query_threshold
         threshold = scale * base
-        return UncertaintyGate(threshold, active.grace_steps, active.start_relative)
+        steps = None
+        if active.step_reference_window:
+            steps = scale * bundle.policy.config.u_thr * np.asarray(bundle.step_reference, dtype=float)
+        return UncertaintyGate(threshold, active.grace_steps, active.start_relative, steps)
     if active.gate == "zero":
         return ZeroGate()
     if active.gate == "random":
@@ -507,17 +526,27 @@ def most_uncertain(screened: list[ActiveEpisodeLog]) -> ActiveEpisodeLog:
 def acting_bundle(s: ActiveSession, n_demos: int, n_initial: int, heldout: list[int]) -> SafariBundle:
     """The policy trained on the first `n_demos` demo episodes: given (--policy.path) for the initial ones,
     loaded from its checkpoint if it exists (resume), else trained, calibrated and checkpointed."""
+    window = s.active.step_reference_window
     if n_demos == n_initial and s.pretrained is not None:
+        if window and s.pretrained.step_reference is None:  # a given judge: its held-out demos are these
+            s.pretrained.step_reference = step_reference(
+                s.pretrained, s.repo_id, s.demos.root, heldout, window
+            )
         return s.pretrained
     folder = checkpoint_dir(s.output_dir, n_demos)
     if (folder / "pretrained_model").exists():
         logging.info("using the checkpoint %s", folder)
-        return load_bundle(folder)
+        bundle = load_bundle(folder)
+        if window and bundle.step_reference is None:
+            bundle.step_reference = step_reference(bundle, s.repo_id, s.demos.root, heldout, window)
+        return bundle
     train_eps = [e for e in range(n_demos) if e not in heldout]
     bundle = train_bundle(
         s.config, s.active, s.repo_id, s.demos.root, train_eps, heldout, seed=s.seed + n_demos,
         instance_std=s.instance_std,
     )  # fmt: skip
+    if window:
+        bundle.step_reference = step_reference(bundle, s.repo_id, s.demos.root, heldout, window)
     save_bundle(bundle, folder)
     tqdm.write(
         f"trained SAFARI on {len(train_eps)} demos (+{len(heldout)} held out): query threshold "

@@ -10,6 +10,7 @@ import shutil
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import numpy as np
 import torch
 
 from lerobot_safari.configuration_safari import SafariConfig
@@ -27,6 +28,11 @@ class SafariBundle:
     postprocessor: object
     ensemble: list = field(default_factory=list)
     ensemble_threshold: float = float("nan")
+    # The held-out demos' u per step (`calibration.per_step_reference`; active.step_reference_window), or None.
+    step_reference: list[float] | None = None
+
+
+STEP_REFERENCE_FILE = "step_reference.json"
 
 
 def checkpoint_dir(output_dir: Path, n_demos: int) -> Path:
@@ -44,6 +50,8 @@ def save_bundle(bundle: SafariBundle, folder: Path) -> None:
         bundle.preprocessor.save_pretrained(sub)
         bundle.postprocessor.save_pretrained(sub)
     (tmp / "ensemble.json").write_text(json.dumps({"threshold": bundle.ensemble_threshold}))
+    if bundle.step_reference is not None:
+        (tmp / STEP_REFERENCE_FILE).write_text(json.dumps(bundle.step_reference))
     folder.parent.mkdir(parents=True, exist_ok=True)
     os.replace(tmp, folder)
 
@@ -60,7 +68,9 @@ def load_bundle(folder: Path) -> SafariBundle:
     members = sorted(folder.glob("ensemble_*"), key=lambda p: int(p.name.split("_")[1]))
     ensemble = [load(m)[0] for m in members]
     threshold = json.loads((folder / "ensemble.json").read_text())["threshold"] if ensemble else float("nan")
-    return SafariBundle(policy.eval(), pre, post, [m.eval() for m in ensemble], threshold)
+    reference = folder / STEP_REFERENCE_FILE
+    steps = json.loads(reference.read_text()) if reference.exists() else None
+    return SafariBundle(policy.eval(), pre, post, [m.eval() for m in ensemble], threshold, steps)
 
 
 def load_bundle_from_policy_path(path, config: SafariConfig | None = None) -> SafariBundle:
@@ -122,3 +132,23 @@ def train_bundle(
         level = torch.quantile(disagreement.double(), config.heldout_quantile).item()
         bundle.ensemble, bundle.ensemble_threshold = members[1:], config.u_thr * level
     return bundle
+
+
+def step_reference(
+    bundle: SafariBundle, repo_id: str, root: Path, heldout_eps: list[int], window: int
+) -> list[float]:
+    """u per step of the held-out demos, pooled over +-window steps (the frames `calibrate_policy` keeps)."""
+    from lerobot.datasets import LeRobotDataset
+
+    from lerobot_safari.calibration import in_scale_frames, per_step_reference
+
+    policy = bundle.policy
+    frames = load_frames(repo_id, root, heldout_eps, policy.config, bundle.preprocessor)
+    with torch.no_grad():
+        states = policy.policy_state(frames)
+        u = policy.imagined_uncertainty(states)
+    steps = np.asarray(LeRobotDataset(repo_id, root=root, episodes=heldout_eps).hf_dataset["frame_index"])
+    keep = in_scale_frames(states, policy.config.calibration_outlier_std).numpy()
+    keep = keep if keep.any() else np.ones_like(keep)
+    level = policy.config.heldout_quantile
+    return per_step_reference(u.numpy()[keep], steps.ravel()[keep], window, level).tolist()

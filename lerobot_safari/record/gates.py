@@ -84,12 +84,21 @@ class UncertaintyGate(Gate):
         grace_steps: no query in the first k policy steps (the policy acts at least k steps).
         start_relative: if set (a ratio r > 1), also require u(s_t) > r * u(s_0): an unfamiliar *start*
             (high u from step 0) does not trigger a query by itself, a policy that *drifts* further does.
+        step_thresholds: if set, per policy step t the threshold is max(threshold, step_thresholds[t]): u judged
+            against the u typical at that point of held-out episodes (`calibration.per_step_reference`), so a
+            phase where u is high in every episode (nut-peg's grasp) does not ask by itself.
     """
 
     name = "uncertainty"
     needs_judge = True
 
-    def __init__(self, threshold: float, grace_steps: int = 0, start_relative: float | None = None):
+    def __init__(
+        self,
+        threshold: float,
+        grace_steps: int = 0,
+        start_relative: float | None = None,
+        step_thresholds: np.ndarray | None = None,
+    ):
         if not np.isfinite(threshold) or threshold <= 0:
             raise ValueError(f"the uncertainty gate needs a finite threshold > 0, got {threshold}")
         if grace_steps < 0:
@@ -97,12 +106,25 @@ class UncertaintyGate(Gate):
         if start_relative is not None and start_relative <= 0:
             raise ValueError(f"start_relative must be > 0 (a ratio to u(s_0)), got {start_relative}")
         self.threshold, self.grace_steps, self.start_relative = threshold, grace_steps, start_relative
+        self.base_threshold = threshold
+        # per step t the threshold is max(threshold, step_thresholds[t]) (the last entry past its end)
+        self.step_thresholds = (
+            None
+            if step_thresholds is None
+            else np.maximum(np.asarray(step_thresholds, dtype=float), threshold)
+        )
         self.start_u = float("nan")
+
+    def threshold_at(self, step: int) -> float:
+        if self.step_thresholds is None or len(self.step_thresholds) == 0:
+            return self.base_threshold
+        return float(self.step_thresholds[min(step, len(self.step_thresholds) - 1)])
 
     def reset(self, rng: np.random.Generator, max_steps: int) -> None:
         self.start_u = float("nan")
 
     def __call__(self, ctx: StepContext) -> bool:
+        self.threshold = self.threshold_at(ctx.step)
         if ctx.step == 0:
             self.start_u = ctx.uncertainty
         if ctx.step < self.grace_steps:

@@ -31,6 +31,10 @@ METHODS = {
     "al_relabel": ("active", {"gate": "uncertainty", "prefix": "relabel"}),
     # Each failed episode without a query lowers the query threshold by 20 % (a stalled gate recovers).
     "al_miss": ("active", {"gate": "uncertainty", "miss_decay": 0.8}),
+    # u against the u typical at that point of the held-out demos (+-5 steps): a phase where u is high in every
+    # episode (nut-peg's grasp) no longer asks by itself.
+    "al_step": ("active", {"gate": "uncertainty", "step_reference_window": 5}),
+    "al_restart_step": ("active", {"gate": "uncertainty", "demo_from": "start", "step_reference_window": 5}),
     "random": ("active", {"gate": "random"}),
     "ensemble": ("active", {"gate": "ensemble"}),
     "oracle": ("active", {"gate": "oracle"}),
