@@ -41,10 +41,12 @@ ACT_FIELDS = {
 
 
 @dataclass
-class JudgeStudyConfig:
-    study: str = "judge"  # the study this config runs (`safari-experiment --config_path=...`)
+class ActorStudyConfig:
+    """What the studies of a foreign actor share: the task, the actor, the judge, the seeds and where they run."""
+
+    study: str = ""  # the study this config runs (`safari-experiment --config_path=...`)
     # The split layout: robot proprioception in observation.state, objects and goal in
-    # observation.environment_state (what ACT needs); demos and tests from perturbed starts.
+    # observation.environment_state (what ACT needs).
     env: EnvConfig = field(
         default_factory=lambda: SafariFetchPickPlaceEnv(perturb_steps=10, obs_layout="split")
     )
@@ -53,17 +55,49 @@ class JudgeStudyConfig:
     actor_fields: dict = field(default_factory=lambda: dict(ACT_FIELDS))
     actor_steps: int = 4000
     actor_batch_size: int = 32
-    # The judge: SAFARI trained on the same demos (its BC head is the reference actor), with a small dynamics
-    # ensemble whose disagreement is one of the control scores.
-    judge: SafariConfig = field(
-        default_factory=lambda: SafariConfig(device="cpu", beta=0.0, dynamics_ensemble_size=3)
-    )
+    # The judge: SAFARI trained on the same demos.
+    judge: SafariConfig = field(default_factory=lambda: SafariConfig(device="cpu", beta=0.0))
     judge_steps: int = 5000
     n_seeds: int = 10
     first_seed: int = 0
     n_demos: int = 40
-    n_heldout: int = 4
+    n_heldout: int = 4  # more demos, never trained on: the judge's calibration
     n_test: int = 50
+    tune: bool = False  # every seed far from the reported ones
+    workers: int = 2
+    # Where the seeds run: "local" (this process, or `workers` processes here) or "submitit" (one job per
+    # seed on Slurm, or submitit's local executor; its fields under `submitit.`). Resumes per seed either way.
+    launcher: str = "local"
+    submitit: SubmititConfig = field(default_factory=SubmititConfig)
+
+    def __post_init__(self):
+        check_launcher(self.launcher)
+        if getattr(self.env, "obs_layout", "flat") != "split" and self.actor_type in ("act", "diffusion"):
+            raise ValueError(
+                f"actor_type={self.actor_type!r} needs observation.environment_state: set env.obs_layout=split"
+            )
+        if (self.first_seed + self.n_seeds) * self.n_test > TEST_SEED_COUNT:
+            raise ValueError("first_seed + n_seeds x n_test exceed the reserved test seeds")
+        for name in ("n_seeds", "n_demos", "n_heldout", "n_test", "actor_steps", "judge_steps"):
+            if getattr(self, name) < 1:
+                raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
+
+    @property
+    def offset(self) -> int:
+        return TUNING_OFFSET if self.tune else 0
+
+    def seeds(self) -> list[int]:
+        return list(range(self.first_seed, self.first_seed + self.n_seeds))
+
+
+@dataclass
+class JudgeStudyConfig(ActorStudyConfig):
+    study: str = "judge"
+    # The judge's BC head is the reference actor; its small dynamics ensemble's disagreement is one of the
+    # control scores.
+    judge: SafariConfig = field(
+        default_factory=lambda: SafariConfig(device="cpu", beta=0.0, dynamics_ensemble_size=3)
+    )
     n_validation: int = 50
     # At most this share of the successful validation episodes crosses the conformal stop threshold.
     false_stop_rate: float = 0.1
@@ -79,12 +113,6 @@ class JudgeStudyConfig:
     # Seeds whose ACT also runs through LeRobot's own commands: safari-guard (its conformal stop from the
     # validation starts 3000+, which are seed 0's) and unpatched lerobot-eval, alone and guarded.
     lerobot_eval_seeds: list[int] = field(default_factory=lambda: [0])
-    tune: bool = False
-    workers: int = 2
-    # Where the seeds run: "local" (this process, or `workers` processes here) or "submitit" (one job per
-    # seed on Slurm, or submitit's local executor; its fields under `submitit.`). Resumes per seed either way.
-    launcher: str = "local"
-    submitit: SubmititConfig = field(default_factory=SubmititConfig)
     output_dir: Path | None = (
         None  # default docs/results/judge/<env type> (tune: docs/results/judge_tune/...)
     )
@@ -95,25 +123,11 @@ class JudgeStudyConfig:
             folder = "judge_tune" if self.tune else "judge"
             self.output_dir = Path("docs/results") / folder / self.env.type
         self.output_dir, self.work_dir = Path(self.output_dir), Path(self.work_dir)
-        check_launcher(self.launcher)
+        super().__post_init__()
         if not 0 < self.false_stop_rate < 1:
             raise ValueError(f"false_stop_rate must be in (0, 1), got {self.false_stop_rate}")
-        if getattr(self.env, "obs_layout", "flat") != "split" and self.actor_type in ("act", "diffusion"):
-            raise ValueError(
-                f"actor_type={self.actor_type!r} needs observation.environment_state: set env.obs_layout=split"
-            )
         unknown = sorted(set(self.actors) - {"actor", "bc"})
         if unknown or not self.actors:
             raise ValueError(f"actors must be a non-empty subset of ['actor', 'bc'], got {self.actors}")
-        if (self.first_seed + self.n_seeds) * self.n_test > TEST_SEED_COUNT:
-            raise ValueError("first_seed + n_seeds x n_test exceed the reserved test seeds")
-        for name in ("n_demos", "n_heldout", "n_test", "n_validation", "actor_steps", "judge_steps"):
-            if getattr(self, name) < 1:
-                raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
-
-    @property
-    def offset(self) -> int:
-        return TUNING_OFFSET if self.tune else 0
-
-    def seeds(self) -> list[int]:
-        return list(range(self.first_seed, self.first_seed + self.n_seeds))
+        if self.n_validation < 1:
+            raise ValueError(f"n_validation must be >= 1, got {self.n_validation}")

@@ -34,12 +34,11 @@ from lerobot.datasets import LeRobotDatasetMetadata
 from lerobot.envs.configs import EnvConfig
 from tqdm import tqdm
 
-from lerobot_safari.configuration_safari import SafariConfig
-from lerobot_safari.envs.configs import TEST_SEED_COUNT, TEST_SEED_START, SafariFetchPickPlaceEnv
+from lerobot_safari.envs.configs import TEST_SEED_START
 from lerobot_safari.experiments.judge.actor import train_lerobot_policy
-from lerobot_safari.experiments.judge.config import ACT_FIELDS, TUNING_OFFSET, VALIDATION_SEED_START
+from lerobot_safari.experiments.judge.config import VALIDATION_SEED_START, ActorStudyConfig
 from lerobot_safari.experiments.judge.rollout import LeRobotActor, scored_rollouts
-from lerobot_safari.experiments.launch import SubmititConfig, check_launcher, run_seeds
+from lerobot_safari.experiments.launch import run_seeds
 from lerobot_safari.experiments.made_by import made_by
 from lerobot_safari.experiments.seeds import seed_policy
 from lerobot_safari.experiments.stats import paired_summary, t_interval
@@ -67,24 +66,14 @@ ARM_TITLES = {
 
 
 @dataclass
-class DaggerStudyConfig:
-    study: str = "dagger"  # the study this config runs (`safari-experiment --config_path=...`)
-    # The split layout (what ACT needs); test and active starts after `perturb_steps` random actions, the
-    # initial demos (and PL's) from nominal starts.
-    env: EnvConfig = field(
-        default_factory=lambda: SafariFetchPickPlaceEnv(perturb_steps=10, obs_layout="split")
-    )
-    # The actor: a LeRobot policy type and its fields (the judge study's ACT), its training and fine-tuning.
-    actor_type: str = "act"
-    actor_fields: dict = field(default_factory=lambda: dict(ACT_FIELDS))
-    actor_steps: int = 4000
+class DaggerStudyConfig(ActorStudyConfig):
+    study: str = "dagger"
+    # Test and active starts after `env.perturb_steps` random actions; the initial demos (and PL's) from nominal
+    # starts. The actor and the judge (not retrained) learn from the same `n_demos` initial demos; the judge is
+    # calibrated on `n_heldout` more, never trained on.
+    n_demos: int = 10
+    n_heldout: int = 2
     finetune_steps: int = 2000
-    actor_batch_size: int = 32
-    # The judge: SAFARI on the same initial demos, calibrated on the held-out ones; it is not retrained.
-    judge: SafariConfig = field(default_factory=lambda: SafariConfig(device="cpu", beta=0.0))
-    judge_steps: int = 5000
-    n_demos: int = 10  # initial demos the actor and the judge train on
-    n_heldout: int = 2  # more initial demos, never trained on: the judge's query threshold
     # The judge's query threshold: "validation" the conformal level over the actor's own successful validation
     # rollouts (at most `false_alarm_rate` of them would have asked; as safari-guard calibrates its stop), or
     # "heldout" the judge's own calibration on its held-out demos (the paper's gate).
@@ -95,14 +84,7 @@ class DaggerStudyConfig:
     expert_frames: int = 300
     max_tries: int = 200  # active episodes per arm at most (a gate that rarely asks stops here)
     arms: list[str] = field(default_factory=lambda: list(ARMS))
-    n_seeds: int = 10
-    first_seed: int = 0
-    n_test: int = 50
-    tune: bool = False  # every seed far from the reported ones (docs/results/judge_tune/dagger/)
-    workers: int = 2
-    launcher: str = "local"
-    submitit: SubmititConfig = field(default_factory=SubmititConfig)
-    output_dir: Path | None = None  # default docs/results/judge/dagger/<env type>
+    output_dir: Path | None = None  # default docs/results/judge/dagger/<env type> (tune: judge_tune/dagger/)
     work_dir: Path = Path("outputs/dagger")
 
     def __post_init__(self):
@@ -110,11 +92,7 @@ class DaggerStudyConfig:
             folder = "judge_tune" if self.tune else "judge"
             self.output_dir = Path("docs/results") / folder / "dagger" / self.env.type
         self.output_dir, self.work_dir = Path(self.output_dir), Path(self.work_dir)
-        check_launcher(self.launcher)
-        if getattr(self.env, "obs_layout", "flat") != "split" and self.actor_type in ("act", "diffusion"):
-            raise ValueError(
-                f"actor_type={self.actor_type!r} needs observation.environment_state: set env.obs_layout=split"
-            )
+        super().__post_init__()
         if self.gate_threshold not in GATE_THRESHOLDS:
             raise ValueError(f"gate_threshold must be one of {GATE_THRESHOLDS}, got {self.gate_threshold!r}")
         if not 0 < self.false_alarm_rate < 1:
@@ -122,21 +100,9 @@ class DaggerStudyConfig:
         unknown = sorted(set(self.arms) - set(ARMS))
         if unknown or not self.arms:
             raise ValueError(f"arms must be a non-empty subset of {list(ARMS)}, got {self.arms}")
-        if (self.first_seed + self.n_seeds) * self.n_test > TEST_SEED_COUNT:
-            raise ValueError("first_seed + n_seeds x n_test exceed the reserved test seeds")
-        for name in (
-            "n_demos", "n_heldout", "n_test", "actor_steps", "finetune_steps", "judge_steps", "expert_frames",
-            "max_tries", "n_seeds", "n_validation",
-        ):  # fmt: skip
+        for name in ("finetune_steps", "expert_frames", "max_tries", "n_validation"):
             if getattr(self, name) < 1:
                 raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
-
-    @property
-    def offset(self) -> int:
-        return TUNING_OFFSET if self.tune else 0
-
-    def seeds(self) -> list[int]:
-        return list(range(self.first_seed, self.first_seed + self.n_seeds))
 
     def test_starts(self, k: int) -> list[int]:
         first = self.offset + TEST_SEED_START + k * self.n_test
