@@ -331,11 +331,15 @@ def ci(values, scale: float = 100.0, digits: int = 1) -> str:
     return f"{x.mean():.{digits}f} ({low:.{digits}f} .. {high:.{digits}f})"
 
 
+def dash(value: float) -> str:
+    return "—" if not np.isfinite(value) else f"{value:.1f}"
+
+
 def frames_per_point(seeds: list[dict], arm: str) -> float:
     """Expert frames spent per success point gained over the actor before fine-tuning (pooled over seeds)."""
     frames = np.mean([s["arms"][arm]["expert_frames"] for s in seeds])
     gain = 100 * np.mean([s["arms"][arm]["success"] - s["base"]["success"] for s in seeds])
-    return float(frames / gain) if gain > 0 else float("nan")
+    return float(frames / gain) if gain > 0 and frames > 0 else float("nan")
 
 
 def summarize(cfg: DaggerStudyConfig, seeds: list[dict]) -> dict:
@@ -392,8 +396,8 @@ def markdown(cfg: DaggerStudyConfig, seeds: list[dict], summary: dict, command: 
         lines.append(
             f"| {ARM_TITLES[arm]} | {ci([s['arms'][arm]['success'] for s in seeds])} | {g['mean_diff']:+.1f} "
             f"({g['ci95_low']:+.1f} .. {g['ci95_high']:+.1f}) | {row['expert_frames']:.0f} | "
-            f"{row['frames_per_point_gained']:.1f} | {alarms} | {row['tries']:.1f} | "
-            f"{row['takeovers']:.1f} ({row['mean_takeover_step']:.1f}) | "
+            f"{dash(row['frames_per_point_gained'])} | {alarms} | {row['tries']:.1f} | "
+            f"{row['takeovers']:.1f} ({dash(row['mean_takeover_step'])}) | "
             f"{len(row['incomplete_seeds'])} |"
         )
     if "judge" in summary["arms"]:
