@@ -92,8 +92,9 @@ def headline_markdown(root: Path = RESULTS) -> str:
     """The README's headline table, from the stored results under `root`."""
     head = [
         "AL: demos the robot asked for (its uncertainty gate); PL: passive demos; ZERO: full expert demos from the",
-        "same perturbed starts (the control for where the robot asks); equal demo counts; γ: the share of the",
-        "demos asked for. Hybrid: eq. (1) against BC with the same networks. Success in points, paired by seed.",
+        "same perturbed starts; equal demo counts; γ: the share asked for. Hybrid: eq. (1) against BC, same networks.",
+        "DAgger: a LeRobot ACT fine-tuned on the expert's takeovers when SAFARI asked, against the same expert",
+        "frames spent otherwise. Success in points, paired by seed.",
         "",
         "| result | task | seeds | difference in points (95% t-CI) | wins / ties / losses | stored results |",
         "|---|---|---|---|---|---|",
@@ -118,8 +119,26 @@ def headline_markdown(root: Path = RESULTS) -> str:
         xs, ys, _ = paired_points(seeds, seeds, hybrid, "bc")
         rows.append(paired_row("hybrid − BC", TASK_NAMES[task], xs, ys,
                                folder / "results.md"))  # fmt: skip
+    rows += dagger_rows(root)
     lines = head + rows + ["", failure_prediction_line(root), *judge_lines(root), speed_line(root)]
     return "\n".join(lines)
+
+
+def dagger_rows(root: Path) -> list[str]:
+    """Robot-gated DAgger for a LeRobot ACT (docs/results/judge/dagger/<task>/): the ACT fine-tuned on the
+    judge's takeovers against each other arm, at equal expert frames, paired by seed."""
+    rows = []
+    for task in TASK_NAMES:
+        folder = root / "judge" / "dagger" / task
+        seeds = [s for s in seed_files(folder) if "judge" in s["arms"]]
+        for other, name in (("random", "random takeovers"), ("zero", "ZERO"), ("pl", "PL")):
+            pairs = [(100 * s["arms"]["judge"]["success"], 100 * s["arms"][other]["success"])
+                     for s in seeds if other in s["arms"]]  # fmt: skip
+            if pairs:
+                xs, ys = zip(*pairs, strict=True)
+                label = f"ACT + judge-gated DAgger − ACT + {name}"
+                rows.append(paired_row(label, TASK_NAMES[task], xs, ys, folder / "results.md"))
+    return rows
 
 
 def failure_prediction_line(root: Path) -> str:
