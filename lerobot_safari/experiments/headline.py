@@ -131,13 +131,17 @@ def dagger_rows(root: Path) -> list[str]:
     for task in TASK_NAMES:
         folder = root / "judge" / "dagger" / task
         seeds = [s for s in seed_files(folder) if "judge" in s["arms"]]
+        short = sum(bool(s["arms"]["judge"].get("incomplete")) for s in seeds)
+        note = (
+            f" (counted as run: {short} seed(s) whose judge fell short of the frame budget)" if short else ""
+        )
         for other, name in (("random", "random takeovers"), ("zero", "ZERO"), ("pl", "PL")):
             pairs = [(100 * s["arms"]["judge"]["success"], 100 * s["arms"][other]["success"])
                      for s in seeds if other in s["arms"]]  # fmt: skip
             if pairs:
                 xs, ys = zip(*pairs, strict=True)
                 label = f"ACT + judge-gated DAgger − ACT + {name}"
-                rows.append(paired_row(label, TASK_NAMES[task], xs, ys, folder / "results.md"))
+                rows.append(paired_row(label, TASK_NAMES[task], xs, ys, folder / "results.md", note))
     return rows
 
 
