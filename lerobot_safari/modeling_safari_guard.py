@@ -29,6 +29,13 @@ def resolve_folder(name_or_path, **hub_kwargs) -> Path:
     return Path(snapshot_download(repo_id=str(name_or_path), **hub_kwargs))
 
 
+def guard_parts(folder: Path, config) -> tuple[Path, Path]:
+    """The actor's and the judge's folders of a guard folder (its config's paths, relative to it or absolute)."""
+    return tuple(
+        Path(p) if Path(p).is_absolute() else folder / p for p in (config.actor_path, config.judge_path)
+    )
+
+
 def load_part(folder: Path):
     """A pretrained LeRobot policy folder as (policy, preprocessor, postprocessor), as lerobot-eval loads it."""
     from lerobot.configs import PreTrainedConfig
@@ -82,12 +89,8 @@ class SafariGuardPolicy(PreTrainedPolicy):
         if config is None:
             config = SafariGuardConfig.from_pretrained(folder)
 
-        def part(path: str) -> Path:
-            return Path(path) if Path(path).is_absolute() else folder / path
-
-        policy = cls(
-            config, actor=load_part(part(config.actor_path)), judge=load_part(part(config.judge_path))
-        )
+        actor, judge = guard_parts(folder, config)
+        policy = cls(config, actor=load_part(actor), judge=load_part(judge))
         return policy.to(config.device or "cpu").eval()
 
     def _save_pretrained(self, save_directory: Path, state_dict: dict | None = None) -> None:

@@ -342,7 +342,7 @@ def use_guard(cfg: SafariRecordConfig) -> None:
     query threshold (--active.query_threshold, unless given)."""
     from lerobot.configs import PreTrainedConfig
 
-    from lerobot_safari.modeling_safari_guard import resolve_folder
+    from lerobot_safari.modeling_safari_guard import guard_parts, resolve_folder
 
     if cfg.actor.path or (cfg.policy is not None and cfg.policy.pretrained_path):
         raise ValueError("--guard.path brings its own actor and judge: drop --actor.path and --policy.path")
@@ -357,9 +357,7 @@ def use_guard(cfg: SafariRecordConfig) -> None:
             f"--guard.path={cfg.guard.path} stops on score {guard.score!r}; the active loop asks on u: write the "
             "guard with --score=u, or pass --actor.path and --policy.path"
         )
-    actor, judge = (
-        Path(p) if Path(p).is_absolute() else folder / p for p in (guard.actor_path, guard.judge_path)
-    )
+    actor, judge = guard_parts(folder, guard)
     cfg.actor.path = str(actor)
     cfg.policy = PreTrainedConfig.from_pretrained(judge)
     cfg.policy.pretrained_path = judge
