@@ -1,5 +1,6 @@
 """The active record loop: the robot asks, the expert takes over from the current state, demos are saved."""
 
+import copy
 import json
 import shutil
 import signal
@@ -268,6 +269,52 @@ def test_step_reference_gate_keeps_the_held_out_u_per_step_and_asks_above_it(tra
         ActiveConfig(query_threshold=3.0, retrain_every=0, step_reference_window=2)
     with pytest.raises(ValueError, match="pass active.retrain_every=0"):
         ActiveConfig(query_threshold=3.0)
+
+
+def test_policy_step_reference_is_the_u_of_the_policys_own_solved_episodes(trained, demo_root, tmp_path):
+    from lerobot_safari.calibration import per_step_reference
+    from lerobot_safari.evaluation import rollout_policy
+    from lerobot_safari.record.active import REFERENCE_SEED_OFFSET, ActiveSession, policy_step_reference
+    from lerobot_safari.record.bundle import load_bundle
+
+    root = tmp_path / "demos"
+    shutil.copytree(demo_root, root)
+    env_cfg = SafariFetchPickPlaceEnv(perturb_steps=2)
+    active = ActiveConfig(
+        gate="uncertainty", train_steps=300, retrain_every=1, max_tries=3, step_reference_window=2,
+        step_reference_episodes=6,
+    )  # fmt: skip
+    policy, config = trained["policy"], trained["policy"].config
+    bundle = SafariBundle(policy, trained["pre"], trained["post"])
+    run_sim_active(config, active, env_cfg, REPO_ID, root, tmp_path / "active", 1, 300, pretrained=bundle)
+    # the given policy's reference: u per step of the episodes it solves from starts 300 + offset ..
+    assert bundle.step_reference_source == "policy"
+    first = 300 + REFERENCE_SEED_OFFSET
+    bc = copy.deepcopy(policy)
+    bc.config.beta = 0.0  # the BC head, as it acts in the phase (active.actor="bc")
+    results = rollout_policy(bc, trained["pre"], trained["post"], env_cfg, list(range(first, first + 6)))
+    solved = [r.uncertainty for r in results if r.success]
+    assert solved
+    u, steps = np.concatenate(solved), np.concatenate([np.arange(len(x)) for x in solved])
+    expected = per_step_reference(u, steps, 2, config.heldout_quantile)
+    np.testing.assert_allclose(bundle.step_reference, expected, rtol=1e-5)
+    logs = [json.loads(line) for line in (tmp_path / "active" / "episodes.jsonl").read_text().splitlines()]
+    for log in logs:
+        if log["query_step"] is not None and log["policy_demos"] == 12:  # the given policy asked
+            t = min(log["query_step"], len(expected) - 1)
+            assert log["threshold"] == pytest.approx(
+                max(policy.query_threshold, config.u_thr * expected[t]), rel=1e-5
+            )
+    # a checkpoint the phase trained keeps its own policy reference, and where it came from
+    for folder in sorted((tmp_path / "active" / "checkpoints").glob("demos_*")):
+        kept = load_bundle(folder)
+        assert kept.step_reference_source in ("policy", "policy: none solved") and kept.step_reference
+    # on hardware (no sim) there is nothing to roll out in: a clear error
+    session = ActiveSession(config, active, None, REPO_ID, None, 0, 1, tmp_path / "hw")
+    with pytest.raises(ValueError, match="rolls the policy out in a simulator"):
+        policy_step_reference(session, bundle)
+    with pytest.raises(ValueError, match="set a window"):
+        ActiveConfig(step_reference_episodes=4)
 
 
 def test_demo_from_names_its_choices():

@@ -287,6 +287,7 @@ def record_active(cfg: SafariRecordConfig) -> Path:
             pretrained=pretrained,
             resume=cfg.resume,
             actor=load_actor(cfg.actor.path, frames.features) if cfg.actor.path else None,
+            env_cfg=None if hardware else cfg.env,
         )
         try:
             summary = run_active(session)

@@ -66,6 +66,9 @@ STATE_FILE = "active_state.json"
 ACTORS = ("bc", "hybrid")
 DEMO_FROM = ("query", "start")
 PREFIXES = ("drop", "relabel")
+# The policy's own reference episodes (active.step_reference_episodes) start at seed + this: far from the demo,
+# active and test starts of every experiment seed.
+REFERENCE_SEED_OFFSET = 5_000_000
 
 
 @dataclass
@@ -88,6 +91,12 @@ class ActiveConfig:
     # their steps t - w .. t + w), so that a phase where u is high in every episode (nut-peg's grasp, where the
     # imagined nut turns) does not ask by itself. The held-out demos' per-step u is kept with each checkpoint.
     step_reference_window: int = 0
+    # Where that per-step u comes from: 0 = the held-out demos; n > 0 = n episodes of the acting SAFARI policy
+    # itself (as it acts in the phase: BC head or hybrid) in the sim from the phase's kind of start, after each
+    # training, and the u per step of those it solves (a band from successful rollouts, as FAIL-Detect's), so
+    # that the policy's own grasp, which expert demos do not show, sets the level there. Sim only; with no
+    # solved episode the held-out demos' reference is used.
+    step_reference_episodes: int = 0
     # Uncertainty gate: after every active episode that failed without asking, the query threshold x this for
     # the rest of the phase (1 = off, the paper): a stall remedy (docs/results/fig5a/miss_decay_0.75/).
     miss_decay: float = 1.0
@@ -159,7 +168,7 @@ class ActiveConfig:
             )
         for name in (
             "grace_steps", "retrain_every", "n_heldout", "initial_demos", "max_tries", "pool", "scale_instances",
-            "expert_frames", "step_reference_window",
+            "expert_frames", "step_reference_window", "step_reference_episodes",
         ):  # fmt: skip
             if getattr(self, name) < 0:
                 raise ValueError(f"active.{name} must be >= 0, got {getattr(self, name)}")
@@ -183,6 +192,11 @@ class ActiveConfig:
         ):
             raise ValueError(
                 f"active.query_threshold must be a finite number > 0, got {self.query_threshold}"
+            )
+        if self.step_reference_episodes and not self.step_reference_window:
+            raise ValueError(
+                f"active.step_reference_episodes={self.step_reference_episodes} rolls the policy out for a "
+                "per-step reference, which active.step_reference_window=0 turns off: set a window (e.g. 5)"
             )
         if self.query_threshold is not None and self.step_reference_window:
             raise ValueError(
@@ -291,6 +305,9 @@ class ActiveSession:
     actor: tuple | None = None
     # The spread of each state dim over the task instances looked at (active.scale_instances), per feature.
     instance_std: dict | None = None
+    # The sim's env (None on hardware): where the policy's own reference episodes run
+    # (active.step_reference_episodes).
+    env_cfg: object | None = None
 
 
 def read_state(output_dir: Path) -> dict | None:
@@ -526,33 +543,94 @@ def most_uncertain(screened: list[ActiveEpisodeLog]) -> ActiveEpisodeLog:
 def acting_bundle(s: ActiveSession, n_demos: int, n_initial: int, heldout: list[int]) -> SafariBundle:
     """The policy trained on the first `n_demos` demo episodes: given (--policy.path) for the initial ones,
     loaded from its checkpoint if it exists (resume), else trained, calibrated and checkpointed."""
-    window = s.active.step_reference_window
     if n_demos == n_initial and s.pretrained is not None:
-        if window and s.pretrained.step_reference is None:  # a given judge: its held-out demos are these
-            s.pretrained.step_reference = step_reference(
-                s.pretrained, s.repo_id, s.demos.root, heldout, window
-            )
+        ensure_step_reference(s, s.pretrained, heldout)  # a given judge: its held-out demos are these
         return s.pretrained
     folder = checkpoint_dir(s.output_dir, n_demos)
     if (folder / "pretrained_model").exists():
         logging.info("using the checkpoint %s", folder)
         bundle = load_bundle(folder)
-        if window and bundle.step_reference is None:
-            bundle.step_reference = step_reference(bundle, s.repo_id, s.demos.root, heldout, window)
+        ensure_step_reference(s, bundle, heldout)
         return bundle
     train_eps = [e for e in range(n_demos) if e not in heldout]
     bundle = train_bundle(
         s.config, s.active, s.repo_id, s.demos.root, train_eps, heldout, seed=s.seed + n_demos,
         instance_std=s.instance_std,
     )  # fmt: skip
-    if window:
-        bundle.step_reference = step_reference(bundle, s.repo_id, s.demos.root, heldout, window)
+    ensure_step_reference(s, bundle, heldout)
     save_bundle(bundle, folder)
     tqdm.write(
         f"trained SAFARI on {len(train_eps)} demos (+{len(heldout)} held out): query threshold "
         f"{bundle.policy.query_threshold:.4g}, checkpoint {folder}"
     )
     return bundle
+
+
+def ensure_step_reference(s: ActiveSession, bundle: SafariBundle, heldout: list[int]) -> None:
+    """Give the bundle the per-step u reference the gate needs (active.step_reference_window), from the source
+    the phase asks for, unless it already holds one from there."""
+    window, episodes = s.active.step_reference_window, s.active.step_reference_episodes
+    if not window:
+        return
+    wanted = "policy" if episodes else "heldout"
+    if bundle.step_reference is not None and bundle.step_reference_source in (
+        wanted,
+        f"{wanted}: none solved",
+    ):
+        return
+    reference = policy_step_reference(s, bundle) if episodes else None
+    source = wanted
+    if reference is None:
+        if episodes:
+            source = "policy: none solved"
+            tqdm.write(
+                f"the policy solved none of its {episodes} reference episodes: the held-out demos' u per step"
+            )
+        reference = step_reference(bundle, s.repo_id, s.demos.root, heldout, window)
+    bundle.step_reference, bundle.step_reference_source = reference, source
+
+
+def policy_step_reference(s: ActiveSession, bundle: SafariBundle) -> list[float] | None:
+    """u per step of the acting SAFARI policy's own solved sim episodes (`calibration.per_step_reference` of
+    their frames), from starts `s.seed + REFERENCE_SEED_OFFSET ...` (seeded: the same for every checkpoint
+    and on resume); None when it solves none."""
+    import torch
+
+    from lerobot_safari.calibration import per_step_reference
+    from lerobot_safari.evaluation import rollout_policy
+
+    if s.env_cfg is None:
+        raise ValueError(
+            "active.step_reference_episodes rolls the policy out in a simulator; on hardware use the held-out "
+            "demos' per-step reference (active.step_reference_episodes=0)"
+        )
+    if s.actor is not None:
+        raise ValueError(
+            "active.step_reference_episodes rolls SAFARI's own policy out; with --actor.path the actor is "
+            "another policy: use the held-out demos' per-step reference (active.step_reference_episodes=0)"
+        )
+    policy, first = bundle.policy, s.seed + REFERENCE_SEED_OFFSET
+    seeds = list(range(first, first + s.active.step_reference_episodes))
+    if set(seeds) & set(TEST_SEEDS):
+        raise ValueError(f"the reference episodes' seeds {seeds[0]}..{seeds[-1]} overlap the test seeds")
+    kept = policy.config.beta, policy.config.stop_on_failure
+    if s.active.actor == "bc":
+        policy.config.beta = 0.0  # the BC head alone, as it acts in the phase
+    policy.config.stop_on_failure = False  # episodes run to their end
+    try:
+        torch.manual_seed(first)  # the hybrid planner's samples
+        results = rollout_policy(
+            policy, bundle.preprocessor, bundle.postprocessor, s.env_cfg, seeds, progress=False
+        )
+    finally:
+        policy.config.beta, policy.config.stop_on_failure = kept
+    solved = [r.uncertainty for r in results if r.success and r.uncertainty]
+    if not solved:
+        return None
+    u = np.concatenate(solved)
+    steps = np.concatenate([np.arange(len(trace)) for trace in solved])
+    window, level = s.active.step_reference_window, policy.config.heldout_quantile
+    return per_step_reference(u, steps, window, level).tolist()
 
 
 def commit_active_episode(
@@ -645,6 +723,7 @@ def run_sim_active(
     session = ActiveSession(
         config=config, active=active, demos=demos, repo_id=repo_id, devices=devices, seed=seed,
         num_demos=num_demos, output_dir=output_dir, pretrained=pretrained, resume=resume, actor=actor,
+        env_cfg=env_cfg,
     )  # fmt: skip
     try:
         return run_active(session)

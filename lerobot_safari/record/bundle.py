@@ -28,8 +28,10 @@ class SafariBundle:
     postprocessor: object
     ensemble: list = field(default_factory=list)
     ensemble_threshold: float = float("nan")
-    # The held-out demos' u per step (`calibration.per_step_reference`; active.step_reference_window), or None.
+    # u per step (`calibration.per_step_reference`; active.step_reference_window), or None, and where it came
+    # from: "heldout" (the held-out demos) or "policy" (the policy's own successful sim episodes).
     step_reference: list[float] | None = None
+    step_reference_source: str | None = None
 
 
 STEP_REFERENCE_FILE = "step_reference.json"
@@ -51,7 +53,8 @@ def save_bundle(bundle: SafariBundle, folder: Path) -> None:
         bundle.postprocessor.save_pretrained(sub)
     (tmp / "ensemble.json").write_text(json.dumps({"threshold": bundle.ensemble_threshold}))
     if bundle.step_reference is not None:
-        (tmp / STEP_REFERENCE_FILE).write_text(json.dumps(bundle.step_reference))
+        kept = {"source": bundle.step_reference_source, "u": bundle.step_reference}
+        (tmp / STEP_REFERENCE_FILE).write_text(json.dumps(kept))
     folder.parent.mkdir(parents=True, exist_ok=True)
     os.replace(tmp, folder)
 
@@ -69,8 +72,12 @@ def load_bundle(folder: Path) -> SafariBundle:
     ensemble = [load(m)[0] for m in members]
     threshold = json.loads((folder / "ensemble.json").read_text())["threshold"] if ensemble else float("nan")
     reference = folder / STEP_REFERENCE_FILE
-    steps = json.loads(reference.read_text()) if reference.exists() else None
-    return SafariBundle(policy.eval(), pre, post, [m.eval() for m in ensemble], threshold, steps)
+    steps, source = None, None
+    if reference.exists():
+        kept = json.loads(reference.read_text())
+        # a bare list: a checkpoint from before the policy's own reference existed (the held-out demos')
+        steps, source = (kept, "heldout") if isinstance(kept, list) else (kept["u"], kept["source"])
+    return SafariBundle(policy.eval(), pre, post, [m.eval() for m in ensemble], threshold, steps, source)
 
 
 def load_bundle_from_policy_path(path, config: SafariConfig | None = None) -> SafariBundle:

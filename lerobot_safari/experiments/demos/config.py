@@ -35,6 +35,20 @@ METHODS = {
     # episode (nut-peg's grasp) no longer asks by itself.
     "al_step": ("active", {"gate": "uncertainty", "step_reference_window": 5}),
     "al_restart_step": ("active", {"gate": "uncertainty", "demo_from": "start", "step_reference_window": 5}),
+    # The same, the reference from the policy's own solved episodes (20 sim rollouts after each training).
+    "al_policy_step": (
+        "active",
+        {"gate": "uncertainty", "step_reference_window": 5, "step_reference_episodes": 20},
+    ),
+    "al_restart_policy_step": (
+        "active",
+        {
+            "gate": "uncertainty",
+            "demo_from": "start",
+            "step_reference_window": 5,
+            "step_reference_episodes": 20,
+        },
+    ),
     "random": ("active", {"gate": "random"}),
     "ensemble": ("active", {"gate": "ensemble"}),
     "oracle": ("active", {"gate": "oracle"}),
