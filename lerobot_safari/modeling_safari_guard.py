@@ -49,6 +49,17 @@ def load_part(folder: Path):
     return policy, pre, post
 
 
+@torch.no_grad()
+def actor_intent(actor, normalized: dict) -> Tensor:
+    """The actor's predicted action chunk for this step, (B, H, A) normalized, without touching its random
+    stream: a stochastic actor (diffusion samples noise) then acts exactly as it would unjudged. Call it after
+    the step's `select_action`, whose observation queues (n_obs_steps > 1) it reads. The processed frame's
+    `action` entry (None in a rollout) is left out: diffusion would stack its own action queue under it."""
+    normalized = {k: v for k, v in normalized.items() if k != ACTION}
+    with torch.random.fork_rng():  # the CPU stream and every CUDA device's
+        return actor.predict_action_chunk(normalized)
+
+
 class SafariGuardPolicy(PreTrainedPolicy):
     """A LeRobot policy that runs an actor and stops it when a SAFARI judge predicts its failure.
 
@@ -163,7 +174,7 @@ class SafariGuardPolicy(PreTrainedPolicy):
             return imagined_uncertainty_cpu(
                 m.policy, m.dynamics, m.dae, state, self.judge.config.imagination_horizon
             )
-        chunk = self.actor_post(self.actor.predict_action_chunk(self.actor_pre(dict(batch))))  # (B, H, A) raw
+        chunk = self.actor_post(actor_intent(self.actor, self.actor_pre(dict(batch))))  # (B, H, A) raw
         actions = self.judge.normalized_action(chunk[:, : self.judge.config.imagination_horizon])
         m = self.judge.model
         return intent_uncertainty(m.dynamics, m.dae, self.judge.current_state(judged), actions)

@@ -203,3 +203,74 @@ def test_robot_gated_dagger_with_act_acting_and_safari_judging(guarded):
     ].state_dict()
     assert before.keys() == after.keys()
     assert any(not torch.equal(before[k], after[k]) for k in before if before[k].is_floating_point())
+
+
+# A small diffusion policy (LeRobot's `diffusion`, its DDPM U-Net with 2 observation steps): the guard runs any
+# LeRobot policy, a stochastic one included.
+SMALL_DIFFUSION = [
+    "--policy.type=diffusion", "--policy.down_dims=[32,64]", "--policy.n_obs_steps=2", "--policy.horizon=8",
+    "--policy.n_action_steps=2", "--policy.num_inference_steps=2", "--policy.diffusion_step_embed_dim=32",
+]  # fmt: skip
+
+
+@pytest.fixture(scope="module")
+def guarded_diffusion(guarded):
+    """The same demos and judge, a diffusion policy trained by lerobot-train as the actor, judged by its intent."""
+    tmp = guarded["tmp"]
+    run(
+        "lerobot-train", *SMALL_DIFFUSION, "--dataset.repo_id=local/guard_demos", f"--dataset.root={tmp / 'demos'}",
+        f"--output_dir={tmp / 'diffusion'}", "--steps=10", "--batch_size=8", "--save_freq=10", "--num_workers=0",
+        "--policy.device=cpu", "--policy.push_to_hub=false", cwd=tmp,
+    )  # fmt: skip
+    actor = tmp / "diffusion" / "checkpoints" / "last" / "pretrained_model"
+    out = tmp / "guarded_diffusion"
+    run(
+        "safari-guard", f"--actor.path={actor}", f"--judge.path={guarded['judge']}", f"--output_dir={out}",
+        "--score=intent", "--env.type=safari_fetch_pick_place", "--env.obs_layout=split", "--env.perturb_steps=10",
+        "--validation_episodes=2", "--false_stop_rate=0.5", cwd=tmp,
+    )  # fmt: skip
+    return {"tmp": tmp, "actor": actor, "out": out}
+
+
+@pytest.mark.slow
+def test_unpatched_lerobot_eval_runs_a_guarded_diffusion_policy(guarded_diffusion):
+    tmp, out = guarded_diffusion["tmp"], guarded_diffusion["tmp"] / "eval_diffusion"
+    proc = run(
+        "lerobot-eval", f"--policy.path={guarded_diffusion['out']}", "--env.type=safari_fetch_pick_place",
+        "--env.obs_layout=split", "--env.perturb_steps=10", "--eval.n_episodes=2", "--eval.batch_size=2",
+        f"--output_dir={out}", cwd=tmp,
+    )  # fmt: skip
+    info = json.loads((out / "eval_info.json").read_text())
+    assert info["overall"]["n_episodes"] == 2 and "Traceback" not in proc.stderr
+    config = json.loads((guarded_diffusion["out"] / "config.json").read_text())
+    assert config["actor_type"] == "diffusion" and config["score"] == "intent"
+
+
+@pytest.mark.slow
+def test_judging_a_diffusion_policy_by_its_intent_leaves_its_sampling_untouched(guarded_diffusion):
+    from lerobot.envs.utils import preprocess_observation
+    from lerobot.policies.factory import make_pre_post_processors
+
+    from lerobot_safari.envs.factory import make_safari_env
+    from lerobot_safari.modeling_safari_guard import SafariGuardPolicy, load_part
+
+    folder = guarded_diffusion["out"]
+    guard = SafariGuardPolicy.from_pretrained(folder)
+    pre, post = make_pre_post_processors(guard.config, pretrained_path=str(folder))
+    actor, actor_pre, actor_post = load_part(guarded_diffusion["actor"])
+    guard.config.stop_threshold = float("inf")  # never stops: every action is the actor's own
+    guard.reset()
+    actor.reset()
+    env = make_safari_env(SPLIT)
+    obs, _ = env.reset(seed=1002)
+    batches, ours = [], []
+    torch.manual_seed(0)
+    for _ in range(6):  # n_action_steps 2: the actor samples a new chunk every other step
+        batches.append(pre(preprocess_observation({k: v[None] for k, v in obs.items()})))
+        ours.append(post(guard.select_action(batches[-1])))
+        assert bool(torch.isfinite(guard.last_uncertainty).all())
+        obs, *_ = env.step(ours[-1][0].numpy())
+    env.close()
+    torch.manual_seed(0)  # the actor alone on the same frames, from the same random stream
+    alone = [actor_post(actor.select_action(actor_pre(dict(batch)))) for batch in batches]
+    torch.testing.assert_close(torch.cat(ours), torch.cat(alone))

@@ -18,6 +18,7 @@ from lerobot_safari.envs.experts import make_expert
 from lerobot_safari.envs.factory import make_safari_env
 from lerobot_safari.experiments.judge.scores import SCORES, judge_scores
 from lerobot_safari.modeling_safari import SafariPolicy
+from lerobot_safari.modeling_safari_guard import actor_intent
 
 
 class LeRobotActor:
@@ -32,7 +33,7 @@ class LeRobotActor:
     def act(self, batch: dict, state: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor | None]:
         normalized = self.pre(dict(batch))
         action = self.post(self.policy.select_action(normalized))  # (B, A)
-        intent = self.post(self.policy.predict_action_chunk(normalized))  # (B, H, A)
+        intent = self.post(actor_intent(self.policy, normalized))  # (B, H, A), its random stream untouched
         return action, intent
 
 
