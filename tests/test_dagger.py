@@ -125,6 +125,24 @@ def test_the_judge_arm_records_its_threshold_and_reruns_alone_under_the_other_ru
     assert rerun["judge"]["query_threshold"] == base["query_threshold"]
     assert {a: (arms / f"{a}.json").stat().st_mtime_ns for a in others} == others  # only the judge arm reran
     assert all(rerun[a] == first[a] for a in others) and set(again["arms"]) == set(ARMS)
+    frames = dataclasses.replace(cfg, gate_threshold="validation_frames")
+    run_dagger_study(frames)
+    judge = json.loads((cfg.output_dir / "seed0.json").read_text())["arms"]["judge"]
+    assert judge["gate_threshold"] == "validation_frames"
+    if np.isfinite(validation["frames_threshold"]):
+        assert judge["query_threshold_from"] == "validation_frames"
+        assert judge["query_threshold"] == validation["frames_threshold"]
+    else:  # the actor solved no validation episode: the judge's own threshold
+        assert judge["query_threshold"] == base["query_threshold"]
+
+
+def test_the_frames_threshold_is_the_judges_rule_over_every_frame_of_the_actors_successes():
+    from lerobot_safari.experiments.judge.dagger import frames_threshold
+
+    traces = [np.array([1.0, 2.0, 3.0]), np.array([4.0, 5.0])]
+    assert frames_threshold(traces, 1.5, 0.5) == pytest.approx(1.5 * 3.0)
+    assert frames_threshold(traces, 2.0, 1.0) == pytest.approx(10.0)  # one odd frame sets only q = 1
+    assert frames_threshold([], 1.5, 0.9) == float("inf")
 
 
 def test_bad_settings_name_the_field(tmp_path):

@@ -23,6 +23,7 @@ import copy
 import dataclasses
 import json
 import logging
+import math
 import shutil
 import time
 from dataclasses import dataclass, field
@@ -55,7 +56,7 @@ ARMS = {
     "pl": ("zero", False),
     "none": (None, True),
 }
-GATE_THRESHOLDS = ("validation", "heldout")
+GATE_THRESHOLDS = ("validation", "validation_frames", "heldout")
 ARM_TITLES = {
     "judge": "judge-gated takeovers (SAFARI asks)",
     "random": "random takeovers (a person watching)",
@@ -75,7 +76,9 @@ class DaggerStudyConfig(ActorStudyConfig):
     n_heldout: int = 2
     finetune_steps: int = 2000
     # The judge's query threshold: "validation" the conformal level over the actor's own successful validation
-    # rollouts (at most `false_alarm_rate` of them would have asked; as safari-guard calibrates its stop), or
+    # rollouts (at most `false_alarm_rate` of them would have asked; as safari-guard calibrates its stop),
+    # "validation_frames" the judge's own rule (u_thr x the heldout_quantile of u) over every frame of those
+    # rollouts instead of its held-out demos (one odd episode moves it little, and a few successes suffice), or
     # "heldout" the judge's own calibration on its held-out demos (the paper's gate).
     gate_threshold: str = "validation"
     n_validation: int = 50
@@ -170,7 +173,7 @@ def validation_threshold(cfg: DaggerStudyConfig, k: int, work: Path) -> dict:
     from lerobot_safari.modeling_safari_guard import load_part
 
     done = work / "validation.json"
-    if done.exists():
+    if done.exists() and "frames_threshold" in json.loads(done.read_text()):
         return json.loads(done.read_text())
     judge, judge_pre, _ = load_part(work / "judge")
     actor = LeRobotActor(*load_part(work / "actor"))
@@ -178,14 +181,23 @@ def validation_threshold(cfg: DaggerStudyConfig, k: int, work: Path) -> dict:
     frames = load_frames(REPO_ID, work / "initial", base["train_episodes"], judge.config, judge_pre)
     train_states = judge.policy_state(frames).detach()
     results = scored_rollouts(actor, judge, judge_pre, train_states, cfg.env, cfg.validation_starts(k))
-    maxes = [max(r["scores"]["u_bc"]) for r in results if r["success"]]
+    solved = [np.asarray(r["scores"]["u_bc"], dtype=float) for r in results if r["success"]]
     out = {
-        "threshold": conformal_threshold(maxes, cfg.false_alarm_rate),
-        "successes": len(maxes),
+        "threshold": conformal_threshold([u.max() for u in solved], cfg.false_alarm_rate),
+        "frames_threshold": frames_threshold(solved, judge.config.u_thr, judge.config.heldout_quantile),
+        "successes": len(solved),
         "episodes": len(results),
     }
     done.write_text(json.dumps(out, indent=2))
     return out
+
+
+def frames_threshold(traces: list[np.ndarray], u_thr: float, q: float) -> float:
+    """u_thr x the q-quantile of u over every frame of these (successful) episodes: the judge's own query rule
+    with the actor's rollouts in place of its held-out demos; inf without an episode."""
+    if not traces:
+        return math.inf
+    return float(u_thr * np.quantile(np.concatenate(traces), q))
 
 
 def query_threshold(cfg: DaggerStudyConfig, k: int, work: Path) -> tuple[float | None, str]:
@@ -193,10 +205,11 @@ def query_threshold(cfg: DaggerStudyConfig, k: int, work: Path) -> tuple[float |
     came from; too few successful validation episodes for the conformal level fall back to the judge's own."""
     if cfg.gate_threshold == "heldout":
         return None, "heldout"
-    threshold = validation_threshold(cfg, k, work)["threshold"]
+    levels = validation_threshold(cfg, k, work)
+    threshold = levels["threshold" if cfg.gate_threshold == "validation" else "frames_threshold"]
     if not np.isfinite(threshold):
         return None, "heldout (too few successful validation episodes)"
-    return threshold, "validation"
+    return threshold, cfg.gate_threshold
 
 
 def collect(cfg: DaggerStudyConfig, k: int, arm: str, work: Path, demos: Path) -> dict:
@@ -406,6 +419,8 @@ def markdown(cfg: DaggerStudyConfig, seeds: list[dict], summary: dict, command: 
         rule = {
             "validation": f"the conformal level over the actor's successful validation rollouts (at most "
             f"{cfg.false_alarm_rate:g} of them would have asked)",
+            "validation_frames": "u_thr x the judge's held-out quantile of u over every frame of the actor's "
+            "successful validation rollouts",
             "heldout": "the judge's own calibration on its held-out demos (the paper's gate)",
         }[cfg.gate_threshold]
         lines += [
