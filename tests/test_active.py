@@ -317,6 +317,45 @@ def test_policy_step_reference_is_the_u_of_the_policys_own_solved_episodes(train
         ActiveConfig(step_reference_episodes=4)
 
 
+def test_recovery_steps_let_a_late_takeover_finish_past_the_horizon(trained):
+    from lerobot_safari.record.gates import NeverGate
+
+    class LateGate(RandomGate):  # takes over 3 steps before the task's horizon
+        def reset(self, rng, max_steps):
+            self.query_step = max_steps - 3
+
+    policy, pre, post = trained["policy"], trained["pre"], trained["post"]
+    env_cfg = SafariFetchPickPlaceEnv(perturb_steps=10)
+    plain, recovering = sim_devices(env_cfg, "t"), sim_devices(env_cfg, "t", recovery_steps=50)
+    assert plain.episodes.max_steps() == recovering.episodes.max_steps() == env_cfg.episode_length
+    checked, recovered = 0, 0
+    for seed in range(40, 60):
+        before = run_episode(plain, LateGate(), seed, BCHeadActor(policy, pre, post), Judge(policy, pre))
+        if before.query is None or before.success:  # the policy solved it before the takeover
+            continue
+        after = run_episode(recovering, LateGate(), seed, BCHeadActor(policy, pre, post), Judge(policy, pre))
+        # the same policy steps, then the expert, who now has time past the horizon (to success, or to the end
+        # of its recovery: not every state the policy leaves is recoverable)
+        assert after.query.step == before.query.step == env_cfg.episode_length - 3
+        assert len(before.frames) == env_cfg.episode_length and not before.success
+        assert env_cfg.episode_length < len(after.frames) <= env_cfg.episode_length + 50
+        assert after.success or len(after.frames) == env_cfg.episode_length + 50
+        recovered += after.success
+        np.testing.assert_allclose(
+            np.stack([f[OBS_STATE] for f in after.frames[:47]]),
+            np.stack([f[OBS_STATE] for f in before.frames[:47]]),
+        )
+        checked += 1
+    assert checked >= 2 and recovered >= 1
+    # the policy alone still stops at the task's horizon
+    alone = run_episode(recovering, NeverGate(), 41, BCHeadActor(policy, pre, post), Judge(policy, pre))
+    assert len(alone.frames) <= env_cfg.episode_length
+    plain.disconnect()
+    recovering.disconnect()
+    with pytest.raises(ValueError, match="active.recovery_steps must be >= 0"):
+        ActiveConfig(recovery_steps=-1)
+
+
 def test_demo_from_names_its_choices():
     with pytest.raises(ValueError, match=r"active.demo_from must be one of \('query', 'start'\)"):
         ActiveConfig(demo_from="midway")

@@ -244,6 +244,11 @@ def record_active(cfg: SafariRecordConfig) -> Path:
 
         if not root.exists():
             raise FileNotFoundError(f"{root} does not exist: record initial demos with lerobot-record first")
+        if cfg.active.recovery_steps:
+            raise ValueError(
+                "--active.recovery_steps extends a sim's episode for the expert; on hardware the operator's "
+                "takeover lasts until the episode key or --episode_time_s: leave it at 0"
+            )
         robot, teleop = connect_devices(cfg.robot, cfg.teleop)
         frames = RobotFrames(robot, use_videos=cfg.dataset.video)
         episodes = HardwareEpisodes(cfg.fps, cfg.episode_time_s, cfg.reset_time_s, cfg.play_sounds)
@@ -252,7 +257,7 @@ def record_active(cfg: SafariRecordConfig) -> Path:
     else:
         from lerobot_safari.record.sim_devices import make_sim_devices
 
-        robot, teleop, episodes = make_sim_devices(cfg.env)
+        robot, teleop, episodes = make_sim_devices(cfg.env, recovery_steps=cfg.active.recovery_steps)
         frames = SimFrames(cfg.env, cfg.dataset.video)
         task = cfg.dataset.single_task or make_task_description(cfg.env)
         fps = None

@@ -140,6 +140,9 @@ class ActiveConfig:
     initial_demos: int = 10
     # Stop after this many active episodes even if fewer demos were collected (0: 20 x the requested demos).
     max_tries: int = 0
+    # Sim: after a takeover the expert may act this many steps past the task's horizon (0 = the paper: the
+    # episode ends at the horizon, and a late takeover fails for want of time, its frames spent, no demo).
+    recovery_steps: int = 0
     # Stop once the expert has controlled this many frames (failed takeovers included), whatever the demo
     # count: a budget of the person's time, equal across gates when they are compared (0 = off).
     expert_frames: int = 0
@@ -168,7 +171,7 @@ class ActiveConfig:
             )
         for name in (
             "grace_steps", "retrain_every", "n_heldout", "initial_demos", "max_tries", "pool", "scale_instances",
-            "expert_frames", "step_reference_window", "step_reference_episodes",
+            "expert_frames", "step_reference_window", "step_reference_episodes", "recovery_steps",
         ):  # fmt: skip
             if getattr(self, name) < 0:
                 raise ValueError(f"active.{name} must be >= 0, got {getattr(self, name)}")
@@ -718,7 +721,7 @@ def run_sim_active(
     `safari-record --mode=active`, for experiments and tests): sim robot, scripted expert, durable datasets.
     `resume` continues the phase already in `output_dir` (its demos at `root`); `actor` = (policy,
     preprocessor, postprocessor): that LeRobot policy acts instead of SAFARI (`--actor.path`)."""
-    devices = sim_devices(env_cfg, task)
+    devices = sim_devices(env_cfg, task, recovery_steps=active.recovery_steps)
     demos = DurableRecorder.resume(repo_id, root, env_cfg)
     session = ActiveSession(
         config=config, active=active, demos=demos, repo_id=repo_id, devices=devices, seed=seed,

@@ -97,9 +97,12 @@ class Devices:
         self.teleop.disconnect()
 
 
-def sim_devices(env_cfg: EnvConfig, task: str, expert: Expert | None = None, live=None) -> Devices:
-    """A SAFARI sim as a robot, its scripted expert as the teleoperator."""
-    robot, teleop, episodes = make_sim_devices(env_cfg, expert)
+def sim_devices(
+    env_cfg: EnvConfig, task: str, expert: Expert | None = None, live=None, recovery_steps: int = 0
+) -> Devices:
+    """A SAFARI sim as a robot, its scripted expert as the teleoperator (who may act `recovery_steps` past
+    the task's horizon after a takeover)."""
+    robot, teleop, episodes = make_sim_devices(env_cfg, expert, recovery_steps)
     return Devices(robot, teleop, episodes, SimFrames(env_cfg), task, live=live)
 
 
@@ -161,7 +164,10 @@ def run_episode(
         frame["task"] = task
         record.frames.append(frame)
 
-    for step in range(max_steps):
+    # after a takeover the expert may act past the horizon (the sims' recovery_steps; 0 elsewhere)
+    for step in range(max_steps + getattr(episodes, "recovery_steps", 0)):
+        if step >= max_steps and record.query is None:
+            break  # the policy alone ran to the task's horizon
         started = time.perf_counter()
         frame = frames.frame(robot.get_observation())
         # The actor first: a judge sharing its policy reuses the frame's state (and the hybrid action's u).

@@ -6,6 +6,7 @@ What a real robot does not have — a seeded reset to a new task instance, and k
 succeeded — lives in `SimEpisodes`, the sim's answer to "reset the scene" and "is the episode over".
 """
 
+import dataclasses
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
@@ -180,12 +181,17 @@ class ScriptedExpertTeleop(Teleoperator):
 
 
 class SimEpisodes:
-    """Episode control of a sim: a seeded reset to a new task instance; the env says when it is over."""
+    """Episode control of a sim: a seeded reset to a new task instance; the env says when it is over.
+
+    With `recovery_steps` > 0 the env runs that many steps past the task's horizon, for the expert only: a
+    takeover late in an episode still has time to finish (a person taking over is not bound to the policy's
+    clock); the policy alone stops at the horizon (`max_steps`)."""
 
     interactive = False
 
-    def __init__(self, robot: SafariSimRobot, teleop: ScriptedExpertTeleop):
+    def __init__(self, robot: SafariSimRobot, teleop: ScriptedExpertTeleop, recovery_steps: int = 0):
         self.robot, self.teleop = robot, teleop
+        self.recovery_steps = recovery_steps
 
     def start(self, seed: int) -> None:
         self.robot.reset(seed)
@@ -198,18 +204,25 @@ class SimEpisodes:
         return self.robot.success
 
     def max_steps(self) -> int:
-        return self.robot.env.get_wrapper_attr("_max_episode_steps")
+        """The task's horizon (the env's own limit, less the expert's recovery steps)."""
+        return self.robot.env.get_wrapper_attr("_max_episode_steps") - self.recovery_steps
 
 
 def make_sim_devices(
-    env_cfg: EnvConfig, expert: Callable[[np.ndarray], np.ndarray] | None = None
+    env_cfg: EnvConfig, expert: Callable[[np.ndarray], np.ndarray] | None = None, recovery_steps: int = 0
 ) -> tuple[SafariSimRobot, ScriptedExpertTeleop, SimEpisodes]:
-    """A connected sim robot, its scripted-expert teleoperator and their episode control."""
-    robot = SafariSimRobot(SafariSimRobotConfig(env=env_cfg))
+    """A connected sim robot, its scripted-expert teleoperator and their episode control (`recovery_steps`:
+    the expert's steps past the task's horizon after a takeover, `SimEpisodes`)."""
+    if recovery_steps < 0:
+        raise ValueError(f"recovery_steps must be >= 0, got {recovery_steps}")
+    robot_env = env_cfg
+    if recovery_steps:
+        robot_env = dataclasses.replace(env_cfg, episode_length=env_cfg.episode_length + recovery_steps)
+    robot = SafariSimRobot(SafariSimRobotConfig(env=robot_env))
     teleop = ScriptedExpertTeleop(ScriptedExpertTeleopConfig(env_type=env_cfg.type), robot, expert)
     robot.connect()
     teleop.connect()
-    return robot, teleop, SimEpisodes(robot, teleop)
+    return robot, teleop, SimEpisodes(robot, teleop, recovery_steps)
 
 
 def action_vector(action: dict[str, float], names) -> np.ndarray:

@@ -92,6 +92,8 @@ class ExperimentConfig:
     # the first active episode, and which state dims their spread floors. 0 = off.
     scale_instances: int = 0
     scale_dims: str = "barely_varied"
+    # The expert's steps past the task's horizon after a takeover (active.recovery_steps; 0 = the paper).
+    recovery_steps: int = 0
     # Gradient steps of the gate's policy (each retraining) and of each method's final policy.
     train_steps: int = 3000
     final_train_steps: int = 3000
@@ -169,7 +171,7 @@ def demo_seed_start(cfg: ExperimentConfig, k: int) -> int:
 def active_config(cfg: ExperimentConfig, overrides: dict) -> ActiveConfig:
     settings = {
         "retrain_every": cfg.retrain_every, "scale_instances": cfg.scale_instances, "scale_dims": cfg.scale_dims,
-        **overrides,
+        "recovery_steps": cfg.recovery_steps, **overrides,
     }  # fmt: skip
     return ActiveConfig(
         **settings, train_steps=cfg.train_steps, batch_size=cfg.batch_size, n_heldout=cfg.n_heldout
@@ -220,7 +222,7 @@ def run_settings(cfg: ExperimentConfig, method: str) -> dict:
         "n_heldout": cfg.n_heldout, "retrain_every": cfg.retrain_every, "train_steps": cfg.train_steps,
         "final_train_steps": cfg.final_train_steps, "batch_size": cfg.batch_size, "n_test": cfg.n_test,
         "tune": cfg.tune, "policy": json.loads(json.dumps(dataclasses.asdict(cfg.policy), default=str)),
-        "scale_instances": cfg.scale_instances, "scale_dims": cfg.scale_dims,
+        "scale_instances": cfg.scale_instances, "scale_dims": cfg.scale_dims, "recovery_steps": cfg.recovery_steps,
     }  # fmt: skip
 
 
@@ -230,7 +232,7 @@ PRE_FIELD_VALUES = {"state_std_floor": 0.0, "calibration_outlier_std": 0.0}
 # The same for env fields: a result stored without the field was made with this value.
 ENV_PRE_FIELD_VALUES = {"obs_layout": "flat"}
 # The same for the experiment's own settings.
-SETTING_PRE_VALUES = {"scale_instances": 0, "scale_dims": "barely_varied"}
+SETTING_PRE_VALUES = {"scale_instances": 0, "scale_dims": "barely_varied", "recovery_steps": 0}
 
 
 def check_reusable(result: dict, cfg: ExperimentConfig, name: str, where: Path) -> dict:
