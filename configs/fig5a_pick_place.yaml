@@ -15,6 +15,5 @@ final_train_steps: 3000
 n_seeds: 13
 n_test: 50
 policy:
-  device: cpu
-  state_std_floor: 0.0  # pins the settings the figure was made with; the checks in docs/results/fig5a/ add 0.05
-  calibration_outlier_std: 0.0
+  device: cpu  # today's calibration defaults (std floor 0.05, outlier 100): the figure made before them, with
+  # plain mean/std, is docs/results/fig5a/plain_mean_std/ (--policy.state_std_floor=0.0 --policy.calibration_outlier_std=0.0)
