@@ -91,10 +91,10 @@ def table1_rows(baseline: str, label: str, root: Path) -> list[str]:
 def headline_markdown(root: Path = RESULTS) -> str:
     """The README's headline table, from the stored results under `root`."""
     head = [
-        "AL: demos the robot asked for (its uncertainty gate); PL: passive demos; ZERO: full expert demos from the",
-        "same perturbed starts; equal demo counts; γ: the share asked for. Hybrid: eq. (1) against BC, same networks.",
-        "DAgger: a LeRobot ACT fine-tuned on the expert's takeovers when SAFARI asked, against the same expert",
-        "frames spent otherwise. Success in points, paired by seed.",
+        "AL: demos the robot asked for (its uncertainty gate); PL: passive demos; ZERO: full expert demos from the same",
+        "perturbed starts; equal demo counts; γ: the share asked for. Hybrid: eq. (1) against BC, same networks. DAgger: a",
+        "LeRobot ACT fine-tuned on the expert's takeovers when SAFARI asked, against the same expert frames spent otherwise.",
+        "Success in points, paired by seed; the AL rows use the paper's gate unless they name another.",
         "",
         "| result | task | seeds | difference in points (95% t-CI) | wins / ties / losses | stored results |",
         "|---|---|---|---|---|---|",
@@ -107,6 +107,12 @@ def headline_markdown(root: Path = RESULTS) -> str:
         rows.append(paired_row(f"AL − PL, γ = {gamma}", TASK_NAMES[push.name], xs, ys,
                                push / "results.md"))  # fmt: skip
     rows += table1_rows("zero", "AL − ZERO", root)
+    nut = root / "table1" / "safari_sawyer_nut_peg"  # the gate judged against the policy's own u per step
+    nut_seeds = seed_files(nut)
+    if nut_seeds and all("al_restart_policy_step" in s["methods"] for s in nut_seeds):
+        xs, ys, _ = paired_points(nut_seeds, nut_seeds, "al_restart_policy_step", "zero")
+        rows.append(paired_row("AL (restart, u per step vs the policy's own) − ZERO", TASK_NAMES[nut.name], xs, ys,
+                               nut / "policy_step_reference.md"))  # fmt: skip
     zero = seed_files(root / "table2" / "zero_control")
     for gamma in ("0.5", "0.8"):
         xs, ys, _ = paired_points(seeds, zero, f"gamma_{gamma}", f"gamma_{gamma}")
