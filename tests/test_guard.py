@@ -19,6 +19,16 @@ SMALL_ACT = [
 ]  # fmt: skip
 
 
+def lerobot_train(policy_args: list[str], data, output_dir, steps: int):
+    """Unpatched `lerobot-train` on the guard's demos; the checkpoint folder it wrote."""
+    run(
+        "lerobot-train", *policy_args, "--dataset.repo_id=local/guard_demos", f"--dataset.root={data}",
+        f"--output_dir={output_dir}", f"--steps={steps}", "--batch_size=8", f"--save_freq={steps}",
+        "--num_workers=0", "--policy.device=cpu", "--policy.push_to_hub=false", cwd=output_dir.parent,
+    )  # fmt: skip
+    return output_dir / "checkpoints" / "last" / "pretrained_model"
+
+
 @pytest.fixture(scope="module")
 def guarded(tmp_path_factory):
     """Split-layout demos, an ACT trained by lerobot-train, a SAFARI judge, and safari-guard's folder."""
@@ -33,12 +43,7 @@ def guarded(tmp_path_factory):
     recorder = DurableRecorder.create("local/guard_demos", data, SPLIT)
     record_expert_episodes(SPLIT, recorder, make_expert(SPLIT.type), 8, range(200, 900), "pick and place")
     recorder.close()
-    run(
-        "lerobot-train", *SMALL_ACT, "--dataset.repo_id=local/guard_demos", f"--dataset.root={data}",
-        f"--output_dir={tmp / 'act'}", "--steps=20", "--batch_size=8", "--save_freq=20", "--num_workers=0",
-        "--policy.device=cpu", "--policy.push_to_hub=false", cwd=tmp,
-    )  # fmt: skip
-    actor = tmp / "act" / "checkpoints" / "last" / "pretrained_model"
+    actor = lerobot_train(SMALL_ACT, data, tmp / "act", steps=20)
     judge = train_and_calibrate(
         SafariConfig(device="cpu"), "local/guard_demos", data, list(range(6)), [6, 7], 300
     )
@@ -217,12 +222,7 @@ SMALL_DIFFUSION = [
 def guarded_diffusion(guarded):
     """The same demos and judge, a diffusion policy trained by lerobot-train as the actor, judged by its intent."""
     tmp = guarded["tmp"]
-    run(
-        "lerobot-train", *SMALL_DIFFUSION, "--dataset.repo_id=local/guard_demos", f"--dataset.root={tmp / 'demos'}",
-        f"--output_dir={tmp / 'diffusion'}", "--steps=10", "--batch_size=8", "--save_freq=10", "--num_workers=0",
-        "--policy.device=cpu", "--policy.push_to_hub=false", cwd=tmp,
-    )  # fmt: skip
-    actor = tmp / "diffusion" / "checkpoints" / "last" / "pretrained_model"
+    actor = lerobot_train(SMALL_DIFFUSION, tmp / "demos", tmp / "diffusion", steps=10)
     out = tmp / "guarded_diffusion"
     run(
         "safari-guard", f"--actor.path={actor}", f"--judge.path={guarded['judge']}", f"--output_dir={out}",
