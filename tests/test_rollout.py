@@ -22,11 +22,11 @@ def guard_folder(trained, demo_root, tmp_path_factory):
     return tmp, out
 
 
-def rollout(tmp, folder, log, *extra):
+def rollout(tmp, folder, log, *extra, duration: int = 8):
     return run(
         "lerobot-rollout", "--robot.type=safari_sim", "--robot.env_type=safari_fetch_pick_place",
         f"--robot.episodes_log={log}", "--robot.first_seed=600", f"--policy.path={folder}",
-        "--strategy.type=base", "--duration=8", "--fps=100", "--return_to_initial_position=false",
+        "--strategy.type=base", f"--duration={duration}", "--fps=100", "--return_to_initial_position=false",
         "--play_sounds=false", *extra, cwd=tmp,
     )  # fmt: skip
 
@@ -34,7 +34,8 @@ def rollout(tmp, folder, log, *extra):
 def test_unpatched_lerobot_rollout_runs_the_guarded_policy_in_sim_and_its_stop(guard_folder):
     tmp, folder = guard_folder
     acting, stopped = tmp / "acting.jsonl", tmp / "stopped.jsonl"
-    rollout(tmp, folder, acting, "--policy.stop_threshold=1e30")  # the judge never stops it: the actor acts
+    # the judge never stops it: the actor acts, for long enough (wall time) to meet instances it solves under load
+    rollout(tmp, folder, acting, "--policy.stop_threshold=1e30", duration=24)
     rollout(tmp, folder, stopped, "--policy.stop_threshold=0.0")  # every state predicts a failure
     runs = {name: [json.loads(line) for line in path.read_text().splitlines()] for name, path in
             (("acting", acting), ("stopped", stopped))}  # fmt: skip
