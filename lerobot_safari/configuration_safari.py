@@ -64,6 +64,11 @@ class SafariConfig(PreTrainedConfig):
     # by that median instead. Otherwise any change of it at test time reads as 100-1e15 training stds to the
     # networks, the gate and the stop, and u measures only that dim. 0 = LeRobot's plain mean/std.
     state_std_floor: float = 0.05
+    # Such a dim named `<vector>.<x|y|z>` (a position, a goal) takes instead the median std of its sibling axes
+    # that did vary: the same quantity in the same units, where the feature median mixes in velocities 10x
+    # smaller (the goal height of 4 demos whose goals lay on the table, a cube never lifted in them). Applied
+    # where the dataset's feature names are known (in-process training: the active loop, safari-experiment).
+    state_std_floor_axes: bool = False
 
     # Policy. f_theta(s) -> a, trained with behaviour cloning (MSE).
     policy_hidden_dims: list[int] = field(default_factory=lambda: [128, 128, 128])

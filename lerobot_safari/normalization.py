@@ -51,6 +51,52 @@ def barely_varied(std: Tensor, floor: float) -> tuple[Tensor, Tensor]:
     return typical, std < floor * typical
 
 
+AXES = ("x", "y", "z")
+
+
+def axis_floored_stats(
+    config: SafariConfig, dataset_stats: dict | None, names: dict[str, list[str]]
+) -> dict | None:
+    """The statistics with every state dim that barely varied (as `barely_varied` finds it) and is named
+    `<vector>.<axis>` (axis x, y or z) scaled by the median std of its sibling axes that varied: a goal height
+    that 4 demos left at the table, or a cube never lifted in them, then reads on the scale of the same
+    vector's horizontal spread. Dims without such siblings are left to `floored_state_stats` (feature median).
+    `names`: per state feature, one name per dim (the dataset's feature names). Off with
+    `config.state_std_floor_axes=False` or `state_std_floor=0`; idempotent."""
+    if not dataset_stats or config.state_std_floor == 0 or not config.state_std_floor_axes:
+        return dataset_stats
+    out = dict(dataset_stats)
+    for key, dim_names in names.items():
+        if key not in dataset_stats or "std" not in dataset_stats[key] or not dim_names:
+            continue
+        original = dataset_stats[key]["std"]
+        std = torch.as_tensor(original, dtype=torch.float64).flatten()
+        if len(dim_names) != std.numel() or not (std > 0).any():
+            continue
+        _, barely = barely_varied(std, config.state_std_floor)
+        vectors: dict[str, list[int]] = {}
+        for i, name in enumerate(dim_names):
+            vector, _, axis = str(name).rpartition(".")
+            if vector and axis in AXES:
+                vectors.setdefault(vector, []).append(i)
+        floored = std.clone()
+        for dims in vectors.values():
+            varied = [i for i in dims if not barely[i]]
+            if not varied:
+                continue
+            sibling = torch.quantile(std[varied], 0.5)
+            for i in dims:
+                if barely[i]:
+                    floored[i] = sibling
+        shape = np.asarray(original).shape
+        if isinstance(original, torch.Tensor):
+            floored = floored.reshape(shape).to(original.dtype)
+        else:
+            floored = floored.reshape(shape).numpy().astype(np.asarray(original).dtype)
+        out[key] = {**dataset_stats[key], "std": floored}
+    return out
+
+
 INSTANCE_SCALE_DIMS = ("barely_varied", "all")
 
 

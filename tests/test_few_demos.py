@@ -10,7 +10,7 @@ from lerobot.utils.constants import OBS_STATE
 
 from lerobot_safari import SafariConfig
 from lerobot_safari.envs.configs import PICK_PLACE_STATE_NAMES, SafariFetchPickPlaceEnv
-from lerobot_safari.normalization import instance_floored_stats
+from lerobot_safari.normalization import axis_floored_stats, floored_state_stats, instance_floored_stats
 from lerobot_safari.record.active import STATE_FILE, ActiveConfig, run_sim_active
 from lerobot_safari.record.bundle import checkpoint_dir, load_bundle
 from tests.conftest import REPO_ID, record_demos
@@ -37,6 +37,41 @@ def test_instance_spread_floors_barely_varied_dims_or_every_dim():
     assert instance_floored_stats(config, stats, None)[OBS_STATE]["std"] is stats[OBS_STATE]["std"]
     with pytest.raises(ValueError, match=r"instance_std\['observation.state'\] has 3 dims, the dataset's 4"):
         instance_floored_stats(config, stats, {OBS_STATE: [0.1, 0.1, 0.1]})
+
+
+def test_a_barely_varied_axis_takes_the_scale_of_its_sibling_axes():
+    """Goal z constant and cube z barely varied in the training demos (goals on the table): each takes the
+    median std of the same vector's x and y, not the feature median that the small velocities pull down."""
+    names = [
+        "goal.x",
+        "goal.y",
+        "goal.z",
+        "cube.x",
+        "cube.y",
+        "cube.z",
+        "vel.x",
+        "vel.y",
+        "vel.z",
+        "finger.pos",
+    ]
+    std = [0.1, 0.12, 0.0, 0.06, 0.08, 0.0002, 0.004, 0.005, 0.006, 0.0]
+    config = SafariConfig(device="cpu", state_std_floor=0.05)
+    config.input_features = {OBS_STATE: PolicyFeature(type=FeatureType.STATE, shape=(len(std),))}
+    axes = axis_floored_stats(config, stats_with(std), {OBS_STATE: names})
+    expected = [0.1, 0.12, 0.11, 0.06, 0.08, 0.07, 0.004, 0.005, 0.006, 0.0]
+    np.testing.assert_allclose(axes[OBS_STATE]["std"], expected, rtol=1e-5)
+    # What no sibling explains is left to the feature-median floor; both together are idempotent.
+    both = floored_state_stats(config, axes)[OBS_STATE]["std"]
+    np.testing.assert_allclose(both, [*expected[:-1], 0.07], rtol=1e-5)  # the median of the mended stds
+    again = floored_state_stats(
+        config, axis_floored_stats(config, {OBS_STATE: {"mean": 0, "std": both}}, {OBS_STATE: names})
+    )[OBS_STATE]["std"]
+    np.testing.assert_allclose(again, both, rtol=1e-6)
+    config.state_std_floor_axes = False
+    assert axis_floored_stats(config, stats_with(std), {OBS_STATE: names})[OBS_STATE]["std"] is not None
+    np.testing.assert_allclose(
+        axis_floored_stats(config, stats_with(std), {OBS_STATE: names})[OBS_STATE]["std"], std, rtol=1e-6
+    )
 
 
 @pytest.mark.parametrize(

@@ -228,7 +228,7 @@ def run_settings(cfg: ExperimentConfig, method: str) -> dict:
 
 # Policy fields whose default changed what the code does when they were added: the value that reproduces the
 # code before them. A result stored without the field was made with this value, not with today's default.
-PRE_FIELD_VALUES = {"state_std_floor": 0.0, "calibration_outlier_std": 0.0}
+PRE_FIELD_VALUES = {"state_std_floor": 0.0, "calibration_outlier_std": 0.0, "state_std_floor_axes": False}
 # The same for env fields: a result stored without the field was made with this value.
 ENV_PRE_FIELD_VALUES = {"obs_layout": "flat"}
 # The same for the experiment's own settings.
