@@ -67,8 +67,11 @@ class SafariConfig(PreTrainedConfig):
     # Such a dim named `<vector>.<x|y|z>` (a position, a goal) takes instead the median std of its sibling axes
     # that did vary: the same quantity in the same units, where the feature median mixes in velocities 10x
     # smaller (the goal height of 4 demos whose goals lay on the table, a cube never lifted in them). Applied
-    # where the dataset's feature names are known (in-process training: the active loop, safari-experiment).
+    # from the dataset's feature names (`state_names`). Off by default until chosen on tuning seeds (issue #21).
     state_std_floor_axes: bool = False
+    # One name per dim of each state feature, from the dataset (LeRobot's make_policy hands its features to
+    # `set_dataset_feature_metadata`; in-process training sets them too): what `state_std_floor_axes` reads.
+    state_names: dict[str, list[str]] = field(default_factory=dict)
 
     # Policy. f_theta(s) -> a, trained with behaviour cloning (MSE).
     policy_hidden_dims: list[int] = field(default_factory=lambda: [128, 128, 128])
@@ -294,6 +297,14 @@ class SafariConfig(PreTrainedConfig):
 
     def get_scheduler_preset(self) -> None:
         return None
+
+    def set_dataset_feature_metadata(self, features: dict) -> None:
+        """LeRobot's hook (policies.factory.make_policy): keep the names of the state features' dims."""
+        self.state_names = {
+            key: [str(n) for n in ft["names"]]
+            for key, ft in features.items()
+            if key in (OBS_STATE, OBS_ENV_STATE) and isinstance(ft.get("names"), list)
+        }
 
     def validate_features(self) -> None:
         inputs = self.input_features or {}

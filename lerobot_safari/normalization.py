@@ -17,31 +17,32 @@ from lerobot_safari.configuration_safari import SafariConfig
 def floored_state_stats(config: SafariConfig, dataset_stats: dict | None) -> dict | None:
     """The statistics with every state dim that barely varied in training (std below `config.state_std_floor`
     x the median std of its feature's varying dims; constant dims included) scaled by that median instead
-    (observation.state, observation.environment_state; mean/std normalization only).
+    (observation.state, observation.environment_state; mean/std normalization only); with
+    `config.state_std_floor_axes`, a named axis first by its siblings (`axis_floored_stats`).
 
     The policy and its processors both normalize with the result, so they agree. Idempotent: a saved policy's
     statistics come back unchanged.
     """
     if not dataset_stats or config.state_std_floor == 0:
         return dataset_stats
-    out = dict(dataset_stats)
+    out = axis_floored_stats(config, dict(dataset_stats), config.state_names)
     for key, ft in (config.input_features or {}).items():
         mode = config.normalization_mapping.get(ft.type.value)
         if ft.type not in (FeatureType.STATE, FeatureType.ENV) or mode is not NormalizationMode.MEAN_STD:
             continue
-        if "std" not in dataset_stats.get(key, {}):
+        if "std" not in out.get(key, {}):
             continue
-        std = torch.as_tensor(dataset_stats[key]["std"], dtype=torch.float64)
+        std = torch.as_tensor(out[key]["std"], dtype=torch.float64)
         if not (std > 0).any():
             continue
         typical, barely = barely_varied(std, config.state_std_floor)
         floored = torch.where(barely, typical, std)
-        original = dataset_stats[key]["std"]
+        original = out[key]["std"]
         if isinstance(original, torch.Tensor):
             floored = floored.to(original.dtype)
         else:
             floored = floored.numpy().astype(np.asarray(original).dtype)
-        out[key] = {**dataset_stats[key], "std": floored}
+        out[key] = {**out[key], "std": floored}
     return out
 
 

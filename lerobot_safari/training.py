@@ -26,7 +26,7 @@ from tqdm import trange
 from lerobot_safari.calibration import OUT_OF_SCALE_STD, in_scale_frames, out_of_scale_dims
 from lerobot_safari.configuration_safari import SafariConfig
 from lerobot_safari.modeling_safari import OBS_STATE_IS_PAD, SAFARI_STATE, SafariPolicy
-from lerobot_safari.normalization import axis_floored_stats, instance_floored_stats
+from lerobot_safari.normalization import instance_floored_stats
 from lerobot_safari.processor_safari import make_safari_pre_post_processors
 
 
@@ -84,8 +84,7 @@ def make_policy_for_dataset(
     else:
         stats = episodes_stats(meta, train_episodes, keys)
     stats = instance_floored_stats(config, stats, instance_std, instance_dims)
-    names = {k: meta.features[k].get("names") for k in config.input_features if k in meta.features}
-    stats = axis_floored_stats(config, stats, {k: v for k, v in names.items() if isinstance(v, list)})
+    config.set_dataset_feature_metadata(meta.features)
     torch.manual_seed(seed)
     policy = SafariPolicy(config, dataset_stats=stats)
     preprocessor, postprocessor = make_safari_pre_post_processors(config, dataset_stats=stats)

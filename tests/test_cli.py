@@ -127,8 +127,12 @@ def test_safari_calibrate_with_validation_rollouts_writes_the_conformal_stop(pip
 def test_lerobot_train_then_calibrate_uses_lerobots_held_out_split(pipeline):
     from lerobot_safari import SafariPolicy
 
+    from lerobot_safari.envs.configs import PICK_PLACE_STATE_NAMES
+
     policy = SafariPolicy.from_pretrained(pipeline["model"])
     assert policy.is_calibrated
+    # LeRobot's make_policy handed the dataset's feature names to the config (what the axis floor reads).
+    assert policy.config.state_names == {"observation.state": PICK_PLACE_STATE_NAMES}
     # eval_split=0.4 of 5 episodes: LeRobot holds out the last 2.
     assert '"heldout_episodes": [\n    3,\n    4\n  ]' in pipeline["calibrate_stdout"]
     assert '"train_episodes": 3' in pipeline["calibrate_stdout"]

@@ -55,7 +55,7 @@ def test_a_barely_varied_axis_takes_the_scale_of_its_sibling_axes():
         "finger.pos",
     ]
     std = [0.1, 0.12, 0.0, 0.06, 0.08, 0.0002, 0.004, 0.005, 0.006, 0.0]
-    config = SafariConfig(device="cpu", state_std_floor=0.05)
+    config = SafariConfig(device="cpu", state_std_floor=0.05, state_std_floor_axes=True)
     config.input_features = {OBS_STATE: PolicyFeature(type=FeatureType.STATE, shape=(len(std),))}
     axes = axis_floored_stats(config, stats_with(std), {OBS_STATE: names})
     expected = [0.1, 0.12, 0.11, 0.06, 0.08, 0.07, 0.004, 0.005, 0.006, 0.0]
@@ -67,6 +67,12 @@ def test_a_barely_varied_axis_takes_the_scale_of_its_sibling_axes():
         config, axis_floored_stats(config, {OBS_STATE: {"mean": 0, "std": both}}, {OBS_STATE: names})
     )[OBS_STATE]["std"]
     np.testing.assert_allclose(again, both, rtol=1e-6)
+    # LeRobot's make_policy hands the dataset's features to the config; the policy's floor then reads them.
+    config.state_std_floor_axes = True
+    config.set_dataset_feature_metadata({OBS_STATE: {"dtype": "float32", "shape": [10], "names": names}})
+    np.testing.assert_allclose(
+        floored_state_stats(config, stats_with(std))[OBS_STATE]["std"], both, rtol=1e-5
+    )
     config.state_std_floor_axes = False
     assert axis_floored_stats(config, stats_with(std), {OBS_STATE: names})[OBS_STATE]["std"] is not None
     np.testing.assert_allclose(

@@ -179,8 +179,9 @@ def active_config(cfg: ExperimentConfig, overrides: dict) -> ActiveConfig:
 
 
 # SafariConfig fields that no run of these experiments reads: gates and tests act with the BC head (beta = 0),
-# so the planner's settings do not enter a result (a change of their defaults keeps stored results valid).
-UNUSED_POLICY_FIELDS = ("beta", "paper_planner", "plan_horizon", "failure_rule")
+# so the planner's settings do not enter a result (a change of their defaults keeps stored results valid);
+# `state_names` is read from each run's dataset, not set.
+UNUSED_POLICY_FIELDS = ("beta", "paper_planner", "plan_horizon", "failure_rule", "state_names")
 
 
 def unused_policy_field(name: str) -> bool:
