@@ -126,7 +126,6 @@ def test_safari_calibrate_with_validation_rollouts_writes_the_conformal_stop(pip
 @pytest.mark.slow
 def test_lerobot_train_then_calibrate_uses_lerobots_held_out_split(pipeline):
     from lerobot_safari import SafariPolicy
-
     from lerobot_safari.envs.configs import PICK_PLACE_STATE_NAMES
 
     policy = SafariPolicy.from_pretrained(pipeline["model"])
