@@ -105,12 +105,19 @@ def test_table1_counts_strict_wins_only():
         ({"n_heldout": 10, "initial_demos": 10}, "need 0 < n_heldout < initial_demos"),
         ({"experiment": "fig5a", "gammas": [0.95], "n_demos": 20}, "gamma 0.95"),
         ({"n_seeds": 21, "n_test": 50}, "exceed the 1000 reserved test seeds"),
+        ({"seeds": [3, 20], "n_test": 50}, "seeds up to 20 x n_test=50 exceed the 1000 reserved test seeds"),
+        ({"seeds": [3, 3]}, "seeds must be distinct and >= 0, got [3, 3]"),
         ({"experiment": "fig5a", "gamma_method": "dart"}, "gamma_method must be one of ['al', 'al_grace5'"),
     ],
 )
 def test_bad_experiment_settings_name_the_field(overrides, message):
     with pytest.raises(ValueError, match=message.replace("[", r"\[").replace("]", r"\]")):
         ExperimentConfig(**overrides)
+
+
+def test_explicit_experiment_seeds_replace_the_seed_range():
+    assert ExperimentConfig(first_seed=2, n_seeds=3).experiment_seeds() == [2, 3, 4]
+    assert ExperimentConfig(first_seed=2, n_seeds=3, seeds=[11, 16]).experiment_seeds() == [11, 16]
 
 
 def run_cli(*args: str) -> subprocess.CompletedProcess:

@@ -100,6 +100,9 @@ class ExperimentConfig:
     batch_size: int = 64
     n_seeds: int = 20
     first_seed: int = 0
+    # Explicit experiment seeds (e.g. the tuning seeds on which a rule applies at all); empty: first_seed ..
+    # first_seed + n_seeds - 1.
+    seeds: list[int] = field(default_factory=list)
     n_test: int = 50
     # Tuning runs: demo and test seeds outside everything the reported tables use.
     tune: bool = False
@@ -138,15 +141,20 @@ class ExperimentConfig:
                     f"gamma {g} must be in [0, 1) and leave more than n_heldout={self.n_heldout} of the "
                     f"{self.n_demos} demos passive"
                 )
-        if not self.tune and (self.first_seed + self.n_seeds) * self.n_test > TEST_SEED_COUNT:
+        if any(k < 0 for k in self.seeds) or len(set(self.seeds)) != len(self.seeds):
+            raise ValueError(f"seeds must be distinct and >= 0, got {self.seeds}")
+        if not self.tune and (max(self.experiment_seeds(), default=-1) + 1) * self.n_test > TEST_SEED_COUNT:
             raise ValueError(
-                f"seeds {self.first_seed}..{self.first_seed + self.n_seeds - 1} x n_test={self.n_test} exceed the "
+                f"seeds up to {max(self.experiment_seeds())} x n_test={self.n_test} exceed the "
                 f"{TEST_SEED_COUNT} reserved test seeds (each experiment seed has its own test set)"
             )
         for name in ("n_seeds", "n_test", "train_steps", "final_train_steps", "workers"):
             if getattr(self, name) < 1:
                 raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
         check_launcher(self.launcher)
+
+    def experiment_seeds(self) -> list[int]:
+        return list(self.seeds) or list(range(self.first_seed, self.first_seed + self.n_seeds))
 
     @property
     def results_dir(self) -> Path:

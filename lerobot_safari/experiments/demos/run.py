@@ -250,9 +250,11 @@ def run_experiment(cfg: ExperimentConfig, made_by: str | None = None) -> dict:
     out = cfg.results_dir
     out.mkdir(parents=True, exist_ok=True)
     wanted = {name for name, _, _ in seed_runs(cfg)}
-    todo = [k for k in range(cfg.first_seed, cfg.first_seed + cfg.n_seeds) if not seed_done(cfg, k, wanted)]
+    todo = [k for k in cfg.experiment_seeds() if not seed_done(cfg, k, wanted)]
     if todo:
-        logging.info("%d experiment seeds to run (%d already done)", len(todo), cfg.n_seeds - len(todo))
+        logging.info(
+            "%d experiment seeds to run (%d already done)", len(todo), len(cfg.experiment_seeds()) - len(todo)
+        )
         # A seed that fails is reported at once and the others go on (hours of unattended work); the run
         # fails at the end, naming every failed seed.
         failed: dict[int, str] = {}
