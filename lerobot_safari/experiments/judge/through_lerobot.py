@@ -5,6 +5,7 @@ guard stopped is a stopped failure when the ACT alone failed it, a false stop wh
 the guarded ACT did not."""
 
 import json
+import os
 import re
 import subprocess
 import sys
@@ -37,7 +38,12 @@ def eval_successes(info: dict) -> list[bool]:
 
 
 def run(args: list[str], cwd: Path) -> subprocess.CompletedProcess:
-    proc = subprocess.run(args, cwd=cwd, capture_output=True, text=True)
+    """Run a LeRobot/SAFARI command; without a display, MuJoCo renders lerobot-eval's videos off-screen (EGL)
+    unless MUJOCO_GL says otherwise (a headless run would otherwise fail after the whole study)."""
+    env = dict(os.environ)
+    if "MUJOCO_GL" not in env and not env.get("DISPLAY"):
+        env["MUJOCO_GL"] = "egl"
+    proc = subprocess.run(args, cwd=cwd, capture_output=True, text=True, env=env)
     if proc.returncode != 0:
         raise RuntimeError(f"{Path(args[0]).name} failed ({proc.returncode}):\n{proc.stderr[-3000:]}")
     return proc
