@@ -18,3 +18,4 @@ n_test: 50
 policy:
   device: cpu
   calibration_outlier_std: 0.0  # pins the setting the table's seeds were made with
+  state_std_floor_axes: false  # likewise (made before the axis floor)

@@ -67,8 +67,9 @@ class SafariConfig(PreTrainedConfig):
     # Such a dim named `<vector>.<x|y|z>` (a position, a goal) takes instead the median std of its sibling axes
     # that did vary: the same quantity in the same units, where the feature median mixes in velocities 10x
     # smaller (the goal height of 4 demos whose goals lay on the table, a cube never lifted in them). Applied
-    # from the dataset's feature names (`state_names`). Off by default until chosen on tuning seeds (issue #21).
-    state_std_floor_axes: bool = False
+    # from the dataset's feature names (`state_names`). Chosen on tuning seeds (docs/calibration.md): false is
+    # the feature median alone, as before.
+    state_std_floor_axes: bool = True
     # One name per dim of each state feature, from the dataset (LeRobot's make_policy hands its features to
     # `set_dataset_feature_metadata`; in-process training sets them too): what `state_std_floor_axes` reads.
     state_names: dict[str, list[str]] = field(default_factory=dict)

@@ -33,7 +33,9 @@ def test_a_dim_that_never_varied_in_training_is_scaled_like_a_typical_dim(demo_r
     assert reach[0.0] > 1e5
     assert reach[0.05] < 30
 
-    # Dims that barely varied (std < 5 % of the median std of the varying dims) get that median; others keep theirs.
+    # Dims that barely varied (std < 5 % of the median std of the varying dims) get that median; others keep
+    # theirs (the feature-median floor alone; named axes first take their siblings' scale: test_few_demos.py).
+    cfg.state_std_floor_axes = False
     stats = episodes_stats(meta, [0], [OBS_STATE])
     floored = floored_state_stats(cfg, stats)[OBS_STATE]["std"]
     typical = np.median(std[std > 0])

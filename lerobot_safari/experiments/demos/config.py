@@ -213,10 +213,13 @@ def comparable(settings: dict | None) -> dict | None:
         return settings
     method = settings.get("method", [None, {}])
     passive = method[0] in ("passive", "dart")
+    floor_off = settings["policy"].get("state_std_floor") in (0, 0.0)  # the axis floor is part of the floor
     policy = {
         k: v
         for k, v in settings["policy"].items()
-        if not unused_policy_field(k) and not (passive and k in GATE_POLICY_FIELDS)
+        if not unused_policy_field(k)
+        and not (passive and k in GATE_POLICY_FIELDS)
+        and not (floor_off and k == "state_std_floor_axes")
     }
     out = {**settings, "policy": policy}
     if passive or (len(method) > 1 and method[1].get("gate") == "zero"):  # no gate policy is trained
