@@ -7,6 +7,22 @@ env:
   type: safari_sawyer_nut_peg
   perturb_steps: 10  # as Table I's nut-peg: demos and tests start after 10 random actions
   obs_layout: split
-n_demos: 40
+# The setting, chosen on tuning seeds (docs/results/judge_tune/safari_sawyer_nut_peg/results.md): with 15-40
+# perturbed demos both actors sit at the ceiling (ACT 98-99 %: too few failures to judge); with 5, on tuning
+# seed 0, ACT solved 44 % and SAFARI's BC head 26 % of the same starts.
+n_demos: 5
 recovery_steps: 150  # the expert's budget after a handover: one episode length
 n_seeds: 10
+actor_steps: 12000
+actor_fields:
+  dim_model: 128
+  dim_feedforward: 512
+  n_heads: 4
+  n_encoder_layers: 2
+  n_decoder_layers: 1
+  n_vae_encoder_layers: 1
+  chunk_size: 10
+  n_action_steps: 1
+  optimizer_lr: 0.0003
+  use_vae: false
+  normalization_mapping: {VISUAL: MEAN_STD, STATE: MEAN_STD, ENV: MEAN_STD, ACTION: MEAN_STD}
