@@ -37,12 +37,7 @@ def floored_state_stats(config: SafariConfig, dataset_stats: dict | None) -> dic
             continue
         typical, barely = barely_varied(std, config.state_std_floor)
         floored = torch.where(barely, typical, std)
-        original = out[key]["std"]
-        if isinstance(original, torch.Tensor):
-            floored = floored.to(original.dtype)
-        else:
-            floored = floored.numpy().astype(np.asarray(original).dtype)
-        out[key] = {**out[key], "std": floored}
+        out[key] = {**out[key], "std": like_original(floored, out[key]["std"])}
     return out
 
 
@@ -89,13 +84,16 @@ def axis_floored_stats(
             for i in dims:
                 if barely[i]:
                     floored[i] = sibling
-        shape = np.asarray(original).shape
-        if isinstance(original, torch.Tensor):
-            floored = floored.reshape(shape).to(original.dtype)
-        else:
-            floored = floored.reshape(shape).numpy().astype(np.asarray(original).dtype)
-        out[key] = {**dataset_stats[key], "std": floored}
+        out[key] = {**dataset_stats[key], "std": like_original(floored, original)}
     return out
+
+
+def like_original(std: Tensor, original) -> Tensor | np.ndarray:
+    """`std` (float64, any shape of the same size) in the shape, dtype and array type of `original`."""
+    shape = np.asarray(original).shape
+    if isinstance(original, torch.Tensor):
+        return std.reshape(shape).to(original.dtype)
+    return std.reshape(shape).numpy().astype(np.asarray(original).dtype)
 
 
 INSTANCE_SCALE_DIMS = ("barely_varied", "all")
@@ -130,12 +128,7 @@ def instance_floored_stats(
         else:
             typical, barely = barely_varied(std, config.state_std_floor)
             scaled = torch.where(barely, torch.maximum(spread, typical), std)
-        shape = np.asarray(original).shape
-        if isinstance(original, torch.Tensor):
-            scaled = scaled.reshape(shape).to(original.dtype)
-        else:
-            scaled = scaled.reshape(shape).numpy().astype(np.asarray(original).dtype)
-        out[key] = {**dataset_stats[key], "std": scaled}
+        out[key] = {**dataset_stats[key], "std": like_original(scaled, original)}
     return out
 
 
