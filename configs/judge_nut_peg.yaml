@@ -8,8 +8,8 @@ env:
   perturb_steps: 10  # as Table I's nut-peg: demos and tests start after 10 random actions
   obs_layout: split
 # The setting, chosen on tuning seeds (docs/results/judge_tune/safari_sawyer_nut_peg/results.md): with 15-40
-# perturbed demos both actors sit at the ceiling (ACT 98-99 %: too few failures to judge); with 5, on tuning
-# seed 0, ACT solved 44 % and SAFARI's BC head 26 % of the same starts.
+# perturbed demos both actors sit at the ceiling (ACT 98-99 %: too few failures to judge); with 5 (2 tuning
+# seeds) ACT solves 58 % and SAFARI's BC head 41 % of the same starts (+17.0 points, 2 wins).
 n_demos: 5
 recovery_steps: 150  # the expert's budget after a handover: one episode length
 n_seeds: 10
