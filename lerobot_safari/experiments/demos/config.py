@@ -213,7 +213,8 @@ def comparable(settings: dict | None) -> dict | None:
         return settings
     method = settings.get("method", [None, {}])
     passive = method[0] in ("passive", "dart")
-    floor_off = settings["policy"].get("state_std_floor") in (0, 0.0)  # the axis floor is part of the floor
+    # The axis floor is part of the floor; a result stored without the floor's field was made without it.
+    floor_off = settings["policy"].get("state_std_floor", PRE_FIELD_VALUES["state_std_floor"]) in (0, 0.0)
     policy = {
         k: v
         for k, v in settings["policy"].items()
