@@ -68,13 +68,11 @@ def test_a_barely_varied_axis_takes_the_scale_of_its_sibling_axes():
     )[OBS_STATE]["std"]
     np.testing.assert_allclose(again, both, rtol=1e-6)
     # LeRobot's make_policy hands the dataset's features to the config; the policy's floor then reads them.
-    config.state_std_floor_axes = True
     config.set_dataset_feature_metadata({OBS_STATE: {"dtype": "float32", "shape": [10], "names": names}})
     np.testing.assert_allclose(
         floored_state_stats(config, stats_with(std))[OBS_STATE]["std"], both, rtol=1e-5
     )
-    config.state_std_floor_axes = False
-    assert axis_floored_stats(config, stats_with(std), {OBS_STATE: names})[OBS_STATE]["std"] is not None
+    config.state_std_floor_axes = False  # off: the stds come back as they were
     np.testing.assert_allclose(
         axis_floored_stats(config, stats_with(std), {OBS_STATE: names})[OBS_STATE]["std"], std, rtol=1e-6
     )
