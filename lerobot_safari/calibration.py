@@ -63,6 +63,17 @@ def per_step_reference(u: np.ndarray, steps: np.ndarray, window: int, q: float) 
     return out
 
 
+def solved_reference_level(u_solved: np.ndarray, q: float) -> float:
+    """The u typical of the policy's own successes: the q-quantile of u over the frames of the episodes it
+    solved without asking (active.solved_reference)."""
+    u = np.asarray(u_solved, dtype=np.float64).ravel()
+    if u.size == 0 or not np.isfinite(u).all():
+        raise ValueError(
+            f"the solved episodes' reference needs finite u on at least one frame, got {u.size} values"
+        )
+    return float(np.quantile(u, q))
+
+
 def query_threshold(config: SafariConfig, err_train_value: Tensor, quantiles: Tensor) -> Tensor:
     """u above which the robot asks for a demonstration: u_thr x reference."""
     return config.u_thr * reference_level(config, err_train_value, quantiles)

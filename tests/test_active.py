@@ -243,6 +243,46 @@ def test_miss_decay_lowers_a_threshold_the_policy_never_reaches_until_the_gate_a
     assert summary.demos_added == 1 or summary.failed_takeovers > 0
 
 
+def test_solved_reference_asks_above_the_u_of_the_policys_own_solved_episodes(trained, demo_root, tmp_path):
+    """A held-out reference far above every u the policy meets (one held-out demo's new goal) never asks; with
+    active.solved_reference=1, once the checkpoint has solved an episode, it asks above u_thr x the q90 of u
+    over the frames it solved, as the episodes' own logs and the full-episode dataset say."""
+    import torch
+
+    root = tmp_path / "demos"
+    shutil.copytree(demo_root, root)
+    env_cfg = SafariFetchPickPlaceEnv(perturb_steps=2)
+    policy = copy.deepcopy(trained["policy"])
+    policy.set_calibration(torch.ones(4), torch.full((4,), 1e9))  # a judge threshold no u reaches
+    config = policy.config
+    active = ActiveConfig(
+        gate="uncertainty", solved_reference=1, train_steps=300, retrain_every=0, max_tries=12
+    )
+    bundle = SafariBundle(policy, trained["pre"], trained["post"])
+    run_sim_active(config, active, env_cfg, REPO_ID, root, tmp_path / "active", 1, 300, pretrained=bundle)
+    logs = [json.loads(line) for line in (tmp_path / "active" / "episodes.jsonl").read_text().splitlines()]
+    rollouts = LeRobotDataset(f"{REPO_ID}_rollouts", root=tmp_path / "active" / "rollouts").hf_dataset
+    rollouts = rollouts.with_format("numpy")
+    episode = np.asarray(rollouts["episode_index"])
+    for i, log in enumerate(logs):
+        solved_alone = log["success"] and log["query_step"] is None
+        assert (log["solved_u"] is not None) == solved_alone
+        if solved_alone:  # u of every frame, as stored with the episode
+            np.testing.assert_allclose(
+                log["solved_u"], np.asarray(rollouts[UNCERTAINTY])[episode == i].ravel()
+            )
+    first = next(i for i, log in enumerate(logs) if log["query_step"] is not None)
+    before = [log["solved_u"] for log in logs[:first] if log["solved_u"]]
+    assert before  # it asked only once an episode was solved: the judge's own threshold never fired
+    expected = config.u_thr * np.quantile(np.concatenate(before), config.heldout_quantile)
+    assert logs[first]["threshold"] == pytest.approx(expected, rel=1e-5)
+    assert logs[first]["query_u"] > logs[first]["threshold"]
+    with pytest.raises(ValueError, match="active.solved_reference=2 sets the threshold .* choose one"):
+        ActiveConfig(solved_reference=2, step_reference_window=5)
+    with pytest.raises(ValueError, match="active.solved_reference must be >= 0"):
+        ActiveConfig(solved_reference=-1)
+
+
 def test_step_reference_gate_keeps_the_held_out_u_per_step_and_asks_above_it(trained, demo_root, tmp_path):
     root = tmp_path / "demos"
     shutil.copytree(demo_root, root)

@@ -35,6 +35,7 @@ import numpy as np
 from lerobot.utils.constants import OBS_ENV_STATE, OBS_STATE
 from tqdm import tqdm
 
+from lerobot_safari.calibration import solved_reference_level
 from lerobot_safari.configuration_safari import SafariConfig
 from lerobot_safari.envs.configs import TEST_SEEDS
 from lerobot_safari.normalization import INSTANCE_SCALE_DIMS
@@ -100,6 +101,12 @@ class ActiveConfig:
     # Uncertainty gate: after every active episode that failed without asking, the query threshold x this for
     # the rest of the phase (1 = off, the paper): a stall remedy (docs/results/fig5a/miss_decay_0.75/).
     miss_decay: float = 1.0
+    # Uncertainty gate: once the acting checkpoint has solved this many episodes of the phase without asking,
+    # ask above u_thr x the heldout_quantile of u over their policy frames instead of the held-out demos'
+    # threshold (0 = off, the paper): the reference is the u of the robot's own successes, the distribution
+    # the gate judges, where one held-out demo's u may lie far above it (a new goal higher than every training
+    # goal) and the policy then fails without ever asking (docs/calibration.md).
+    solved_reference: int = 0
     # Oracle gate: take over when the policy's action differs from the expert's by more than this (inf-norm,
     # action units).
     oracle_epsilon: float = 0.5
@@ -172,6 +179,7 @@ class ActiveConfig:
         for name in (
             "grace_steps", "retrain_every", "n_heldout", "initial_demos", "max_tries", "pool", "scale_instances",
             "expert_frames", "step_reference_window", "step_reference_episodes", "recovery_steps",
+            "solved_reference",
         ):  # fmt: skip
             if getattr(self, name) < 0:
                 raise ValueError(f"active.{name} must be >= 0, got {getattr(self, name)}")
@@ -200,6 +208,11 @@ class ActiveConfig:
             raise ValueError(
                 f"active.step_reference_episodes={self.step_reference_episodes} rolls the policy out for a "
                 "per-step reference, which active.step_reference_window=0 turns off: set a window (e.g. 5)"
+            )
+        if self.solved_reference and (self.query_threshold is not None or self.step_reference_window):
+            raise ValueError(
+                f"active.solved_reference={self.solved_reference} sets the threshold from the policy's own solved "
+                "episodes; active.query_threshold / active.step_reference_window set it otherwise: choose one"
             )
         if self.query_threshold is not None and self.step_reference_window:
             raise ValueError(
@@ -233,6 +246,7 @@ class ActiveEpisodeLog:
     labeled_frames: int = 0  # policy frames relabelled by the expert into the demo (active.prefix="relabel")
     mean_u: float | None = None  # mean u over the policy's frames (None: no policy frame or no judge)
     pool_of: int = 0  # budgeted gate: this demo is of the most uncertain of the last `pool_of` episodes
+    solved_u: list[float] | None = None  # solved without a query: u of every frame (active.solved_reference)
 
 
 @dataclass
@@ -254,11 +268,29 @@ def threshold_scale(active: ActiveConfig, episodes: list["ActiveEpisodeLog"]) ->
     return active.miss_decay**misses
 
 
-def make_gate(active: ActiveConfig, bundle: SafariBundle, scale: float = 1.0) -> Gate:
+def solved_threshold(
+    active: ActiveConfig, config: SafariConfig, episodes: list["ActiveEpisodeLog"], policy_demos: int
+) -> float | None:
+    """active.solved_reference's query threshold: u_thr x the heldout_quantile of u over the frames of the
+    episodes the acting checkpoint (trained on `policy_demos` demos) solved without asking; None while it has
+    solved fewer than active.solved_reference (the judge's own threshold applies)."""
+    if not active.solved_reference:
+        return None
+    solved = [e.solved_u for e in episodes if e.policy_demos == policy_demos and e.solved_u]
+    if len(solved) < active.solved_reference:
+        return None
+    return config.u_thr * solved_reference_level(np.concatenate(solved), config.heldout_quantile)
+
+
+def make_gate(
+    active: ActiveConfig, bundle: SafariBundle, scale: float = 1.0, solved: float | None = None
+) -> Gate:
     if active.pool:  # the budgeted gate's screening episodes: the policy acts to the end, u is scored
         return NeverGate()
     if active.gate == "uncertainty":
         base = bundle.policy.query_threshold if active.query_threshold is None else active.query_threshold
+        if solved is not None:  # active.solved_reference: the policy's own successes set the scale
+            base = solved
         threshold = scale * base
         steps = None
         if active.step_reference_window:
@@ -448,7 +480,8 @@ def run_active(session: ActiveSession) -> ActiveSummary:
                     bundle = acting_bundle(s, want, n_initial, heldout)
                     summary.timings["train_s"] += time.perf_counter() - started
                 bundle_demos = want
-                gate = make_gate(active, bundle, threshold_scale(active, summary.episodes))
+                solved = None if zero else solved_threshold(active, s.config, summary.episodes, bundle_demos)
+                gate = make_gate(active, bundle, threshold_scale(active, summary.episodes), solved)
                 actor, judge = (None, None) if zero else make_roles(bundle, active.actor, s.actor)
                 started = time.perf_counter()
                 screened = pool_pending(summary.episodes) if active.pool else []
@@ -678,6 +711,7 @@ def commit_active_episode(
         seconds=0.0,
         labeled_frames=labeled,
         mean_u=mean_u,
+        solved_u=policy_u if record.success and q is None and mean_u is not None else None,
     )
 
 

@@ -49,6 +49,8 @@ METHODS = {
             "step_reference_episodes": 20,
         },
     ),
+    # Ask above u_thr x the q90 of u in the acting checkpoint's own solved episodes, once it solved 3.
+    "al_solved": ("active", {"gate": "uncertainty", "solved_reference": 3}),
     "random": ("active", {"gate": "random"}),
     "ensemble": ("active", {"gate": "ensemble"}),
     "oracle": ("active", {"gate": "oracle"}),
