@@ -281,6 +281,38 @@ def test_solved_reference_asks_above_the_u_of_the_policys_own_solved_episodes(tr
         ActiveConfig(solved_reference=2, step_reference_window=5)
     with pytest.raises(ValueError, match="active.solved_reference must be >= 0"):
         ActiveConfig(solved_reference=-1)
+    with pytest.raises(ValueError, match="set active.solved_reference"):
+        ActiveConfig(solved_reference_pool=True)
+
+
+def test_solved_reference_pool_joins_the_solved_frames_to_the_held_out_sample(trained, demo_root, tmp_path):
+    """With active.solved_reference_pool the reference sample is the held-out frames' u plus the u of every
+    frame the checkpoint solved without asking: each query's threshold is u_thr x its q90 then."""
+    from lerobot_safari.record.bundle import heldout_frame_u
+
+    root = tmp_path / "demos"
+    shutil.copytree(demo_root, root)
+    env_cfg = SafariFetchPickPlaceEnv(perturb_steps=2)
+    policy, config = trained["policy"], trained["policy"].config
+    active = ActiveConfig(
+        gate="uncertainty", solved_reference=1, solved_reference_pool=True, train_steps=300, retrain_every=0,
+        max_tries=12,
+    )  # fmt: skip
+    bundle = SafariBundle(policy, trained["pre"], trained["post"])
+    run_sim_active(config, active, env_cfg, REPO_ID, root, tmp_path / "active", 4, 300, pretrained=bundle)
+    held_u, _ = heldout_frame_u(bundle, REPO_ID, root, [10, 11])
+    logs = [json.loads(line) for line in (tmp_path / "active" / "episodes.jsonl").read_text().splitlines()]
+    pooled_queries = 0
+    for i, log in enumerate(logs):
+        if log["query_step"] is None:
+            continue
+        before = [e["solved_u"] for e in logs[:i] if e["solved_u"]]
+        expected = policy.query_threshold
+        if before:
+            pooled_queries += 1
+            expected = config.u_thr * np.quantile(np.concatenate([held_u, *before]), config.heldout_quantile)
+        assert log["threshold"] == pytest.approx(expected, rel=1e-5)
+    assert pooled_queries  # it asked after a solved episode joined the sample
 
 
 def test_step_reference_gate_keeps_the_held_out_u_per_step_and_asks_above_it(trained, demo_root, tmp_path):

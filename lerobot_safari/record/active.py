@@ -42,6 +42,7 @@ from lerobot_safari.normalization import INSTANCE_SCALE_DIMS
 from lerobot_safari.record.bundle import (  # noqa: F401  (re-exported: the active phase's API in one place)
     SafariBundle,
     checkpoint_dir,
+    heldout_frame_u,
     load_bundle,
     load_bundle_from_policy_path,
     save_bundle,
@@ -107,6 +108,10 @@ class ActiveConfig:
     # the gate judges, where one held-out demo's u may lie far above it (a new goal higher than every training
     # goal) and the policy then fails without ever asking (docs/calibration.md).
     solved_reference: int = 0
+    # With solved_reference: pool those episodes' frames with the held-out demos' frames (one sample of frames
+    # known to be fine) instead of replacing them, so that a few solved episodes move the threshold a little
+    # and many move it far (active.solved_reference=1 starts pooling at the first one).
+    solved_reference_pool: bool = False
     # Oracle gate: take over when the policy's action differs from the expert's by more than this (inf-norm,
     # action units).
     oracle_epsilon: float = 0.5
@@ -214,6 +219,11 @@ class ActiveConfig:
                 f"active.solved_reference={self.solved_reference} sets the threshold from the policy's own solved "
                 "episodes; active.query_threshold / active.step_reference_window set it otherwise: choose one"
             )
+        if self.solved_reference_pool and not self.solved_reference:
+            raise ValueError(
+                "active.solved_reference_pool pools the policy's solved episodes with the held-out demos: set "
+                "active.solved_reference (the solved episodes it needs first, e.g. 1)"
+            )
         if self.query_threshold is not None and self.step_reference_window:
             raise ValueError(
                 "active.query_threshold fixes the threshold; active.step_reference_window sets one per step from "
@@ -269,16 +279,25 @@ def threshold_scale(active: ActiveConfig, episodes: list["ActiveEpisodeLog"]) ->
 
 
 def solved_threshold(
-    active: ActiveConfig, config: SafariConfig, episodes: list["ActiveEpisodeLog"], policy_demos: int
+    active: ActiveConfig,
+    config: SafariConfig,
+    episodes: list["ActiveEpisodeLog"],
+    policy_demos: int,
+    heldout_u: np.ndarray | None = None,
 ) -> float | None:
     """active.solved_reference's query threshold: u_thr x the heldout_quantile of u over the frames of the
-    episodes the acting checkpoint (trained on `policy_demos` demos) solved without asking; None while it has
-    solved fewer than active.solved_reference (the judge's own threshold applies)."""
+    episodes the acting checkpoint (trained on `policy_demos` demos) solved without asking, pooled with the
+    held-out frames' u (`heldout_u`) under active.solved_reference_pool; None while it has solved fewer than
+    active.solved_reference (the judge's own threshold applies)."""
     if not active.solved_reference:
         return None
     solved = [e.solved_u for e in episodes if e.policy_demos == policy_demos and e.solved_u]
     if len(solved) < active.solved_reference:
         return None
+    if active.solved_reference_pool:
+        if heldout_u is None:
+            raise ValueError("active.solved_reference_pool needs the held-out frames' u (heldout_frame_u)")
+        solved = [heldout_u, *solved]
     return config.u_thr * solved_reference_level(np.concatenate(solved), config.heldout_quantile)
 
 
@@ -461,6 +480,7 @@ def run_active(session: ActiveSession) -> ActiveSummary:
         )
     max_tries = active.max_tries or 20 * target
     bundle, bundle_demos = None, -1
+    held_u = None  # the held-out frames' u under the acting judge (active.solved_reference_pool)
     # ZERO: the expert acts from step 0 and no policy ever acts or judges, so none is trained (its frames'
     # uncertainty is recorded as NaN)
     zero = active.gate == "zero" and not active.pool
@@ -479,8 +499,14 @@ def run_active(session: ActiveSession) -> ActiveSummary:
                     started = time.perf_counter()
                     bundle = acting_bundle(s, want, n_initial, heldout)
                     summary.timings["train_s"] += time.perf_counter() - started
+                    if active.solved_reference_pool:
+                        held_u = heldout_frame_u(bundle, s.repo_id, s.demos.root, heldout)[0]
                 bundle_demos = want
-                solved = None if zero else solved_threshold(active, s.config, summary.episodes, bundle_demos)
+                solved = (
+                    None
+                    if zero
+                    else solved_threshold(active, s.config, summary.episodes, bundle_demos, held_u)
+                )
                 gate = make_gate(active, bundle, threshold_scale(active, summary.episodes), solved)
                 actor, judge = (None, None) if zero else make_roles(bundle, active.actor, s.actor)
                 started = time.perf_counter()

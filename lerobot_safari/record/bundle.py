@@ -141,13 +141,13 @@ def train_bundle(
     return bundle
 
 
-def step_reference(
-    bundle: SafariBundle, repo_id: str, root: Path, heldout_eps: list[int], window: int
-) -> list[float]:
-    """u per step of the held-out demos, pooled over +-window steps (the frames `calibrate_policy` keeps)."""
+def heldout_frame_u(
+    bundle: SafariBundle, repo_id: str, root: Path, heldout_eps: list[int]
+) -> tuple[np.ndarray, np.ndarray]:
+    """u and the step of every held-out frame that `calibrate_policy` keeps: the judge's held-out sample."""
     from lerobot.datasets import LeRobotDataset
 
-    from lerobot_safari.calibration import in_scale_frames, per_step_reference
+    from lerobot_safari.calibration import in_scale_frames
 
     policy = bundle.policy
     frames = load_frames(repo_id, root, heldout_eps, policy.config, bundle.preprocessor)
@@ -157,5 +157,14 @@ def step_reference(
     steps = np.asarray(LeRobotDataset(repo_id, root=root, episodes=heldout_eps).hf_dataset["frame_index"])
     keep = in_scale_frames(states, policy.config.calibration_outlier_std).numpy()
     keep = keep if keep.any() else np.ones_like(keep)
-    level = policy.config.heldout_quantile
-    return per_step_reference(u.numpy()[keep], steps.ravel()[keep], window, level).tolist()
+    return u.numpy()[keep], steps.ravel()[keep]
+
+
+def step_reference(
+    bundle: SafariBundle, repo_id: str, root: Path, heldout_eps: list[int], window: int
+) -> list[float]:
+    """u per step of the held-out demos, pooled over +-window steps (the frames `calibrate_policy` keeps)."""
+    from lerobot_safari.calibration import per_step_reference
+
+    u, steps = heldout_frame_u(bundle, repo_id, root, heldout_eps)
+    return per_step_reference(u, steps, window, bundle.policy.config.heldout_quantile).tolist()

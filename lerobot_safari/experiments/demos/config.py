@@ -51,6 +51,12 @@ METHODS = {
     ),
     # Ask above u_thr x the q90 of u in the acting checkpoint's own solved episodes, once it solved 3.
     "al_solved": ("active", {"gate": "uncertainty", "solved_reference": 3}),
+    # Ask above u_thr x the q90 of u over the held-out demos' frames pooled with those of the acting
+    # checkpoint's solved episodes: each success the robot sees joins the reference sample.
+    "al_solved_pool": (
+        "active",
+        {"gate": "uncertainty", "solved_reference": 1, "solved_reference_pool": True},
+    ),
     "random": ("active", {"gate": "random"}),
     "ensemble": ("active", {"gate": "ensemble"}),
     "oracle": ("active", {"gate": "oracle"}),
