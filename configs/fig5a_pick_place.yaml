@@ -6,6 +6,12 @@ env:
   type: safari_fetch_pick_place
   perturb_steps: 10
 gammas: [0.0, 0.25, 0.5, 0.75, 0.9]
+# The gate's reference pools the held-out demo's frames with those the acting checkpoint solved without asking
+# (--active.solved_reference_pool): on tuning seeds whose held-out goal lies above every training goal it
+# completed the phase where today's held-out reference stalled (seed 32: 6 of 15 demos after 300 tries), success
+# otherwise within seed noise (docs/calibration.md). The figure with the held-out reference alone (seed 0):
+# docs/results/fig5a/axis_floor_seed0/ (--gamma_method=al).
+gamma_method: al_solved_pool
 n_demos: 20
 n_heldout: 1
 initial_demos: 10

@@ -54,6 +54,13 @@ def test_stored_results_are_reused_only_under_the_settings_they_depend_on(tmp_pa
         check_reusable(stored, cfg, "al", tmp_path)
     with pytest.raises(ValueError, match=r"other settings \(n_demos\)"):
         check_reusable(stored, ExperimentConfig(n_demos=30), "al", tmp_path)
+    # A Fig. 5A gamma made by one gate is not another gate's result, whatever its settings say.
+    fig5a = ExperimentConfig(experiment="fig5a", n_heldout=1, gammas=[0.0, 0.75])
+    gamma = {"method": "al", "settings": json.loads(json.dumps(run_settings(fig5a, "al"), default=str))}
+    assert check_reusable(gamma, fig5a, "gamma_0.75", tmp_path) is gamma
+    fig5a.gamma_method = "al_solved_pool"
+    with pytest.raises(ValueError, match=r"made with method 'al', not 'al_solved_pool'"):
+        check_reusable(gamma, fig5a, "gamma_0.75", tmp_path)
     # A policy field added after a result was stored, at its default value, keeps the result.
     cfg = ExperimentConfig()
     old = {"method": "al", "settings": json.loads(json.dumps(run_settings(cfg, "al"), default=str))}

@@ -257,6 +257,12 @@ SETTING_PRE_VALUES = {"scale_instances": 0, "scale_dims": "barely_varied", "reco
 
 
 def check_reusable(result: dict, cfg: ExperimentConfig, name: str, where: Path) -> dict:
+    wanted = {run: method for run, method, _ in seed_runs(cfg)}.get(name, result["method"])
+    if result["method"] != wanted:  # e.g. Fig. 5A's gamma_method changed under a stored gamma
+        raise ValueError(
+            f"{where} holds a result of {name!r} made with method {result['method']!r}, not {wanted!r}; rerun with "
+            "the method it was made with, or choose another --output_dir / --work_dir"
+        )
     expected = comparable(json.loads(json.dumps(run_settings(cfg, result["method"]), default=str)))
     stored = comparable(result.get("settings"))
     if stored and isinstance(stored.get("policy"), dict):
