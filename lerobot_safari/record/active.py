@@ -307,9 +307,8 @@ def make_gate(
     if active.pool:  # the budgeted gate's screening episodes: the policy acts to the end, u is scored
         return NeverGate()
     if active.gate == "uncertainty":
-        base = bundle.policy.query_threshold if active.query_threshold is None else active.query_threshold
-        if solved is not None:  # active.solved_reference: the policy's own successes set the scale
-            base = solved
+        # active.solved_reference: the policy's own successes set the scale, else a fixed or the judge's threshold
+        base = solved if solved is not None else active.query_threshold or bundle.policy.query_threshold
         threshold = scale * base
         steps = None
         if active.step_reference_window:
