@@ -1,6 +1,7 @@
 """The active record loop: the robot asks, the expert takes over from the current state, demos are saved."""
 
 import copy
+import dataclasses
 import json
 import shutil
 import signal
@@ -230,7 +231,9 @@ def test_miss_decay_lowers_a_threshold_the_policy_never_reaches_until_the_gate_a
     policy = copy.deepcopy(trained["policy"])
     policy.config.u_thr = 1e6
     calibrated = policy.query_threshold
-    active = ActiveConfig(gate="uncertainty", miss_decay=0.5, train_steps=300, retrain_every=0, max_tries=40)
+    active = ActiveConfig(  # decays the judge's own threshold (no solved episode joins the reference)
+        gate="uncertainty", miss_decay=0.5, solved_reference=0, train_steps=300, retrain_every=0, max_tries=40
+    )
     bundle = SafariBundle(policy, trained["pre"], trained["post"])
     summary = run_sim_active(
         policy.config, active, env_cfg, REPO_ID, root, tmp_path / "active", 1, 500, pretrained=bundle
@@ -256,8 +259,9 @@ def test_solved_reference_asks_above_the_u_of_the_policys_own_solved_episodes(tr
     policy.set_calibration(torch.ones(4), torch.full((4,), 1e9))  # a judge threshold no u reaches
     config = policy.config
     active = ActiveConfig(
-        gate="uncertainty", solved_reference=1, train_steps=300, retrain_every=0, max_tries=12
-    )
+        gate="uncertainty", solved_reference=1, solved_reference_pool=False, train_steps=300, retrain_every=0,
+        max_tries=12,
+    )  # fmt: skip
     bundle = SafariBundle(policy, trained["pre"], trained["post"])
     run_sim_active(config, active, env_cfg, REPO_ID, root, tmp_path / "active", 1, 300, pretrained=bundle)
     logs = [json.loads(line) for line in (tmp_path / "active" / "episodes.jsonl").read_text().splitlines()]
@@ -281,23 +285,30 @@ def test_solved_reference_asks_above_the_u_of_the_policys_own_solved_episodes(tr
         ActiveConfig(solved_reference=2, step_reference_window=5)
     with pytest.raises(ValueError, match="active.solved_reference must be >= 0"):
         ActiveConfig(solved_reference=-1)
-    with pytest.raises(ValueError, match="set active.solved_reference"):
-        ActiveConfig(solved_reference_pool=True)
+
+
+def test_the_pooled_solved_reference_is_the_uncertainty_gates_default_unless_a_threshold_is_set():
+    default = ActiveConfig()
+    assert (default.solved_reference, default.solved_reference_pool) == (1, True)
+    assert ActiveConfig(solved_reference=0).solved_reference == 0  # the paper's held-out reference
+    for other in (
+        ActiveConfig(gate="random"), ActiveConfig(query_threshold=3.0, retrain_every=0),
+        ActiveConfig(step_reference_window=5),
+    ):  # fmt: skip
+        assert other.solved_reference == 0
 
 
 def test_solved_reference_pool_joins_the_solved_frames_to_the_held_out_sample(trained, demo_root, tmp_path):
     """With active.solved_reference_pool the reference sample is the held-out frames' u plus the u of every
-    frame the checkpoint solved without asking: each query's threshold is u_thr x its q90 then."""
+    frame the checkpoint solved without asking (the uncertainty gate's default): each query's threshold is
+    u_thr x its q90 then; the phase resumes only with its rule."""
     from lerobot_safari.record.bundle import heldout_frame_u
 
     root = tmp_path / "demos"
     shutil.copytree(demo_root, root)
     env_cfg = SafariFetchPickPlaceEnv(perturb_steps=2)
     policy, config = trained["policy"], trained["policy"].config
-    active = ActiveConfig(
-        gate="uncertainty", solved_reference=1, solved_reference_pool=True, train_steps=300, retrain_every=0,
-        max_tries=12,
-    )  # fmt: skip
+    active = ActiveConfig(gate="uncertainty", train_steps=300, retrain_every=0, max_tries=12)
     bundle = SafariBundle(policy, trained["pre"], trained["post"])
     run_sim_active(config, active, env_cfg, REPO_ID, root, tmp_path / "active", 4, 300, pretrained=bundle)
     held_u, _ = heldout_frame_u(bundle, REPO_ID, root, [10, 11])
@@ -313,6 +324,13 @@ def test_solved_reference_pool_joins_the_solved_frames_to_the_held_out_sample(tr
             expected = config.u_thr * np.quantile(np.concatenate([held_u, *before]), config.heldout_quantile)
         assert log["threshold"] == pytest.approx(expected, rel=1e-5)
     assert pooled_queries  # it asked after a solved episode joined the sample
+    paper = dataclasses.replace(active, solved_reference=0)
+    with pytest.raises(
+        ValueError, match="gated with active.solved_reference=1, active.solved_reference_pool=true"
+    ):
+        run_sim_active(
+            config, paper, env_cfg, REPO_ID, root, tmp_path / "active", 4, 300, pretrained=bundle, resume=True
+        )
 
 
 def test_step_reference_gate_keeps_the_held_out_u_per_step_and_asks_above_it(trained, demo_root, tmp_path):

@@ -117,6 +117,7 @@ def run_gate(cfg: GateStudyConfig, name: str, initial_root: Path) -> dict:
     shutil.copytree(initial_root, root)
     active = ActiveConfig(
         **GATE_SETTINGS[name],
+        solved_reference=0,  # the gates as the study compared them: the held-out demos' threshold
         retrain_every=cfg.retrain_every,
         train_steps=cfg.train_steps,
         n_heldout=cfg.n_heldout,

@@ -103,15 +103,17 @@ class ActiveConfig:
     # the rest of the phase (1 = off, the paper): a stall remedy (docs/results/fig5a/miss_decay_0.75/).
     miss_decay: float = 1.0
     # Uncertainty gate: once the acting checkpoint has solved this many episodes of the phase without asking,
-    # ask above u_thr x the heldout_quantile of u over their policy frames instead of the held-out demos'
-    # threshold (0 = off, the paper): the reference is the u of the robot's own successes, the distribution
-    # the gate judges, where one held-out demo's u may lie far above it (a new goal higher than every training
-    # goal) and the policy then fails without ever asking (docs/calibration.md).
-    solved_reference: int = 0
+    # their policy frames join the gate's reference: it asks above u_thr x the heldout_quantile of u over them
+    # (pooled with the held-out demos' frames, below), where one held-out demo's u alone may lie far above the
+    # u of the robot's own successes (a new goal higher than every training goal) and the policy then fails
+    # without ever asking (docs/calibration.md). 0 = off: the held-out demos alone (the paper). None (the
+    # default): 1 for the uncertainty gate, 0 where another gate acts or active.query_threshold or
+    # active.step_reference_window sets the threshold.
+    solved_reference: int | None = None
     # With solved_reference: pool those episodes' frames with the held-out demos' frames (one sample of frames
-    # known to be fine) instead of replacing them, so that a few solved episodes move the threshold a little
-    # and many move it far (active.solved_reference=1 starts pooling at the first one).
-    solved_reference_pool: bool = False
+    # known to be fine), so that a few solved episodes move the threshold a little and many move it far; false:
+    # replace the held-out reference by them (worse at gamma 0.9 on Fig. 5A's tuning seeds).
+    solved_reference_pool: bool = True
     # Oracle gate: take over when the policy's action differs from the expert's by more than this (inf-norm,
     # action units).
     oracle_epsilon: float = 0.5
@@ -162,6 +164,11 @@ class ActiveConfig:
     output_dir: Path | None = None
 
     def __post_init__(self):
+        if self.solved_reference is None:
+            other = (
+                self.gate != "uncertainty" or self.query_threshold is not None or self.step_reference_window
+            )
+            self.solved_reference = 0 if other else 1
         if self.gate not in GATES:
             raise ValueError(f"active.gate must be one of {GATES}, got {self.gate!r}")
         if self.actor not in ACTORS:
@@ -218,11 +225,6 @@ class ActiveConfig:
             raise ValueError(
                 f"active.solved_reference={self.solved_reference} sets the threshold from the policy's own solved "
                 "episodes; active.query_threshold / active.step_reference_window set it otherwise: choose one"
-            )
-        if self.solved_reference_pool and not self.solved_reference:
-            raise ValueError(
-                "active.solved_reference_pool pools the policy's solved episodes with the held-out demos: set "
-                "active.solved_reference (the solved episodes it needs first, e.g. 1)"
             )
         if self.query_threshold is not None and self.step_reference_window:
             raise ValueError(
@@ -419,6 +421,10 @@ def run_active(session: ActiveSession) -> ActiveSummary:
     s, active = session, session.active
     out = s.output_dir
     state = read_state(out) if s.resume else None
+    solved_rule = [
+        active.solved_reference,
+        active.solved_reference_pool,
+    ]  # a phase resumes with its gate rule
     if state is None:
         n_initial = s.demos.num_episodes
         state = {
@@ -429,6 +435,7 @@ def run_active(session: ActiveSession) -> ActiveSummary:
             "prefix": active.prefix,
             "pool": active.pool,
             "query_threshold": active.query_threshold,  # None: the judge's own
+            "solved_reference": solved_rule,
         }
         if (out / "rollouts").exists():
             raise FileExistsError(
@@ -449,6 +456,13 @@ def run_active(session: ActiveSession) -> ActiveSummary:
         raise ValueError(
             f"{out} holds an active phase with active.pool={state.get('pool', 0)}; cannot resume it with "
             f"active.pool={active.pool}"
+        )
+    elif state.get("solved_reference", solved_rule) != solved_rule:
+        n, pooled = state["solved_reference"]
+        raise ValueError(
+            f"{out} holds an active phase gated with active.solved_reference={n}, active.solved_reference_pool="
+            f"{str(pooled).lower()}; cannot resume it with active.solved_reference={active.solved_reference}, "
+            f"active.solved_reference_pool={str(active.solved_reference_pool).lower()}: pass the phase's settings"
         )
     n_initial, heldout = state["initial_demos"], state["heldout_episodes"]
     target = state["target_demos"]
@@ -498,7 +512,7 @@ def run_active(session: ActiveSession) -> ActiveSummary:
                     started = time.perf_counter()
                     bundle = acting_bundle(s, want, n_initial, heldout)
                     summary.timings["train_s"] += time.perf_counter() - started
-                    if active.solved_reference_pool:
+                    if active.solved_reference and active.solved_reference_pool:
                         held_u = heldout_frame_u(bundle, s.repo_id, s.demos.root, heldout)[0]
                 bundle_demos = want
                 solved = (

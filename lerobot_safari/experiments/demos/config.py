@@ -186,6 +186,8 @@ def demo_seed_start(cfg: ExperimentConfig, k: int) -> int:
 
 def active_config(cfg: ExperimentConfig, overrides: dict) -> ActiveConfig:
     settings = {
+        # the paper's gate (the held-out demos alone, not safari-record's default): a method says otherwise
+        "solved_reference": 0, "solved_reference_pool": False,
         "retrain_every": cfg.retrain_every, "scale_instances": cfg.scale_instances, "scale_dims": cfg.scale_dims,
         "recovery_steps": cfg.recovery_steps, **overrides,
     }  # fmt: skip
