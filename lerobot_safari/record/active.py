@@ -421,10 +421,8 @@ def run_active(session: ActiveSession) -> ActiveSummary:
     s, active = session, session.active
     out = s.output_dir
     state = read_state(out) if s.resume else None
-    solved_rule = [
-        active.solved_reference,
-        active.solved_reference_pool,
-    ]  # a phase resumes with its gate rule
+    # a phase resumes with the gate's reference rule it started with
+    solved_rule = [active.solved_reference, active.solved_reference_pool]
     if state is None:
         n_initial = s.demos.num_episodes
         state = {
