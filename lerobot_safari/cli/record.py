@@ -10,6 +10,8 @@ asked for by the robot (active learning).
     safari-record --env.type=safari_fetch_pick_place --env.perturb_steps=10 --mode=active \\
         --dataset.repo_id=local/pp --dataset.root=DIR --dataset.num_episodes=10
     #   --active.gate=zero|random|ensemble|oracle   the controls; --active.retrain_every=1 (the paper)
+    #   --active.solved_reference=0   the paper's reference alone (default: the held-out demos' u pooled with
+    #                                 the u of episodes the robot solved without asking)
     #   --policy.path=...    start from a trained, calibrated SAFARI policy
     #   --resume=true        continue an interrupted active phase (seeds, counts, latest checkpoint)
 
