@@ -16,7 +16,7 @@ from lerobot.utils.constants import ACTION, OBS_STATE
 from lerobot_safari.envs.configs import SafariFetchPickPlaceEnv
 from lerobot_safari.envs.experts import make_expert
 from lerobot_safari.envs.factory import make_safari_env
-from lerobot_safari.record.active import ActiveConfig, BCHeadActor, SafariBundle, run_sim_active
+from lerobot_safari.record.active import STATE_FILE, ActiveConfig, BCHeadActor, SafariBundle, run_sim_active
 from lerobot_safari.record.durable import EPISODE_SEED, DurableRecorder, committed_episodes
 from lerobot_safari.record.gates import RandomGate
 from lerobot_safari.record.loop import INTERVENTION, UNCERTAINTY, Judge, run_episode, sim_devices
@@ -301,7 +301,7 @@ def test_the_pooled_solved_reference_is_the_uncertainty_gates_default_unless_a_t
 def test_solved_reference_pool_joins_the_solved_frames_to_the_held_out_sample(trained, demo_root, tmp_path):
     """With active.solved_reference_pool the reference sample is the held-out frames' u plus the u of every
     frame the checkpoint solved without asking (the uncertainty gate's default): each query's threshold is
-    u_thr x its q90 then; the phase resumes only with its rule."""
+    u_thr x its q90 then; the phase resumes only with its rule (a state without one: the held-out rule)."""
     from lerobot_safari.record.bundle import heldout_frame_u
 
     root = tmp_path / "demos"
@@ -331,6 +331,29 @@ def test_solved_reference_pool_joins_the_solved_frames_to_the_held_out_sample(tr
         run_sim_active(
             config, paper, env_cfg, REPO_ID, root, tmp_path / "active", 4, 300, pretrained=bundle, resume=True
         )
+    state_path = tmp_path / "active" / STATE_FILE
+    state = json.loads(state_path.read_text())
+    del state["solved_reference"]  # as a version before the pooled default wrote it
+    state_path.write_text(json.dumps(state))
+    with pytest.raises(
+        ValueError, match="gated with active.solved_reference=0, active.solved_reference_pool=false"
+    ):
+        run_sim_active(
+            config,
+            active,
+            env_cfg,
+            REPO_ID,
+            root,
+            tmp_path / "active",
+            4,
+            300,
+            pretrained=bundle,
+            resume=True,
+        )
+    resumed = run_sim_active(  # the held-out rule the message names resumes it
+        config, paper, env_cfg, REPO_ID, root, tmp_path / "active", 4, 300, pretrained=bundle, resume=True
+    )
+    assert resumed.tries == len(logs)
 
 
 def test_step_reference_gate_keeps_the_held_out_u_per_step_and_asks_above_it(trained, demo_root, tmp_path):

@@ -421,8 +421,14 @@ def run_active(session: ActiveSession) -> ActiveSummary:
     s, active = session, session.active
     out = s.output_dir
     state = read_state(out) if s.resume else None
-    # a phase resumes with the gate's reference rule it started with
-    solved_rule = [active.solved_reference, active.solved_reference_pool]
+
+    # a phase resumes with the gate's reference rule it started with; a state written before the rule was
+    # recorded was gated by the held-out demos alone (that version's default); without solved episodes in the
+    # reference the pool setting does not matter
+    def rule(n: int, pool: bool) -> list:
+        return [n, bool(n) and pool]
+
+    solved_rule = rule(active.solved_reference, active.solved_reference_pool)
     if state is None:
         n_initial = s.demos.num_episodes
         state = {
@@ -455,8 +461,8 @@ def run_active(session: ActiveSession) -> ActiveSummary:
             f"{out} holds an active phase with active.pool={state.get('pool', 0)}; cannot resume it with "
             f"active.pool={active.pool}"
         )
-    elif state.get("solved_reference", solved_rule) != solved_rule:
-        n, pooled = state["solved_reference"]
+    elif rule(*state.get("solved_reference", [0, False])) != solved_rule:
+        n, pooled = rule(*state.get("solved_reference", [0, False]))
         raise ValueError(
             f"{out} holds an active phase gated with active.solved_reference={n}, active.solved_reference_pool="
             f"{str(pooled).lower()}; cannot resume it with active.solved_reference={active.solved_reference}, "
