@@ -5,6 +5,8 @@ policy left behind (active learning) and can stand in wherever a human teleopera
 called as `expert(state) -> action` on what the env's `expert_state()` returns.
 """
 
+import warnings
+
 import numpy as np
 
 from lerobot_safari.envs.fetch import (
@@ -136,7 +138,10 @@ class MetaWorldExpert:
         """Meta-World's policies are stateless."""
 
     def __call__(self, state: np.ndarray) -> np.ndarray:
-        return np.asarray(self.policy.get_action(np.asarray(state, dtype=np.float64)), dtype=np.float32)
+        with warnings.catch_warnings():  # "Constant(s) may be too high": the env clips to [-1, 1], as it says
+            warnings.filterwarnings("ignore", message=r"Constant\(s\) may be too high")
+            action = self.policy.get_action(np.asarray(state, dtype=np.float64))
+        return np.asarray(action, dtype=np.float32)
 
 
 EXPERTS = {
