@@ -40,6 +40,17 @@ def test_fig5a_runs_sweep_gamma_with_pl_at_zero():
     assert [(m, n) for _, m, n in seed_runs(restart)] == [("pl", 20), ("al_restart", 10)]
 
 
+def test_table2_runs_every_method_at_each_gamma_on_shared_initial_demos_and_pl_once():
+    cfg = ExperimentConfig(
+        experiment="table2", n_demos=20, n_heldout=1, gammas=[0.0, 0.5, 0.8], methods=["al", "zero", "dart"]
+    )
+    assert seed_runs(cfg) == [
+        ("gamma_0", "pl", 20),
+        ("al_gamma_0.5", "al", 10), ("zero_gamma_0.5", "zero", 10), ("dart_gamma_0.5", "dart", 10),
+        ("al_gamma_0.8", "al", 4), ("zero_gamma_0.8", "zero", 4), ("dart_gamma_0.8", "dart", 4),
+    ]  # fmt: skip
+
+
 def test_stored_results_are_reused_only_under_the_settings_they_depend_on(tmp_path):
     from lerobot_safari.experiments.demos import check_reusable, run_settings
 
@@ -115,6 +126,7 @@ def test_table1_counts_strict_wins_only():
         ({"seeds": [3, 20], "n_test": 50}, "seeds up to 20 x n_test=50 exceed the 1000 reserved test seeds"),
         ({"seeds": [3, 3]}, "seeds must be distinct and >= 0, got [3, 3]"),
         ({"experiment": "fig5a", "gamma_method": "dart"}, "gamma_method must be one of ['al', 'al_grace5'"),
+        ({"experiment": "table2", "methods": ["al", "pl"]}, "got ['al', 'pl']: PL"),
     ],
 )
 def test_bad_experiment_settings_name_the_field(overrides, message):
@@ -218,6 +230,26 @@ def test_safari_experiment_quick_fig5a(tmp_path):
     assert (out / "fig5a.png").stat().st_size > 0
 
 
+def test_safari_experiment_quick_table2_runs_each_method_at_each_gamma(tmp_path):
+    out = tmp_path / "out"
+    proc = run_cli(
+        "--config_path=configs/table2_full_push_vision.yaml", "--quick=true", "--methods=[al_restart,dart]",
+        f"--output_dir={out}", f"--work_dir={tmp_path / 'work'}",
+    )  # fmt: skip
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    methods = json.loads((out / "seed_000.json").read_text())["methods"]
+    assert set(methods) == {"gamma_0", "al_restart_gamma_0.4", "dart_gamma_0.4"}
+    assert (
+        methods["dart_gamma_0.4"]["method"] == "dart"
+        and methods["al_restart_gamma_0.4"]["initial_demos"] == 3
+    )
+    assert all(m["demos"] == 5 for m in methods.values())
+    assert (
+        "| al_restart_gamma_0.4 − dart_gamma_0.4 |" not in (out / "results.md").read_text()
+    )  # 1 seed: no pairs
+    assert "| dart | " in (out / "results.md").read_text() and (out / "table2.png").stat().st_size > 0
+
+
 def test_an_interrupted_active_run_continues_where_it_stopped(tmp_path):
     """A session's end kills a long active phase; the next invocation continues it (same demos, checkpoints and
     log) instead of starting the method over, and its result counts the episodes from before the kill."""
@@ -268,6 +300,39 @@ def test_a_failing_seed_is_named_and_the_others_still_run(tmp_path):
     with pytest.raises(RuntimeError, match=r"experiment seeds failed: \{0: .ValueError: .*other settings"):
         run_experiment(cfg, made_by="test")
     assert (tmp_path / "out" / "seed_001.json").exists() and not (tmp_path / "out" / "seed_000.json").exists()
+
+
+def test_table2_summary_pairs_each_gate_with_each_control_and_pl_at_the_same_gamma():
+    from lerobot_safari.experiments.demos import markdown, summarize
+
+    cfg = ExperimentConfig(
+        experiment="table2", n_demos=20, n_heldout=1, gammas=[0.0, 0.5], methods=["al", "zero"], n_test=10
+    )
+    timings = dict.fromkeys(("record_s", "gate_train_s", "active_episodes_s", "final_train_s", "test_s"), 1.0)
+
+    def run(solved):
+        return {
+            "solved": solved,
+            "success": solved / 10,
+            "expert_frames": 100,
+            "tries": 10,
+            "timings": timings,
+        }
+
+    solved = [(3, 5, 4), (4, 4, 6), (6, 5, 5), (2, 6, 3)]  # (pl, al, zero) per seed
+    seeds = [
+        {"methods": {"gamma_0": run(p), "al_gamma_0.5": run(a), "zero_gamma_0.5": run(z)}, "wall_s": 1.0}
+        for p, a, z in solved
+    ]
+    summary = summarize(cfg, seeds)
+    assert set(summary["gate_vs"]) == {"al_gamma_0.5 − zero_gamma_0.5", "al_gamma_0.5 − gamma_0"}
+    vs_zero = summary["gate_vs"]["al_gamma_0.5 − zero_gamma_0.5"]
+    assert vs_zero["wins_pct"] == 50.0 and vs_zero["losses_pct"] == 25.0  # ties count for neither
+    assert vs_zero["mean_diff"] == pytest.approx(5.0)  # (+10 - 20 + 0 + 30) / 4 points
+    text = markdown(cfg, summary, seeds)
+    assert "| al_gamma_0.5 − gamma_0 | 50 % | 25 % | +12.5" in text
+    # PL's N passive demos in every column; each method's gamma = 0 cell is PL's
+    assert "| pl | 37.5 (" in text and text.count("| 37.5 (") == 4
 
 
 def test_fig5a_summary_pairs_each_gamma_with_all_passive():
@@ -361,7 +426,8 @@ def recorded_experiments() -> list[tuple[Path, str]]:
         config = next(
             (a.split("=", 1)[1] for a in shlex.split(command) if a.startswith("--config_path=")), None
         )
-        if config is None or study_of(REPO / config) in ("table1", "fig5a"):  # no config: Table I's defaults
+        # no config: Table I's defaults
+        if config is None or study_of(REPO / config) in ("table1", "fig5a", "table2"):
             found.append((md.parent, command))
     return found
 

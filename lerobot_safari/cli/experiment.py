@@ -2,6 +2,7 @@
 
 safari-experiment --config_path=configs/table1_pick_place.yaml --workers=2  # Table I + Fig. 5C, pick-place
 safari-experiment --config_path=configs/fig5a_pick_place.yaml              # Fig. 5A (success vs gamma)
+safari-experiment --config_path=configs/table2_full_push_vision.yaml      # Table II (every method x gamma)
 safari-experiment --config_path=configs/fig5b_pick_place.yaml              # Fig. 5B (failure prediction vs T)
 safari-experiment --config_path=configs/hybrid_pick_place.yaml --phase=test  # hybrid vs BC (Table III)
 safari-experiment --config_path=configs/table1_pick_place.yaml --quick=true --output_dir=/tmp/smoke

@@ -7,8 +7,9 @@ runner; each name maps to "module:ConfigClass:runner", imported only when that s
 import importlib
 
 STUDIES = {
-    "table1": "lerobot_safari.experiments.demos:ExperimentConfig:run_experiment",  # Table I, Fig. 5C, Table II
+    "table1": "lerobot_safari.experiments.demos:ExperimentConfig:run_experiment",  # Table I, Fig. 5C
     "fig5a": "lerobot_safari.experiments.demos:ExperimentConfig:run_experiment",
+    "table2": "lerobot_safari.experiments.demos:ExperimentConfig:run_experiment",  # Table II: methods x gamma
     "fig5b": "lerobot_safari.experiments.fig5b:Fig5BConfig:run_fig5b",  # failure prediction vs T
     "hybrid": "lerobot_safari.experiments.hybrid_study:HybridStudyConfig:run_hybrid_study",  # Table III
     "faults": "lerobot_safari.experiments.fault_study:FaultStudyConfig:run_fault_study",

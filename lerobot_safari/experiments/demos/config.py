@@ -67,7 +67,7 @@ METHODS = {
 NOISE_FLOOR = ("pl_retrain", "pl")
 
 
-EXPERIMENTS = ("table1", "fig5a")
+EXPERIMENTS = ("table1", "fig5a", "table2")
 
 
 DEMO_SEED_START = 10_000  # experiment seed k records its demos from seeds 10_000 + 1000 k onwards
@@ -81,7 +81,8 @@ REPO_ID = "local/safari_table1"
 
 @dataclass
 class ExperimentConfig:
-    # table1: every method at one N; fig5a: `gamma_method` at each gamma in `gammas` (and pl, gamma = 0).
+    # table1: every method at one N; fig5a: `gamma_method` at each gamma in `gammas` (and pl, gamma = 0);
+    # table2: every method of `methods` (active or dart) at each gamma > 0 of `gammas`, and pl (gamma = 0).
     experiment: str = "table1"
     # The task; its perturb_steps apply to test and active episodes (passive demos start nominally).
     env: EnvConfig = field(default_factory=lambda: SafariFetchPickPlaceEnv(perturb_steps=10))
@@ -143,7 +144,14 @@ class ExperimentConfig:
         if METHODS.get(self.gamma_method, ("",))[0] != "active":
             active = sorted(m for m, (kind, _) in METHODS.items() if kind == "active")
             raise ValueError(f"gamma_method must be one of {active}, got {self.gamma_method!r}")
-        for g in self.gammas if self.experiment == "fig5a" else []:
+        if self.experiment == "table2":
+            passive = [m for m in self.methods if METHODS[m][0] == "passive"]
+            if passive or not self.methods:
+                raise ValueError(
+                    f"table2's methods add the gamma share of the N demos (active methods or dart), got "
+                    f"{self.methods}: PL (N passive demos) is its gamma_0 row, run by itself"
+                )
+        for g in self.gammas if self.experiment in ("fig5a", "table2") else []:
             if not 0 <= g < 1 or self.n_demos - round(g * self.n_demos) <= self.n_heldout:
                 raise ValueError(
                     f"gamma {g} must be in [0, 1) and leave more than n_heldout={self.n_heldout} of the "
@@ -298,6 +306,13 @@ def seed_runs(cfg: ExperimentConfig) -> list[tuple[str, str, int]]:
     if cfg.experiment == "table1":
         return [(m, m, cfg.initial_demos) for m in cfg.methods]
     runs = []
+    if cfg.experiment == "table2":  # PL once (every method's gamma = 0), then each method at each share
+        runs.append(("gamma_0", "pl", cfg.n_demos))
+        for g in cfg.gammas:
+            n_initial = cfg.n_demos - round(g * cfg.n_demos)
+            if n_initial < cfg.n_demos:
+                runs += [(f"{m}_gamma_{g:g}", m, n_initial) for m in cfg.methods]
+        return runs
     for g in cfg.gammas:
         n_initial = cfg.n_demos - round(g * cfg.n_demos)
         runs.append((f"gamma_{g:g}", "pl" if n_initial == cfg.n_demos else cfg.gamma_method, n_initial))

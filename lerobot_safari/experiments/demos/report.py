@@ -5,7 +5,7 @@ from pathlib import Path
 
 import numpy as np
 
-from lerobot_safari.experiments.demos.config import NOISE_FLOOR, ExperimentConfig, seed_runs
+from lerobot_safari.experiments.demos.config import METHODS, NOISE_FLOOR, ExperimentConfig, seed_runs
 from lerobot_safari.experiments.stats import mean_and_se, paired_summary, t_interval
 
 
@@ -61,6 +61,10 @@ def summarize(cfg: ExperimentConfig, seeds: list[dict]) -> dict:
         base = names[0]
         for n in names[1:]:
             vs_passive[n] = seed_by_seed(solved[n], solved[base], success[n], success[base])
+    gate_vs = {}
+    if cfg.experiment == "table2" and len(seeds) > 1:
+        for a, b in table2_pairs(cfg):
+            gate_vs[f"{a} − {b}"] = seed_by_seed(solved[a], solved[b], success[a], success[b])
     # The same demos trained twice: what a paired difference and a share of seeds won look like from noise alone.
     a, b = NOISE_FLOOR
     floor = seed_by_seed(solved[a], solved[b], success[a], success[b]) if {a, b} <= set(names) else None
@@ -74,8 +78,31 @@ def summarize(cfg: ExperimentConfig, seeds: list[dict]) -> dict:
         )
     return {
         "n_seeds": len(seeds), "methods": per_method, "al_vs": comparisons, "vs_gamma_0": vs_passive,
-        "noise_floor": floor,
+        "gate_vs": gate_vs, "noise_floor": floor,
     }  # fmt: skip
+
+
+def table2_gammas(cfg: ExperimentConfig) -> list[float]:
+    """Table II's shares of robot-requested demos (gamma > 0; gamma = 0 is PL)."""
+    return [g for g in cfg.gammas if round(g * cfg.n_demos) > 0]
+
+
+def table2_run(method: str, g: float) -> str:
+    """The run of `method` at share `g`; PL and every method at gamma = 0 are the N passive demos."""
+    return "gamma_0" if method == "pl" or g == 0 else f"{method}_gamma_{g:g}"
+
+
+def table2_pairs(cfg: ExperimentConfig) -> list[tuple[str, str]]:
+    """(gate run, control run): each uncertainty-gated method against every other method and PL at the same
+    share of the N demos."""
+    gated = [m for m in cfg.methods if METHODS[m][1].get("gate") == "uncertainty"]
+    controls = [m for m in cfg.methods if m not in gated] + ["pl"]
+    return [
+        (table2_run(gate, g), table2_run(control, g))
+        for gate in gated
+        for control in controls
+        for g in table2_gammas(cfg)
+    ]
 
 
 def share_at_step0(steps: list[int]) -> float | None:
@@ -83,11 +110,11 @@ def share_at_step0(steps: list[int]) -> float | None:
 
 
 def markdown(cfg: ExperimentConfig, summary: dict, seeds: list[dict]) -> str:
-    shared = (
-        f"{cfg.initial_demos} shared passive"
-        if cfg.experiment == "table1"
-        else "gamma_g: (1 - g) N passive, g N asked for by SAFARI's gate"
-    )
+    shared = {
+        "table1": f"{cfg.initial_demos} shared passive",
+        "fig5a": "gamma_g: (1 - g) N passive, g N asked for by SAFARI's gate",
+        "table2": "<method>_gamma_g: (1 - g) N passive, g N collected by the method",
+    }[cfg.experiment]
     lines = [
         f"{cfg.env.type}: N = {cfg.n_demos} demos per method ({shared}), "
         f"{summary['n_seeds']} experiment seeds x {cfg.n_test} own test starts (perturb_steps = "
@@ -125,6 +152,8 @@ def markdown(cfg: ExperimentConfig, summary: dict, seeds: list[dict]) -> str:
             "|---|---|---|---|---|",
             *comparison_rows(summary["vs_gamma_0"]),
         ]
+    if cfg.experiment == "table2":
+        lines += ["", *table2_markdown(cfg, summary)]
     if summary.get("noise_floor"):
         a, b = NOISE_FLOOR
         lines += [
@@ -151,6 +180,35 @@ def markdown(cfg: ExperimentConfig, summary: dict, seeds: list[dict]) -> str:
     return "\n".join(lines)
 
 
+def table2_markdown(cfg: ExperimentConfig, summary: dict) -> list[str]:
+    """Table II: success per method (rows) and share gamma (columns), then each gate against each control."""
+    gammas = [0.0, *table2_gammas(cfg)]
+    lines = [
+        "Table II: success in % (95 % t-CI) per method and share gamma of the N demos the method collected; at "
+        "gamma = 0 every method is PL (N passive demos), and PL stays N passive demos at every gamma.",
+        "",
+        "| method | " + " | ".join(f"gamma {g:g}" for g in gammas) + " |",
+        "|---|" + "---|" * len(gammas),
+    ]
+    for method in ["pl", *cfg.methods]:
+        cells = []
+        for g in gammas:
+            m = summary["methods"][table2_run(method, g)]
+            cells.append(f"{m['success_mean']:.1f} ({m['ci95'][0]:.1f} .. {m['ci95'][1]:.1f})")
+        lines.append(f"| {method} | " + " | ".join(cells) + " |")
+    if summary.get("gate_vs"):
+        lines += [
+            "",
+            "Each gate against each control at the same share, paired by seed: % of seeds in which the gate solved "
+            "more test instances (ties count for neither), and gate − control in points.",
+            "",
+            "| gate − control | gate wins | gate loses | difference (± SE) | 95% CI |",
+            "|---|---|---|---|---|",
+            *comparison_rows(summary["gate_vs"]),
+        ]
+    return lines
+
+
 def plot(cfg: ExperimentConfig, summary: dict, seeds: list[dict], path: Path) -> None:
     import matplotlib
 
@@ -163,7 +221,19 @@ def plot(cfg: ExperimentConfig, summary: dict, seeds: list[dict], path: Path) ->
     highs = [summary["methods"][n]["ci95"][1] / 100 for n in names]
     err = np.nan_to_num(np.array([np.subtract(means, lows), np.subtract(highs, means)]))
     fig, ax = plt.subplots(figsize=(6, 3.5))
-    if cfg.experiment == "fig5a":
+    if cfg.experiment == "table2":
+        gammas = [0.0, *table2_gammas(cfg)]
+        for i, method in enumerate(cfg.methods):
+            idx = [names.index(table2_run(method, g)) for g in gammas]
+            ax.errorbar(
+                np.array(gammas) + 0.01 * (i - len(cfg.methods) / 2), [means[j] for j in idx],
+                yerr=err[:, idx], marker="o", capsize=3, label=method,
+            )  # fmt: skip
+        ax.axhline(means[names.index("gamma_0")], color="gray", ls="--", lw=1, label="pl")
+        ax.legend(fontsize=7)
+        ax.set_xlabel("γ (share of the N demos the method collected)")
+        ax.set_ylabel("test instances solved (fraction)")
+    elif cfg.experiment == "fig5a":
         gammas = [seeds[0]["methods"][n]["gamma"] for n in names]
         ax.errorbar(gammas, means, yerr=err, marker="o", capsize=3)
         ax.set_xlabel("γ (share of the N demos asked for by the robot)")

@@ -291,8 +291,8 @@ def run_experiment(cfg: ExperimentConfig, made_by: str | None = None) -> dict:
     (out / "summary.json").write_text(json.dumps(summary, indent=2))
     md = markdown(cfg, summary, seeds)
     (out / "results.md").write_text(f"{md}\n\nMade by: `{made_by}`\n")
-    if cfg.experiment == "fig5a":
-        figure = out / "fig5a.png"
+    if cfg.experiment in ("fig5a", "table2"):
+        figure = out / f"{cfg.experiment}.png"
     elif cfg.output_dir is None:  # Fig. 5C (normalized solved instances per method) has its own folder
         figure = out.parent.parent / ("fig5c_tune" if cfg.tune else "fig5c") / f"{cfg.env.type}.png"
     else:
