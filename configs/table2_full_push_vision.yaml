@@ -2,7 +2,10 @@
 # gamma of them (gamma = 0: PL, N passive demos), paired by seed on the seed's own 25 test starts
 # (docs/results/table2/full_power/). The 5-seed table before it: configs/table2_push_vision.yaml.
 #   safari-experiment --config_path=configs/table2_full_push_vision.yaml --workers=2
-# The gate's settings are fixed on tuning seeds before any test run (docs/protocol.md):
+# The gate's settings are fixed on tuning seeds before any test run (docs/protocol.md); candidates: these
+# settings, the expert's 100 steps past the horizon after a takeover (--recovery_steps=100: 55 of the first
+# attempt's 58 takeovers failed), today's calibration (--policy.state_std_floor=0.05
+# --policy.calibration_outlier_std=100):
 #   safari-experiment --config_path=configs/table2_full_push_vision.yaml --tune=true --n_seeds=3 \
 #     '--methods=[al,al_restart]' --output_dir=docs/results/table2_tune/full_power
 experiment: table2
