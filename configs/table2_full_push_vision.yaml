@@ -26,5 +26,6 @@ retrain_every: 5
 train_steps: 2000
 final_train_steps: 3000
 n_seeds: 12
+first_seed: 12  # seeds 12-23: test starts 1300-1599, which no earlier Table II run has seen
 n_test: 25
 output_dir: docs/results/table2/full_power
