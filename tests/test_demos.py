@@ -237,7 +237,7 @@ def test_safari_experiment_quick_table2_runs_each_method_at_each_gamma(tmp_path)
         f"--output_dir={out}", f"--work_dir={tmp_path / 'work'}",
     )  # fmt: skip
     assert proc.returncode == 0, proc.stderr[-3000:]
-    methods = json.loads((out / "seed_000.json").read_text())["methods"]
+    methods = json.loads((out / "seed_012.json").read_text())["methods"]  # the config's first seed
     assert set(methods) == {"gamma_0", "al_restart_gamma_0.4", "dart_gamma_0.4"}
     assert (
         methods["dart_gamma_0.4"]["method"] == "dart"
