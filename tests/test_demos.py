@@ -302,23 +302,19 @@ def test_a_failing_seed_is_named_and_the_others_still_run(tmp_path):
     assert (tmp_path / "out" / "seed_001.json").exists() and not (tmp_path / "out" / "seed_000.json").exists()
 
 
+def run_result(solved: int) -> dict:
+    """A stored run's result as the report reads it: `solved` of 10 test starts."""
+    timings = dict.fromkeys(("record_s", "gate_train_s", "active_episodes_s", "final_train_s", "test_s"), 1.0)
+    return {"solved": solved, "success": solved / 10, "expert_frames": 100, "tries": 10, "timings": timings}
+
+
 def test_table2_summary_pairs_each_gate_with_each_control_and_pl_at_the_same_gamma():
     from lerobot_safari.experiments.demos import markdown, summarize
 
     cfg = ExperimentConfig(
         experiment="table2", n_demos=20, n_heldout=1, gammas=[0.0, 0.5], methods=["al", "zero"], n_test=10
     )
-    timings = dict.fromkeys(("record_s", "gate_train_s", "active_episodes_s", "final_train_s", "test_s"), 1.0)
-
-    def run(solved):
-        return {
-            "solved": solved,
-            "success": solved / 10,
-            "expert_frames": 100,
-            "tries": 10,
-            "timings": timings,
-        }
-
+    run = run_result
     solved = [(3, 5, 4), (4, 4, 6), (6, 5, 5), (2, 6, 3)]  # (pl, al, zero) per seed
     seeds = [
         {"methods": {"gamma_0": run(p), "al_gamma_0.5": run(a), "zero_gamma_0.5": run(z)}, "wall_s": 1.0}
@@ -339,18 +335,7 @@ def test_fig5a_summary_pairs_each_gamma_with_all_passive():
     from lerobot_safari.experiments.demos import markdown, summarize
 
     cfg = ExperimentConfig(experiment="fig5a", n_demos=20, n_heldout=1, gammas=[0.0, 0.5], n_test=10)
-
-    def run(solved):
-        timings = dict.fromkeys(
-            ("record_s", "gate_train_s", "active_episodes_s", "final_train_s", "test_s"), 1.0
-        )
-        return {
-            "solved": solved,
-            "success": solved / 10,
-            "expert_frames": 100,
-            "tries": 10,
-            "timings": timings,
-        }
+    run = run_result
 
     seeds = [
         {"methods": {"gamma_0": run(a), "gamma_0.5": run(b)}, "wall_s": 1.0}
