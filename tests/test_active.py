@@ -336,7 +336,7 @@ def test_solved_reference_pool_joins_the_solved_frames_to_the_held_out_sample(tr
     del state["solved_reference"]  # as a version before the pooled default wrote it
     state_path.write_text(json.dumps(state))
     with pytest.raises(
-        ValueError, match="gated with active.solved_reference=0, active.solved_reference_pool=false"
+        ValueError, match=r"solved_reference=0, active.solved_reference_pool=false \(recorded before the rule"
     ):
         run_sim_active(
             config,

@@ -463,10 +463,16 @@ def run_active(session: ActiveSession) -> ActiveSummary:
         )
     elif rule(*state.get("solved_reference", [0, False])) != solved_rule:
         n, pooled = rule(*state.get("solved_reference", [0, False]))
+        when = (
+            ""
+            if "solved_reference" in state
+            else " (recorded before the rule was stored: that version's default)"
+        )
         raise ValueError(
             f"{out} holds an active phase gated with active.solved_reference={n}, active.solved_reference_pool="
-            f"{str(pooled).lower()}; cannot resume it with active.solved_reference={active.solved_reference}, "
-            f"active.solved_reference_pool={str(active.solved_reference_pool).lower()}: pass the phase's settings"
+            f"{str(pooled).lower()}{when}; cannot resume it with active.solved_reference="
+            f"{active.solved_reference}, active.solved_reference_pool={str(active.solved_reference_pool).lower()}: "
+            "pass the phase's settings"
         )
     n_initial, heldout = state["initial_demos"], state["heldout_episodes"]
     target = state["target_demos"]
