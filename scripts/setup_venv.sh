@@ -6,7 +6,7 @@
 #   3. a pyenv-installed 3.12.x, selected for this command only;
 #   4. `python3` / `python`, if either is 3.12.
 # Exits non-zero with what to install when none is found. Usage (from the repository root):
-#   scripts/setup_venv.sh && .venv/bin/python -m pytest
+#   scripts/setup_venv.sh && .venv/bin/python -m pytest -n auto --dist loadfile
 #   scripts/setup_venv.sh --which     # only print the interpreter it would use (or the error)
 set -euo pipefail
 cd "$(dirname "$0")/.."

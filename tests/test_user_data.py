@@ -77,7 +77,9 @@ def reach_dataset(tmp_path_factory):
 def test_state_plus_environment_state_trains_and_evaluates_on_a_user_env_plugin(reach_dataset, tmp_path):
     from lerobot_safari import SafariPolicy
 
-    model = train(reach_dataset, "local/reach", tmp_path / "train", 1500, "--dataset.eval_split=0.1")
+    # 400 steps (LeRobot's dataloader costs ~0.8 s a step here): the policy solves 10 of 10 (measured), the
+    # assertion asks for 5
+    model = train(reach_dataset, "local/reach", tmp_path / "train", 400, "--dataset.eval_split=0.1")
     policy = SafariPolicy.from_pretrained(model)
     # s = [observation.state, observation.environment_state]: the goal is part of the state.
     assert policy.config.state_layout == [(OBS_STATE, 4), (OBS_ENV_STATE, 2)] and policy.config.state_dim == 6
