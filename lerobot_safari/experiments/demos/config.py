@@ -301,6 +301,16 @@ def check_reusable(result: dict, cfg: ExperimentConfig, name: str, where: Path) 
     return result
 
 
+def requested_gammas(cfg: ExperimentConfig) -> list[float]:
+    """The shares of `gammas` that leave at least one of the N demos to the method (gamma = 0 is PL)."""
+    return [g for g in cfg.gammas if round(g * cfg.n_demos) > 0]
+
+
+def table2_run(method: str, g: float) -> str:
+    """Table II's run of `method` at share `g`; PL and every method at gamma = 0 are the N passive demos."""
+    return "gamma_0" if method == "pl" or g == 0 else f"{method}_gamma_{g:g}"
+
+
 def seed_runs(cfg: ExperimentConfig) -> list[tuple[str, str, int]]:
     """(run name, method, initial passive demos) of one experiment seed."""
     if cfg.experiment == "table1":
@@ -308,10 +318,9 @@ def seed_runs(cfg: ExperimentConfig) -> list[tuple[str, str, int]]:
     runs = []
     if cfg.experiment == "table2":  # PL once (every method's gamma = 0), then each method at each share
         runs.append(("gamma_0", "pl", cfg.n_demos))
-        for g in cfg.gammas:
+        for g in requested_gammas(cfg):
             n_initial = cfg.n_demos - round(g * cfg.n_demos)
-            if n_initial < cfg.n_demos:
-                runs += [(f"{m}_gamma_{g:g}", m, n_initial) for m in cfg.methods]
+            runs += [(table2_run(m, g), m, n_initial) for m in cfg.methods]
         return runs
     for g in cfg.gammas:
         n_initial = cfg.n_demos - round(g * cfg.n_demos)

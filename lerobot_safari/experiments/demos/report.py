@@ -5,7 +5,14 @@ from pathlib import Path
 
 import numpy as np
 
-from lerobot_safari.experiments.demos.config import METHODS, NOISE_FLOOR, ExperimentConfig, seed_runs
+from lerobot_safari.experiments.demos.config import (
+    METHODS,
+    NOISE_FLOOR,
+    ExperimentConfig,
+    requested_gammas,
+    seed_runs,
+    table2_run,
+)
 from lerobot_safari.experiments.stats import mean_and_se, paired_summary, t_interval
 
 
@@ -82,16 +89,6 @@ def summarize(cfg: ExperimentConfig, seeds: list[dict]) -> dict:
     }  # fmt: skip
 
 
-def table2_gammas(cfg: ExperimentConfig) -> list[float]:
-    """Table II's shares of robot-requested demos (gamma > 0; gamma = 0 is PL)."""
-    return [g for g in cfg.gammas if round(g * cfg.n_demos) > 0]
-
-
-def table2_run(method: str, g: float) -> str:
-    """The run of `method` at share `g`; PL and every method at gamma = 0 are the N passive demos."""
-    return "gamma_0" if method == "pl" or g == 0 else f"{method}_gamma_{g:g}"
-
-
 def table2_pairs(cfg: ExperimentConfig) -> list[tuple[str, str]]:
     """(gate run, control run): each uncertainty-gated method against every other method and PL at the same
     share of the N demos."""
@@ -101,7 +98,7 @@ def table2_pairs(cfg: ExperimentConfig) -> list[tuple[str, str]]:
         (table2_run(gate, g), table2_run(control, g))
         for gate in gated
         for control in controls
-        for g in table2_gammas(cfg)
+        for g in requested_gammas(cfg)
     ]
 
 
@@ -182,7 +179,7 @@ def markdown(cfg: ExperimentConfig, summary: dict, seeds: list[dict]) -> str:
 
 def table2_markdown(cfg: ExperimentConfig, summary: dict) -> list[str]:
     """Table II: success per method (rows) and share gamma (columns), then each gate against each control."""
-    gammas = [0.0, *table2_gammas(cfg)]
+    gammas = [0.0, *requested_gammas(cfg)]
     lines = [
         "Table II: success in % (95 % t-CI) per method and share gamma of the N demos the method collected; at "
         "gamma = 0 every method is PL (N passive demos), and PL stays N passive demos at every gamma.",
@@ -222,7 +219,7 @@ def plot(cfg: ExperimentConfig, summary: dict, seeds: list[dict], path: Path) ->
     err = np.nan_to_num(np.array([np.subtract(means, lows), np.subtract(highs, means)]))
     fig, ax = plt.subplots(figsize=(6, 3.5))
     if cfg.experiment == "table2":
-        gammas = [0.0, *table2_gammas(cfg)]
+        gammas = [0.0, *requested_gammas(cfg)]
         for i, method in enumerate(cfg.methods):
             idx = [names.index(table2_run(method, g)) for g in gammas]
             ax.errorbar(
