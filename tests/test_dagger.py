@@ -136,6 +136,27 @@ def test_the_judge_arm_records_its_threshold_and_reruns_alone_under_the_other_ru
         assert judge["query_threshold"] == base["query_threshold"]
 
 
+def test_a_lost_work_folder_is_remade_exactly_and_the_judge_arm_reruns_alone(study, tmp_path):
+    from lerobot_safari.experiments.judge.dagger import same_actor
+
+    cfg, _ = study
+    stored = json.loads((cfg.output_dir / "seed0.json").read_text())
+    (tmp_path / "out").mkdir()
+    (tmp_path / "out" / "seed0.json").write_text(json.dumps(stored))
+    rule = "validation" if stored["arms"]["judge"]["gate_threshold"] != "validation" else "validation_frames"
+    moved = dataclasses.replace(
+        cfg, gate_threshold=rule, output_dir=tmp_path / "out", work_dir=tmp_path / "work"
+    )
+    run_dagger_study(moved)  # a fresh checkout: the results are stored, the work folder (actor, judge) is not
+    remade = json.loads((tmp_path / "work" / "tune_seed0" / "base.json").read_text())
+    assert same_actor(stored["base"], remade)  # seeded one-thread training reproduces the actor and judge
+    again = json.loads((tmp_path / "out" / "seed0.json").read_text())
+    assert again["base"] == stored["base"]
+    assert all(again["arms"][a] == stored["arms"][a] for a in ARMS if a != "judge")
+    assert again["arms"]["judge"]["gate_threshold"] == rule
+    assert not same_actor(stored["base"], remade | {"actor_final_loss": remade["actor_final_loss"] + 1e-9})
+
+
 def test_the_frames_threshold_is_the_judges_rule_over_every_frame_of_the_actors_successes():
     from lerobot_safari.experiments.judge.dagger import frames_threshold
 

@@ -297,6 +297,14 @@ def stale_judge_arm(cfg: DaggerStudyConfig, run: dict | None) -> bool:
     return run is not None and run.get("gate_threshold", "heldout") != cfg.gate_threshold
 
 
+def same_actor(stored: dict, made: dict) -> bool:
+    """Whether a remade seed reproduces the stored one's judge and actor (training is seeded and runs on one
+    thread, so a remake of the same code is exact): the same training episodes, judge threshold, actor loss and
+    test outcomes."""
+    keys = ("train_episodes", "query_threshold", "actor_final_loss", "test_successes")
+    return all(stored[key] == made[key] for key in keys)
+
+
 def seed_file(cfg: DaggerStudyConfig, k: int) -> Path:
     return cfg.output_dir / f"seed{k}.json"
 
@@ -320,9 +328,15 @@ def save_seed(cfg: DaggerStudyConfig, k: int) -> int:
         (work / "arms" / "judge.json").unlink(missing_ok=True)
     if all(a in arms for a in cfg.arms):
         return k
-    work.mkdir(parents=True, exist_ok=True)
     started = time.perf_counter()
-    base = stored.get("base") or prepare_seed(cfg, k, work)
+    base = stored.get("base")
+    if not ((work / "base.json").exists() and (work / "actor").exists()):  # new, or its work folder is gone
+        shutil.rmtree(work, ignore_errors=True)
+        work.mkdir(parents=True)
+        if base is not None and not same_actor(base, prepare_seed(cfg, k, work)):  # the stored arms were
+            logging.warning("seed %d: the remade actor differs from the stored one; every arm reruns", k)
+            arms, base = {}, None  # fine-tuned from another actor
+    base = base or prepare_seed(cfg, k, work)  # made above, or kept in the work folder
     for arm in cfg.arms:
         arms.setdefault(arm, run_arm(cfg, k, arm, work, base))
     result = {
