@@ -154,6 +154,8 @@ def test_a_lost_work_folder_is_remade_exactly_and_the_judge_arm_reruns_alone(stu
     assert again["base"] == stored["base"]
     assert all(again["arms"][a] == stored["arms"][a] for a in ARMS if a != "judge")
     assert again["arms"]["judge"]["gate_threshold"] == rule
+    remade_arms = {p.name for p in (tmp_path / "work" / "tune_seed0" / "arms").iterdir()}
+    assert remade_arms == {"judge", "judge.json"}  # the stored arms are not simulated again
     assert not same_actor(stored["base"], remade | {"actor_final_loss": remade["actor_final_loss"] + 1e-9})
 
 

@@ -324,8 +324,7 @@ def save_seed(cfg: DaggerStudyConfig, k: int) -> int:
     arms = stored.get("arms", {})
     work = cfg.work_dir / (f"tune_seed{k}" if cfg.tune else f"seed{k}")
     if stale_judge_arm(cfg, arms.get("judge")):  # made with the other threshold rule: only that arm reruns
-        arms.pop("judge")
-        (work / "arms" / "judge.json").unlink(missing_ok=True)
+        arms.pop("judge")  # (run_arm remakes its work file too unless that one is already the new rule's)
     if all(a in arms for a in cfg.arms):
         return k
     started = time.perf_counter()
@@ -338,7 +337,8 @@ def save_seed(cfg: DaggerStudyConfig, k: int) -> int:
             arms, base = {}, None  # fine-tuned from another actor
     base = base or prepare_seed(cfg, k, work)  # made above, or kept in the work folder
     for arm in cfg.arms:
-        arms.setdefault(arm, run_arm(cfg, k, arm, work, base))
+        if arm not in arms:
+            arms[arm] = run_arm(cfg, k, arm, work, base)
     result = {
         "seed": k,
         "test_starts": [cfg.test_starts(k)[0], cfg.test_starts(k)[-1]],
