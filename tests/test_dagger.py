@@ -28,7 +28,7 @@ def study(tmp_path_factory):
         env=SafariFetchPickPlaceEnv(perturb_steps=10, obs_layout="split"), actor_fields=TINY_ACT,
         actor_steps=30, finetune_steps=20, judge_steps=100, n_demos=3, n_heldout=1, expert_frames=BUDGET,
         max_tries=30, n_seeds=1, n_test=4, n_validation=4, tune=True, workers=1, output_dir=root / "out",
-        work_dir=root / "work",
+        work_dir=root / "work", gate_threshold="validation",
     )  # fmt: skip
     return cfg, run_dagger_study(cfg)
 

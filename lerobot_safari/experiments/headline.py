@@ -133,7 +133,7 @@ def headline_markdown(root: Path = RESULTS) -> str:
 def dagger_rows(root: Path) -> list[str]:
     """Robot-gated DAgger for a LeRobot ACT (docs/results/judge/dagger/<task>/): the ACT fine-tuned on the
     judge's takeovers against each other arm, at equal expert frames, paired by seed; a folder
-    <task>_<gate_threshold> holds a later test attempt with that query threshold rule (its seeds run so far)."""
+    <task>_<gate_threshold> holds an earlier test attempt with that query threshold rule (its seeds run so far)."""
     rows = []
     folders = sorted(f for f in (root / "judge" / "dagger").glob("*") if f.is_dir())
     for task, folder in [(t, f) for t in TASK_NAMES for f in folders if f.name.startswith(t)]:
@@ -150,7 +150,7 @@ def dagger_rows(root: Path) -> list[str]:
                      for s in seeds if other in s["arms"]]  # fmt: skip
             if pairs:
                 xs, ys = zip(*pairs, strict=True)
-                label = f"ACT + judge-gated DAgger{f' (`{rule}`)' if rule else ''} − ACT + {name}"
+                label = f"ACT + judge-gated DAgger{f' (earlier test attempt: `{rule}`)' if rule else ''} − ACT + {name}"
                 rows.append(paired_row(label, TASK_NAMES[task], xs, ys, folder / "results.md", note))
     return rows
 

@@ -79,8 +79,10 @@ class DaggerStudyConfig(ActorStudyConfig):
     # rollouts (at most `false_alarm_rate` of them would have asked; as safari-guard calibrates its stop),
     # "validation_frames" the judge's own rule (u_thr x the heldout_quantile of u) over every frame of those
     # rollouts instead of its held-out demos (one odd episode moves it little, and a few successes suffice), or
-    # "heldout" the judge's own calibration on its held-out demos (the paper's gate).
-    gate_threshold: str = "validation"
+    # "heldout" the judge's own calibration on its held-out demos (the paper's gate). The default follows the
+    # evidence (docs/guard.md): on the tuning seeds validation_frames solved +12 points over validation on both;
+    # on the test seeds (a second attempt) +3.0 (t-CI -9.8 .. +15.8), with no seed short of the frame budget.
+    gate_threshold: str = "validation_frames"
     n_validation: int = 50
     false_alarm_rate: float = 0.1
     # Every arm's budget: frames the expert controls (the last episode may overrun it).
