@@ -117,6 +117,19 @@ def conformal_threshold(max_u_successes, alpha: float) -> float:
     return scores[k - 1] if 0 < k <= len(scores) else float("inf")
 
 
+def frames_threshold(traces, u_thr: float, q: float) -> float:
+    """u_thr x the q-quantile of u over every frame of these (successful) episodes: the judge's own query rule
+    (u_thr x its held-out quantile) with an actor's successful rollouts in place of the held-out demos, which one
+    high episode moves little and which needs no minimum count of episodes; inf without a frame."""
+    import numpy as np
+
+    frames = [np.asarray(t, dtype=float).ravel() for t in traces]
+    frames = [f for f in frames if f.size]
+    if not frames:
+        return float("inf")
+    return float(u_thr * np.quantile(np.concatenate(frames), q))
+
+
 # A learned failure predictor (Fig. 5B): logistic regression on features of the u trace so far, fitted on
 # validation rollouts of both outcomes. "step" lets it weigh u against how far the episode is.
 FAILURE_FEATURES = ("log_u", "running_max_log_u", "running_mean_log_u", "step")

@@ -6,6 +6,7 @@ pretrained LeRobot policy with its processors) and the judge (`judge/`, a SAFARI
 `safari-guard` writes it.
 """
 
+import math
 from dataclasses import dataclass, field
 
 from lerobot.configs import NormalizationMode, PreTrainedConfig
@@ -30,6 +31,11 @@ class SafariGuardConfig(PreTrainedConfig):
     # The u level that predicts a failure: a conformal threshold from validation rollouts of this actor
     # (`safari-guard --validation_episodes=50`), else the judge's own failure threshold.
     stop_threshold: float | None = None
+    # The u level at which the active loop asks for the expert with this guard (`safari-record --guard.path`):
+    # u_thr x the judge's held-out quantile of u, over every frame of this actor's successful validation rollouts
+    # (safari-guard --validation_episodes); null: the stop threshold. Asking earlier than stopping, it also
+    # asks where one high validation episode lifted the conformal stop level.
+    query_threshold: float | None = None
     # What the judge scores each step: "u" (u(s_t), imagined along the judge's own BC head) or "intent" (u along
     # the actor's own predicted action chunk imagined through the judge's dynamics; one more chunk prediction
     # per step). The evidence for each: docs/results/judge/.
@@ -54,6 +60,12 @@ class SafariGuardConfig(PreTrainedConfig):
             raise ValueError(f"score must be one of {GUARD_SCORES}, got {self.score!r}")
         if self.stop_threshold is not None and not self.stop_threshold >= 0:
             raise ValueError(f"stop_threshold must be a u level >= 0 (or null), got {self.stop_threshold}")
+        if self.query_threshold is not None and not (
+            math.isfinite(self.query_threshold) and self.query_threshold > 0
+        ):
+            raise ValueError(
+                f"query_threshold must be a finite u level > 0 (or null), got {self.query_threshold}"
+            )
 
     def get_optimizer_preset(self) -> AdamConfig:
         return AdamConfig(lr=0.0)  # nothing to train: train the actor and the judge on their own

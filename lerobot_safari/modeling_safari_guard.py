@@ -137,6 +137,9 @@ class SafariGuardPolicy(PreTrainedPolicy):
 
     @property
     def query_threshold(self) -> float:
+        """The u level to ask for the expert at: the calibrated one (safari-guard), else the judge's own."""
+        if self.config.query_threshold is not None:
+            return float(self.config.query_threshold)
         return self.judge.query_threshold
 
     @property

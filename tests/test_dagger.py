@@ -160,7 +160,7 @@ def test_a_lost_work_folder_is_remade_exactly_and_the_judge_arm_reruns_alone(stu
 
 
 def test_the_frames_threshold_is_the_judges_rule_over_every_frame_of_the_actors_successes():
-    from lerobot_safari.experiments.judge.dagger import frames_threshold
+    from lerobot_safari.calibration import frames_threshold
 
     traces = [np.array([1.0, 2.0, 3.0]), np.array([4.0, 5.0])]
     assert frames_threshold(traces, 1.5, 0.5) == pytest.approx(1.5 * 3.0)

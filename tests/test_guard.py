@@ -85,6 +85,9 @@ def test_the_guard_folder_loads_and_acts_as_its_actor_until_the_judge_stops_it(g
     assert config["type"] == "safari_guard" and config["actor_type"] == "act"
     assert config["calibration"]["validation_seeds"] == [3000, 3003] and config["stop_threshold"] is not None
     assert (
+        config["query_threshold"] == config["calibration"]["query_threshold"]
+    )  # None: no validation success
+    assert (
         "act" in (folder / "README.md").read_text() and "stop threshold" in (folder / "README.md").read_text()
     )
 
@@ -190,10 +193,11 @@ def test_robot_gated_dagger_with_act_acting_and_safari_judging(guarded):
     ]  # fmt: skip
     assert "pass --active.retrain_every=0" in run_fails(*common, cwd=guarded["tmp"])
     run(*common, "--active.retrain_every=0", cwd=guarded["tmp"])
-    stop = json.loads((guarded["out"] / "config.json").read_text())["stop_threshold"]
-    assert json.loads((guard_out / "active_state.json").read_text())["query_threshold"] == stop
+    config = json.loads((guarded["out"] / "config.json").read_text())
+    asks = config["query_threshold"] if config["query_threshold"] is not None else config["stop_threshold"]
+    assert json.loads((guard_out / "active_state.json").read_text())["query_threshold"] == asks
     for log in [json.loads(line) for line in (guard_out / "episodes.jsonl").read_text().splitlines()]:
-        assert log["threshold"] is None or log["threshold"] == pytest.approx(stop)
+        assert log["threshold"] is None or log["threshold"] == pytest.approx(asks)
     # ACT then learns from its corrections, from its checkpoint, with LeRobot's own trainer
     run(
         "lerobot-train", f"--policy.path={guarded['actor']}", "--dataset.repo_id=local/guard_demos",
@@ -208,6 +212,30 @@ def test_robot_gated_dagger_with_act_acting_and_safari_judging(guarded):
     ].state_dict()
     assert before.keys() == after.keys()
     assert any(not torch.equal(before[k], after[k]) for k in before if before[k].is_floating_point())
+
+
+def test_the_active_loop_asks_at_the_guards_query_threshold_else_at_its_stop(guarded, tmp_path):
+    import shutil
+
+    from lerobot_safari.cli.record import GuardPath, SafariDatasetRecordConfig, SafariRecordConfig, use_guard
+    from lerobot_safari.record.active import ActiveConfig
+
+    folder = tmp_path / "guard"
+    shutil.copytree(guarded["out"], folder)
+    config = json.loads((folder / "config.json").read_text())
+    for query, asks in ((2.5, 2.5), (None, config["stop_threshold"])):
+        (folder / "config.json").write_text(json.dumps(config | {"query_threshold": query}))
+        cfg = SafariRecordConfig(
+            mode="active", dataset=SafariDatasetRecordConfig(root=tmp_path / "demos"),
+            guard=GuardPath(path=str(folder)), active=ActiveConfig(retrain_every=0),
+        )  # fmt: skip
+        use_guard(cfg)
+        assert cfg.active.query_threshold == asks
+    (folder / "config.json").write_text(json.dumps(config | {"query_threshold": -1.0}))
+    with pytest.raises(Exception) as bad:  # draccus wraps the config's own error in its ParsingError
+        use_guard(SafariRecordConfig(mode="active", dataset=SafariDatasetRecordConfig(root=tmp_path / "demos"),
+                                     guard=GuardPath(path=str(folder))))  # fmt: skip
+    assert "query_threshold must be a finite u level > 0" in str(bad.value.__cause__ or bad.value)
 
 
 # A small diffusion policy (LeRobot's `diffusion`, its DDPM U-Net with 2 observation steps): the guard runs any

@@ -13,6 +13,7 @@ own failure threshold stops. --push_to_hub=true --repo_id=<hf_user>/<name> uploa
 """
 
 import json
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -85,8 +86,10 @@ def build_guard(
 
 
 def calibrate_stop(guard, pre, post, env_cfg: EnvConfig, episodes: int, alpha: float) -> dict:
-    """The conformal stop threshold of this actor from `episodes` validation rollouts (no stop)."""
-    from lerobot_safari.calibration import conformal_threshold
+    """The conformal stop threshold of this actor from `episodes` validation rollouts (no stop), and the query
+    threshold the active loop asks at with this guard (`safari-record --guard.path`): the judge's own rule over
+    every frame of the successful rollouts (the robot-gated DAgger study's evidence: docs/guard.md)."""
+    from lerobot_safari.calibration import conformal_threshold, frames_threshold
     from lerobot_safari.evaluation import rollout_policy
 
     seeds = list(range(VALIDATION_SEED_START, VALIDATION_SEED_START + episodes))
@@ -98,9 +101,14 @@ def calibrate_stop(guard, pre, post, env_cfg: EnvConfig, episodes: int, alpha: f
     solved = [max(r.uncertainty) for r in results if r.success and r.uncertainty]
     threshold = conformal_threshold(solved, alpha)
     failed = [max(r.uncertainty) for r in results if not r.success and r.uncertainty]
+    judge = guard.judge.config
+    query = frames_threshold(
+        [r.uncertainty for r in results if r.success], judge.u_thr, judge.heldout_quantile
+    )
     return {
         "env": env_cfg.type, "validation_seeds": [seeds[0], seeds[-1]], "validation_success": len(solved) / episodes,
         "false_stop_rate": alpha, "stop_threshold": threshold,
+        "query_threshold": query if math.isfinite(query) else None,
         "validation_failures_over_threshold": sum(u > threshold for u in failed) / len(failed) if failed else None,
     }  # fmt: skip
 
@@ -121,6 +129,9 @@ def guard_card(guard: SafariGuardPolicy, actor_path: str, judge_path: str) -> st
         f"- stop threshold: {guard.failure_threshold:.4g} ("
         + ("conformal, from validation rollouts of this actor" if guard.config.stop_threshold is not None
            else "the judge's own failure threshold") + ")",
+        "- query threshold (`safari-record --mode=active --guard.path=<this folder>` asks above it): "
+        + (f"{guard.config.query_threshold:.4g} (the judge's rule over every frame of the successful validation "
+           "rollouts)" if guard.config.query_threshold is not None else "the stop threshold"),
     ]  # fmt: skip
     if cal:
         lines += [
@@ -140,6 +151,7 @@ def guard(cfg: SafariGuardCliConfig) -> Path:
             policy, pre, post, cfg.env, cfg.validation_episodes, cfg.false_stop_rate
         )
         policy.config.stop_threshold = policy.config.calibration["stop_threshold"]
+        policy.config.query_threshold = policy.config.calibration["query_threshold"]
     out = Path(cfg.output_dir)
     policy.save_pretrained(out)
     pre.save_pretrained(out)

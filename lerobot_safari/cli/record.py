@@ -106,9 +106,10 @@ class ActorPath:
 
 @dataclass
 class GuardPath:
-    # A safari-guard folder or Hub id (active mode): its actor acts, its judge judges, and its conformal stop
-    # threshold (from this actor's validation rollouts) is the query threshold: the robot asks for help where
-    # the deployed guard would stop. In place of --actor.path and --policy.path.
+    # A safari-guard folder or Hub id (active mode): its actor acts, its judge judges, and its query threshold
+    # (safari-guard's: the judge's rule over every frame of this actor's successful validation rollouts; a
+    # folder without one: its conformal stop threshold) is the query threshold. In place of --actor.path and
+    # --policy.path.
     path: str | None = None
 
 
@@ -346,8 +347,8 @@ def record_active(cfg: SafariRecordConfig) -> Path:
 
 
 def use_guard(cfg: SafariRecordConfig) -> None:
-    """--guard.path: the guard's actor (--actor.path), its judge (--policy.path) and its stop threshold as the
-    query threshold (--active.query_threshold, unless given)."""
+    """--guard.path: the guard's actor (--actor.path), its judge (--policy.path) and its query threshold (else
+    its stop threshold) as --active.query_threshold, unless given."""
     from lerobot.configs import PreTrainedConfig
 
     from lerobot_safari.modeling_safari_guard import guard_parts, resolve_folder
@@ -369,11 +370,12 @@ def use_guard(cfg: SafariRecordConfig) -> None:
     cfg.actor.path = str(actor)
     cfg.policy = PreTrainedConfig.from_pretrained(judge)
     cfg.policy.pretrained_path = judge
-    if cfg.active.query_threshold is None and guard.stop_threshold is not None:
-        cfg.active.query_threshold = float(guard.stop_threshold)
+    level = guard.query_threshold if guard.query_threshold is not None else guard.stop_threshold
+    if cfg.active.query_threshold is None and level is not None:
+        cfg.active.query_threshold = float(level)
         if cfg.active.retrain_every != 0:
             raise ValueError(
-                f"--guard.path={cfg.guard.path}: its stop threshold belongs to its judge; retraining the judge "
+                f"--guard.path={cfg.guard.path}: its thresholds belong to its judge; retraining the judge "
                 "(--active.retrain_every) would change u's scale under it: pass --active.retrain_every=0"
             )
     elif cfg.active.query_threshold is None:

@@ -23,7 +23,6 @@ import copy
 import dataclasses
 import json
 import logging
-import math
 import shutil
 import time
 from dataclasses import dataclass, field
@@ -35,6 +34,7 @@ from lerobot.datasets import LeRobotDatasetMetadata
 from lerobot.envs.configs import EnvConfig
 from tqdm import tqdm
 
+from lerobot_safari.calibration import frames_threshold
 from lerobot_safari.envs.configs import TEST_SEED_START
 from lerobot_safari.experiments.judge.actor import train_lerobot_policy
 from lerobot_safari.experiments.judge.config import VALIDATION_SEED_START, ActorStudyConfig
@@ -192,14 +192,6 @@ def validation_threshold(cfg: DaggerStudyConfig, k: int, work: Path) -> dict:
     }
     done.write_text(json.dumps(out, indent=2))
     return out
-
-
-def frames_threshold(traces: list[np.ndarray], u_thr: float, q: float) -> float:
-    """u_thr x the q-quantile of u over every frame of these (successful) episodes: the judge's own query rule
-    with the actor's rollouts in place of its held-out demos; inf without an episode."""
-    if not traces:
-        return math.inf
-    return float(u_thr * np.quantile(np.concatenate(traces), q))
 
 
 def query_threshold(cfg: DaggerStudyConfig, k: int, work: Path) -> tuple[float | None, str]:
