@@ -133,9 +133,10 @@ def headline_markdown(root: Path = RESULTS) -> str:
 def dagger_rows(root: Path) -> list[str]:
     """Robot-gated DAgger for a LeRobot ACT (docs/results/judge/dagger/<task>/): the ACT fine-tuned on the
     judge's takeovers against each other arm, at equal expert frames, paired by seed; a folder
-    <task>_<gate_threshold> holds an earlier test attempt with that query threshold rule (its seeds run so far)."""
+    <task>_<gate_threshold> holds an earlier test attempt with that query threshold rule. A run still in progress
+    (seed files, no report yet) is not shown until its command has written results.md."""
     rows = []
-    folders = sorted(f for f in (root / "judge" / "dagger").glob("*") if f.is_dir())
+    folders = sorted(f for f in (root / "judge" / "dagger").glob("*") if (f / "results.md").exists())
     for task, folder in [(t, f) for t in TASK_NAMES for f in folders if f.name.startswith(t)]:
         rule = folder.name.removeprefix(task).removeprefix("_")
         seeds = [s for s in seed_files(folder) if "judge" in s["arms"]]
