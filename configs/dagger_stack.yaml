@@ -1,6 +1,8 @@
-# Robot-gated DAgger for a LeRobot ACT on the Fetch 2-cube stack (first design; tuning seeds only so far:
-# docs/results/judge_tune/dagger/safari_fetch_stack/): the judge's takeovers vs random takeovers and ZERO, every
-# arm the same expert frames, ACT fine-tuned from its checkpoint on initial demos + the arm's data.
+# Robot-gated DAgger for a LeRobot ACT on the Fetch 2-cube stack (docs/results/judge/dagger/safari_fetch_stack/;
+# the gate rule on tuning seeds: docs/results/judge_tune/dagger/safari_fetch_stack/README.md): the judge's
+# takeovers vs random takeovers and ZERO, every arm the same expert frames, ACT fine-tuned from its checkpoint
+# on initial demos + the arm's data. Resumes per seed (~27 min per seed per core here).
+#   safari-experiment --config_path=configs/dagger_stack.yaml                           # test seeds
 #   safari-experiment --config_path=configs/dagger_stack.yaml --tune=true --n_seeds=2  # tuning seeds
 study: dagger
 env:
