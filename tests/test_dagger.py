@@ -60,7 +60,7 @@ def test_takeover_episodes_keep_policy_frames_and_corrections_with_intervention(
     cfg, _ = study
     seed = json.loads((cfg.output_dir / "seed0.json").read_text())
     for arm in ("judge", "random"):
-        active = cfg.work_dir / "tune_seed0" / "arms" / arm / "active" / "rollouts"
+        active = cfg.seed_work(0) / "arms" / arm / "active" / "rollouts"
         data = LeRobotDataset("local/safari_dagger_rollouts", root=active).hf_dataset.with_format("numpy")
         flags = np.asarray(data[INTERVENTION]).reshape(-1).astype(bool)
         episodes = np.asarray(data["episode_index"])
@@ -71,15 +71,13 @@ def test_takeover_episodes_keep_policy_frames_and_corrections_with_intervention(
             assert not np.any(f[:-1] & ~f[1:]), f"{arm} episode {e}: the expert handed back"
     random_steps = seed["arms"]["random"]["query_steps"]
     assert any(step > 0 for step in random_steps), "random takeovers should let the actor act first"
-    demos = LeRobotDataset(
-        "local/safari_dagger", root=cfg.work_dir / "tune_seed0" / "arms" / "judge" / "demos"
-    )
+    demos = LeRobotDataset("local/safari_dagger", root=cfg.seed_work(0) / "arms" / "judge" / "demos")
     assert demos.num_episodes == cfg.n_demos + cfg.n_heldout + seed["arms"]["judge"]["demos_added"]
 
 
 def test_the_actor_is_fine_tuned_from_its_checkpoint(study):
     cfg, _ = study
-    work = cfg.work_dir / "tune_seed0"
+    work = cfg.seed_work(0)
     base = load_part(work / "actor")[0].state_dict()
     tuned_policy = load_part(work / "arms" / "pl" / "actor")[0]
     assert tuned_policy.config.type == "act"
@@ -101,9 +99,9 @@ def test_a_rerun_resumes_without_simulating(study):
 
 def test_the_judge_arm_records_its_threshold_and_reruns_alone_under_the_other_rule(study):
     cfg, _ = study
-    arms = cfg.work_dir / "tune_seed0" / "arms"
+    arms = cfg.seed_work(0) / "arms"
     first = json.loads((cfg.output_dir / "seed0.json").read_text())["arms"]
-    validation = json.loads((cfg.work_dir / "tune_seed0" / "validation.json").read_text())
+    validation = json.loads((cfg.seed_work(0) / "validation.json").read_text())
     assert validation["episodes"] == cfg.n_validation
     judge = first["judge"]
     assert judge["gate_threshold"] == "validation"
@@ -121,7 +119,7 @@ def test_the_judge_arm_records_its_threshold_and_reruns_alone_under_the_other_ru
     assert (
         rerun["judge"]["gate_threshold"] == "heldout" and rerun["judge"]["query_threshold_from"] == "heldout"
     )
-    base = json.loads((cfg.work_dir / "tune_seed0" / "base.json").read_text())
+    base = json.loads((cfg.seed_work(0) / "base.json").read_text())
     assert rerun["judge"]["query_threshold"] == base["query_threshold"]
     assert {a: (arms / f"{a}.json").stat().st_mtime_ns for a in others} == others  # only the judge arm reran
     assert all(rerun[a] == first[a] for a in others) and set(again["arms"]) == set(ARMS)
@@ -148,13 +146,13 @@ def test_a_lost_work_folder_is_remade_exactly_and_the_judge_arm_reruns_alone(stu
         cfg, gate_threshold=rule, output_dir=tmp_path / "out", work_dir=tmp_path / "work"
     )
     run_dagger_study(moved)  # a fresh checkout: the results are stored, the work folder (actor, judge) is not
-    remade = json.loads((tmp_path / "work" / "tune_seed0" / "base.json").read_text())
+    remade = json.loads((moved.seed_work(0) / "base.json").read_text())
     assert same_actor(stored["base"], remade)  # seeded one-thread training reproduces the actor and judge
     again = json.loads((tmp_path / "out" / "seed0.json").read_text())
     assert again["base"] == stored["base"]
     assert all(again["arms"][a] == stored["arms"][a] for a in ARMS if a != "judge")
     assert again["arms"]["judge"]["gate_threshold"] == rule
-    remade_arms = {p.name for p in (tmp_path / "work" / "tune_seed0" / "arms").iterdir()}
+    remade_arms = {p.name for p in (moved.seed_work(0) / "arms").iterdir()}
     assert remade_arms == {"judge", "judge.json"}  # the stored arms are not simulated again
     assert not same_actor(stored["base"], remade | {"actor_final_loss": remade["actor_final_loss"] + 1e-9})
 
@@ -166,6 +164,14 @@ def test_the_frames_threshold_is_the_judges_rule_over_every_frame_of_the_actors_
     assert frames_threshold(traces, 1.5, 0.5) == pytest.approx(1.5 * 3.0)
     assert frames_threshold(traces, 2.0, 1.0) == pytest.approx(10.0)  # one odd frame sets only q = 1
     assert frames_threshold([], 1.5, 0.9) == float("inf")
+
+
+def test_two_tasks_never_share_a_seeds_work_folder(tmp_path):
+    from lerobot_safari.envs.configs import SafariFetchStackEnv
+
+    pick = DaggerStudyConfig(output_dir=tmp_path)
+    stack = DaggerStudyConfig(env=SafariFetchStackEnv(obs_layout="split"), output_dir=tmp_path)
+    assert pick.seed_work(0) != stack.seed_work(0) and pick.seed_work(0).parent.name == pick.env.type
 
 
 def test_bad_settings_name_the_field(tmp_path):

@@ -91,7 +91,7 @@ def test_the_study_scores_act_and_the_bc_head_with_every_score(study):
             assert stop["in_time"] != stop["in_time"] or stop["in_time"] <= stop["warned_failures"]
     from lerobot.configs import NormalizationMode, PreTrainedConfig
 
-    actor = PreTrainedConfig.from_pretrained(cfg.work_dir / "tune_seed0" / "actor")
+    actor = PreTrainedConfig.from_pretrained(cfg.seed_work(0) / "actor")
     assert actor.type == "act" and actor.normalization_mapping["ENV"] is NormalizationMode.MEAN_STD
     traces = np.load(cfg.output_dir / "traces_seed0.npz")
     assert traces["actor_test_u_bc"].shape[0] == 8 and np.isfinite(traces["actor_loss"]).all()

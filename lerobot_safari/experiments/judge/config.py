@@ -89,6 +89,10 @@ class ActorStudyConfig:
     def seeds(self) -> list[int]:
         return list(range(self.first_seed, self.first_seed + self.n_seeds))
 
+    def seed_work(self, k: int) -> Path:
+        """Seed k's work folder (demos, actor, judge), one per task: two tasks' seeds never share one."""
+        return self.work_dir / self.env.type / (f"tune_seed{k}" if self.tune else f"seed{k}")
+
 
 @dataclass
 class JudgeStudyConfig(ActorStudyConfig):

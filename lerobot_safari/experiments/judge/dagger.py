@@ -316,7 +316,7 @@ def save_seed(cfg: DaggerStudyConfig, k: int) -> int:
     path = seed_file(cfg, k)
     stored = json.loads(path.read_text()) if path.exists() else {}
     arms = stored.get("arms", {})
-    work = cfg.work_dir / (f"tune_seed{k}" if cfg.tune else f"seed{k}")
+    work = cfg.seed_work(k)
     if stale_judge_arm(cfg, arms.get("judge")):  # made with the other threshold rule: only that arm reruns
         arms.pop("judge")  # (run_arm remakes its work file too unless that one is already the new rule's)
     if all(a in arms for a in cfg.arms):

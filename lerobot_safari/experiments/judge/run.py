@@ -98,7 +98,7 @@ def simulate_seed(cfg: JudgeStudyConfig, k: int) -> dict[str, np.ndarray]:
     from lerobot_safari.modeling_safari_guard import load_part
 
     start = time.time()
-    root = cfg.work_dir / (f"tune_seed{k}" if cfg.tune else f"seed{k}")
+    root = cfg.seed_work(k)
     demo_seeds = range(cfg.offset + 20_000 + k * 1000, 2**31 - 1)
     trained = seed_policy(
         cfg.env, cfg.judge, root / "demos", REPO_ID, cfg.n_demos, cfg.n_heldout, demo_seeds, cfg.judge_steps, seed=k

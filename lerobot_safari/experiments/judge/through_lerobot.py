@@ -65,7 +65,7 @@ def lerobot_eval(policy: Path, env_cfg, first_seed: int, episodes: int, out: Pat
 
 def guarded_through_lerobot(cfg, k: int, test_starts: list[int]) -> dict:
     """safari-guard + lerobot-eval (ACT alone, guarded) for study seed k; the rates as LeRobot's commands give."""
-    root = (cfg.work_dir / (f"tune_seed{k}" if cfg.tune else f"seed{k}")).resolve()
+    root = cfg.seed_work(k).resolve()
     guarded = root / "guarded"
     run(
         [cli("safari-guard"), f"--actor.path={root / 'actor'}", f"--judge.path={root / 'judge'}",
