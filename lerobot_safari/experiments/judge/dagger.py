@@ -48,7 +48,7 @@ from lerobot_safari.hub import write_policy_folder
 from lerobot_safari.training import load_frames
 
 REPO_ID = "local/safari_dagger"
-# arm -> (the active phase's gate or None: no new data, its episodes from perturbed starts)
+# arm -> (the active phase's gate or None: no new data, its episodes from the active starts (else nominal))
 ARMS = {
     "judge": ("uncertainty", True),
     "random": ("random", True),
@@ -60,7 +60,7 @@ GATE_THRESHOLDS = ("validation", "validation_frames", "heldout")
 ARM_TITLES = {
     "judge": "judge-gated takeovers (SAFARI asks)",
     "random": "random takeovers (a person watching)",
-    "zero": "ZERO: full demos from perturbed starts",
+    "zero": "ZERO: full demos from the active starts",
     "pl": "PL: full demos from nominal starts",
     "none": "no new data (fine-tuning alone)",
 }
@@ -398,6 +398,15 @@ def summarize(cfg: DaggerStudyConfig, seeds: list[dict]) -> dict:
     }
 
 
+def arm_title(arm: str, cfg: DaggerStudyConfig) -> str:
+    """The arm's table title; ZERO's says whether its active starts are perturbed (they are nominal, as PL's,
+    when `env.perturb_steps` is 0)."""
+    if arm != "zero":
+        return ARM_TITLES[arm]
+    starts = f"perturbed by {cfg.env.perturb_steps} random actions" if cfg.env.perturb_steps else "nominal"
+    return f"{ARM_TITLES[arm]} ({starts})"
+
+
 def markdown(cfg: DaggerStudyConfig, seeds: list[dict], summary: dict, command: str) -> str:
     before = [s["base"]["success"] for s in seeds]
     lines = [
@@ -415,7 +424,7 @@ def markdown(cfg: DaggerStudyConfig, seeds: list[dict], summary: dict, command: 
         g = row["gain_over_actor"]
         alarms = f"{row['false_alarms_per_100_episodes']:.1f}" if ARMS[arm][0] is not None else "—"
         lines.append(
-            f"| {ARM_TITLES[arm]} | {ci([s['arms'][arm]['success'] for s in seeds])} | {g['mean_diff']:+.1f} "
+            f"| {arm_title(arm, cfg)} | {ci([s['arms'][arm]['success'] for s in seeds])} | {g['mean_diff']:+.1f} "
             f"({g['ci95_low']:+.1f} .. {g['ci95_high']:+.1f}) | {row['expert_frames']:.0f} | "
             f"{dash(row['frames_per_point_gained'])} | {alarms} | {row['tries']:.1f} | "
             f"{row['takeovers']:.1f} ({dash(row['mean_takeover_step'])}) | "
