@@ -157,6 +157,45 @@ def test_a_lost_work_folder_is_remade_exactly_and_the_judge_arm_reruns_alone(stu
     assert not same_actor(stored["base"], remade | {"actor_final_loss": remade["actor_final_loss"] + 1e-9})
 
 
+def test_the_per_step_rule_asks_above_the_u_typical_at_that_step_of_the_actors_successes(study):
+    from lerobot_safari.experiments.judge.dagger import validation_step_reference
+    from lerobot_safari.record.features import UNCERTAINTY
+
+    cfg, _ = study
+    work = cfg.seed_work(0)
+    judges_own = json.loads((work / "base.json").read_text())["query_threshold"]
+    # The actor's successful validation rollouts, as stored for the rule: u far above anything the judge meets
+    # over their first 10 steps, far below after (a tiny actor trained 30 steps solves none by itself).
+    validation = json.loads((work / "validation.json").read_text())
+    validation["solved_u"] = [[1e12] * 10 + [1e-9] * 30, [1e12] * 10 + [1e-9] * 20]
+    (work / "validation.json").write_text(json.dumps(validation))
+    steps_cfg = dataclasses.replace(cfg, gate_threshold="validation_steps", step_window=2)
+    run_dagger_study(steps_cfg)
+    judge = json.loads((cfg.output_dir / "seed0.json").read_text())["arms"]["judge"]
+    reference = validation_step_reference(validation["solved_u"], 2, cfg.judge.heldout_quantile)
+    assert judge["gate_threshold"] == judge["query_threshold_from"] == "validation_steps"
+    assert judge["step_reference"] == reference and judge["query_threshold"] == judges_own
+    thresholds = np.maximum(judges_own, cfg.judge.u_thr * np.asarray(reference))
+    assert thresholds[:8].min() > 1e9 and thresholds[-1] == judges_own
+    rollouts = cfg.seed_work(0) / "arms" / "judge" / "active" / "rollouts"
+    data = LeRobotDataset("local/safari_dagger_rollouts", root=rollouts).hf_dataset.with_format("numpy")
+    flags = np.asarray(data[INTERVENTION]).reshape(-1).astype(bool)
+    u, episodes = np.asarray(data[UNCERTAINTY]).reshape(-1), np.asarray(data["episode_index"])
+    asked = 0
+    for e in np.unique(
+        episodes
+    ):  # the actor acts while u <= the threshold of its step; the first u above asks
+        f, ue = flags[episodes == e], u[episodes == e]
+        acted = int(np.argmax(f)) if f.any() else len(f)
+        at = thresholds[np.minimum(np.arange(len(f)), len(thresholds) - 1)]
+        assert np.all(ue[:acted] <= at[:acted]), f"episode {e}: u crossed its step's threshold without asking"
+        if f.any():
+            assert ue[acted] > at[acted], f"episode {e}: asked below its step's threshold"
+            asked += 1
+    # it asked, and never over the first steps, where the successes' u is typical
+    assert asked == judge["takeovers"] > 0 and all(step >= 8 for step in judge["query_steps"])
+
+
 def test_the_frames_threshold_is_the_judges_rule_over_every_frame_of_the_actors_successes():
     from lerobot_safari.calibration import frames_threshold
 
@@ -181,6 +220,8 @@ def test_bad_settings_name_the_field(tmp_path):
         ActiveConfig(query_threshold=0.0)
     with pytest.raises(ValueError, match="gate_threshold must be one of"):
         DaggerStudyConfig(gate_threshold="conformal", output_dir=tmp_path)
+    with pytest.raises(ValueError, match="step_window must be >= 1"):
+        DaggerStudyConfig(gate_threshold="validation_steps", step_window=0, output_dir=tmp_path)
     with pytest.raises(ValueError, match=r"arms must be a non-empty subset"):
         DaggerStudyConfig(arms=["judge", "dagger"], output_dir=tmp_path)
     with pytest.raises(ValueError, match="env.obs_layout=split"):

@@ -661,6 +661,7 @@ def ensure_step_reference(s: ActiveSession, bundle: SafariBundle, heldout: list[
     if bundle.step_reference is not None and bundle.step_reference_source in (
         wanted,
         f"{wanted}: none solved",
+        "given",
     ):
         return
     reference = policy_step_reference(s, bundle) if episodes else None

@@ -29,7 +29,8 @@ class SafariBundle:
     ensemble: list = field(default_factory=list)
     ensemble_threshold: float = float("nan")
     # u per step (`calibration.per_step_reference`; active.step_reference_window), or None, and where it came
-    # from: "heldout" (the held-out demos) or "policy" (the policy's own successful sim episodes).
+    # from: "heldout" (the held-out demos), "policy" (the policy's own successful sim episodes) or "given"
+    # (handed in with the judge, e.g. a foreign actor's own successful validation rollouts; kept as given).
     step_reference: list[float] | None = None
     step_reference_source: str | None = None
 

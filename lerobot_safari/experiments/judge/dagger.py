@@ -34,7 +34,7 @@ from lerobot.datasets import LeRobotDatasetMetadata
 from lerobot.envs.configs import EnvConfig
 from tqdm import tqdm
 
-from lerobot_safari.calibration import frames_threshold
+from lerobot_safari.calibration import frames_threshold, per_step_reference
 from lerobot_safari.envs.configs import TEST_SEED_START
 from lerobot_safari.experiments.judge.actor import train_lerobot_policy
 from lerobot_safari.experiments.judge.config import VALIDATION_SEED_START, ActorStudyConfig
@@ -56,7 +56,7 @@ ARMS = {
     "pl": ("zero", False),
     "none": (None, True),
 }
-GATE_THRESHOLDS = ("validation", "validation_frames", "heldout")
+GATE_THRESHOLDS = ("validation", "validation_frames", "validation_steps", "heldout")
 ARM_TITLES = {
     "judge": "judge-gated takeovers (SAFARI asks)",
     "random": "random takeovers (a person watching)",
@@ -79,10 +79,15 @@ class DaggerStudyConfig(ActorStudyConfig):
     # rollouts (at most `false_alarm_rate` of them would have asked; as safari-guard calibrates its stop),
     # "validation_frames" the judge's own rule (u_thr x the heldout_quantile of u) over every frame of those
     # rollouts instead of its held-out demos (one odd episode moves it little, and a few successes suffice), or
+    # "validation_steps" u judged against the u typical at that step of those rollouts (per policy step t:
+    # max(the judge's own threshold, u_thr x the heldout_quantile of their u over steps t - step_window ..
+    # t + step_window), as active.step_reference_window does with the held-out demos: a phase where u is high in
+    # every episode, solved or not, does not ask by itself), or
     # "heldout" the judge's own calibration on its held-out demos (the paper's gate). The default follows the
     # evidence (docs/guard.md): on the tuning seeds validation_frames solved +12 points over validation on both;
     # on the test seeds (a second attempt) +3.0 (t-CI -9.8 .. +15.8), with no seed short of the frame budget.
     gate_threshold: str = "validation_frames"
+    step_window: int = 5  # validation_steps: the half-width of the per-step reference's window, in steps
     n_validation: int = 50
     false_alarm_rate: float = 0.1
     # Every arm's budget: frames the expert controls (the last episode may overrun it).
@@ -105,7 +110,7 @@ class DaggerStudyConfig(ActorStudyConfig):
         unknown = sorted(set(self.arms) - set(ARMS))
         if unknown or not self.arms:
             raise ValueError(f"arms must be a non-empty subset of {list(ARMS)}, got {self.arms}")
-        for name in ("finetune_steps", "expert_frames", "max_tries", "n_validation"):
+        for name in ("finetune_steps", "expert_frames", "max_tries", "n_validation", "step_window"):
             if getattr(self, name) < 1:
                 raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
 
@@ -175,8 +180,14 @@ def validation_threshold(cfg: DaggerStudyConfig, k: int, work: Path) -> dict:
     from lerobot_safari.modeling_safari_guard import load_part
 
     done = work / "validation.json"
-    if done.exists() and "frames_threshold" in json.loads(done.read_text()):
-        return json.loads(done.read_text())
+    if (
+        done.exists()
+    ):  # (a file from before the per-step rule has no traces: remade only where they are needed)
+        stored = json.loads(done.read_text())
+        if "frames_threshold" in stored and (
+            "solved_u" in stored or cfg.gate_threshold != "validation_steps"
+        ):
+            return stored
     judge, judge_pre, _ = load_part(work / "judge")
     actor = LeRobotActor(*load_part(work / "actor"))
     base = json.loads((work / "base.json").read_text())
@@ -189,21 +200,40 @@ def validation_threshold(cfg: DaggerStudyConfig, k: int, work: Path) -> dict:
         "frames_threshold": frames_threshold(solved, judge.config.u_thr, judge.config.heldout_quantile),
         "successes": len(solved),
         "episodes": len(results),
+        "solved_u": [u.tolist() for u in solved],  # u per step of each successful episode (validation_steps)
     }
     done.write_text(json.dumps(out, indent=2))
     return out
 
 
-def query_threshold(cfg: DaggerStudyConfig, k: int, work: Path) -> tuple[float | None, str]:
-    """The judge arm's fixed query threshold (None: the judge's own, from its held-out demos) and where it
-    came from; too few successful validation episodes for the conformal level fall back to the judge's own."""
+def validation_step_reference(solved_u: list[list[float]], window: int, q: float) -> list[float] | None:
+    """The u typical at each step of the actor's successful validation rollouts
+    (`calibration.per_step_reference` of their frames); None without a successful episode."""
+    solved = [np.asarray(u, dtype=float) for u in solved_u if len(u)]
+    if not solved:
+        return None
+    steps = np.concatenate([np.arange(len(u)) for u in solved])
+    return per_step_reference(np.concatenate(solved), steps, window, q).tolist()
+
+
+def query_threshold(
+    cfg: DaggerStudyConfig, k: int, work: Path
+) -> tuple[float | None, str, list[float] | None]:
+    """The judge arm's fixed query threshold (None: the judge's own, from its held-out demos), where it came
+    from, and the per-step reference of validation_steps (else None); too few successful validation episodes
+    for the conformal level (none for the others) fall back to the judge's own."""
     if cfg.gate_threshold == "heldout":
-        return None, "heldout"
+        return None, "heldout", None
     levels = validation_threshold(cfg, k, work)
+    if cfg.gate_threshold == "validation_steps":
+        steps = validation_step_reference(levels["solved_u"], cfg.step_window, cfg.judge.heldout_quantile)
+        if steps is None:
+            return None, "heldout (no successful validation episode)", None
+        return None, "validation_steps", steps
     threshold = levels["threshold" if cfg.gate_threshold == "validation" else "frames_threshold"]
     if not np.isfinite(threshold):
-        return None, "heldout (too few successful validation episodes)"
-    return threshold, cfg.gate_threshold
+        return None, "heldout (too few successful validation episodes)", None
+    return threshold, cfg.gate_threshold, None
 
 
 def collect(cfg: DaggerStudyConfig, k: int, arm: str, work: Path, demos: Path) -> dict:
@@ -215,16 +245,18 @@ def collect(cfg: DaggerStudyConfig, k: int, arm: str, work: Path, demos: Path) -
     gate, perturbed = ARMS[arm]
     env = cfg.env if perturbed else nominal(cfg.env)
     policy_acts = gate != "zero"
-    threshold, source = query_threshold(cfg, k, work) if gate == "uncertainty" else (None, None)
+    threshold, source, steps = query_threshold(cfg, k, work) if gate == "uncertainty" else (None, None, None)
     active = ActiveConfig(
         gate=gate, retrain_every=0, n_heldout=cfg.n_heldout, expert_frames=cfg.expert_frames,
         max_tries=cfg.max_tries, train_steps=cfg.judge_steps,
-        query_threshold=threshold,
+        query_threshold=threshold, step_reference_window=cfg.step_window if steps else 0,
     )  # fmt: skip
+    judge = load_bundle_from_policy_path(work / "judge") if policy_acts else None
+    if steps:  # the gate's per-step reference: the actor's own successes, not the judge's held-out demos
+        judge.step_reference, judge.step_reference_source = steps, "given"
     summary = run_sim_active(
         copy.deepcopy(cfg.judge), active, env, REPO_ID, demos, work / "arms" / arm / "active",
-        num_demos=cfg.expert_frames, seed=cfg.active_start(k),
-        pretrained=load_bundle_from_policy_path(work / "judge") if policy_acts else None,
+        num_demos=cfg.expert_frames, seed=cfg.active_start(k), pretrained=judge,
         actor=load_part(work / "actor") if policy_acts else None,
     )  # fmt: skip
     episodes = summary.episodes
@@ -240,6 +272,8 @@ def collect(cfg: DaggerStudyConfig, k: int, arm: str, work: Path, demos: Path) -
             "query_threshold_from": source,
             "query_threshold": judges_own if threshold is None else threshold,
         }
+        if steps:  # the gate's threshold at step t: max(query_threshold, u_thr x step_reference[t])
+            out |= {"step_window": cfg.step_window, "step_reference": steps}
     return out | {
         "expert_frames": summary.expert_frames,
         "incomplete": summary.expert_frames < cfg.expert_frames,
@@ -288,7 +322,10 @@ def run_arm(cfg: DaggerStudyConfig, k: int, arm: str, work: Path, base: dict) ->
 
 def stale_judge_arm(cfg: DaggerStudyConfig, run: dict | None) -> bool:
     """Whether a stored judge arm was made with another gate_threshold rule (stored without one: heldout)."""
-    return run is not None and run.get("gate_threshold", "heldout") != cfg.gate_threshold
+    if run is None:
+        return False
+    window = run.get("step_window") if cfg.gate_threshold == "validation_steps" else None
+    return run.get("gate_threshold", "heldout") != cfg.gate_threshold or window not in (None, cfg.step_window)
 
 
 def same_actor(stored: dict, made: dict) -> bool:
@@ -438,6 +475,9 @@ def markdown(cfg: DaggerStudyConfig, seeds: list[dict], summary: dict, command: 
             f"{cfg.false_alarm_rate:g} of them would have asked)",
             "validation_frames": "u_thr x the judge's held-out quantile of u over every frame of the actor's "
             "successful validation rollouts",
+            "validation_steps": f"per step t, the larger of the judge's own threshold and u_thr x the judge's "
+            f"held-out quantile of u over the actor's successful validation rollouts at steps t ± {cfg.step_window} "
+            "(the judge's own thresholds below)",
             "heldout": "the judge's own calibration on its held-out demos (the paper's gate)",
         }[cfg.gate_threshold]
         lines += [
