@@ -182,9 +182,8 @@ def test_the_per_step_rule_asks_above_the_u_typical_at_that_step_of_the_actors_s
     flags = np.asarray(data[INTERVENTION]).reshape(-1).astype(bool)
     u, episodes = np.asarray(data[UNCERTAINTY]).reshape(-1), np.asarray(data["episode_index"])
     asked = 0
-    for e in np.unique(
-        episodes
-    ):  # the actor acts while u <= the threshold of its step; the first u above asks
+    # the actor acts while u <= the threshold of its step; the first u above asks
+    for e in np.unique(episodes):
         f, ue = flags[episodes == e], u[episodes == e]
         acted = int(np.argmax(f)) if f.any() else len(f)
         at = thresholds[np.minimum(np.arange(len(f)), len(thresholds) - 1)]

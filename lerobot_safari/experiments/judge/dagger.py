@@ -181,14 +181,10 @@ def validation_threshold(cfg: DaggerStudyConfig, k: int, work: Path) -> dict:
     from lerobot_safari.modeling_safari_guard import load_part
 
     done = work / "validation.json"
-    if (
-        done.exists()
-    ):  # (a file from before the per-step rule has no traces: remade only where they are needed)
-        stored = json.loads(done.read_text())
-        if "frames_threshold" in stored and (
-            "solved_u" in stored or cfg.gate_threshold != "validation_steps"
-        ):
-            return stored
+    # A file from before the per-step rule has no traces: remade only where they are needed.
+    stored = json.loads(done.read_text()) if done.exists() else {}
+    if "frames_threshold" in stored and ("solved_u" in stored or cfg.gate_threshold != "validation_steps"):
+        return stored
     judge, judge_pre, _ = load_part(work / "judge")
     actor = LeRobotActor(*load_part(work / "actor"))
     base = json.loads((work / "base.json").read_text())
