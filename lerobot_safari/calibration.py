@@ -63,6 +63,16 @@ def per_step_reference(u: np.ndarray, steps: np.ndarray, window: int, q: float) 
     return out
 
 
+def traces_step_reference(traces: list, window: int, q: float) -> np.ndarray | None:
+    """`per_step_reference` of whole episodes' u traces (each frame's step is its index in its trace); None
+    when no trace has a frame."""
+    kept = [np.asarray(u, dtype=np.float64).ravel() for u in traces if len(u)]
+    if not kept:
+        return None
+    steps = np.concatenate([np.arange(len(u)) for u in kept])
+    return per_step_reference(np.concatenate(kept), steps, window, q)
+
+
 def solved_reference_level(u_solved: np.ndarray, q: float) -> float:
     """The u typical of the policy's own successes: the q-quantile of u over the frames of the episodes it
     solved without asking (active.solved_reference)."""

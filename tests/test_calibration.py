@@ -38,6 +38,14 @@ def test_per_step_reference_is_the_held_out_quantile_over_its_window():
         per_step_reference(u, steps[:-1], 1, 0.9)
 
 
+def test_traces_step_reference_steps_each_trace_from_zero_and_skips_empty_ones():
+    from lerobot_safari.calibration import traces_step_reference
+
+    traces = [[1.0, 2.0, 3.0, 10.0, 1.0], [], [1.0, 1.0, 1.0, 20.0]]
+    np.testing.assert_allclose(traces_step_reference(traces, 0, 1.0), [1, 2, 3, 20, 1])
+    assert traces_step_reference([[], []], 0, 1.0) is None
+
+
 def test_out_of_scale_dims_names_the_dims_beyond_the_limit():
     import torch
 

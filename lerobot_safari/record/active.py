@@ -677,12 +677,12 @@ def ensure_step_reference(s: ActiveSession, bundle: SafariBundle, heldout: list[
 
 
 def policy_step_reference(s: ActiveSession, bundle: SafariBundle) -> list[float] | None:
-    """u per step of the acting SAFARI policy's own solved sim episodes (`calibration.per_step_reference` of
-    their frames), from starts `s.seed + REFERENCE_SEED_OFFSET ...` (seeded: the same for every checkpoint
-    and on resume); None when it solves none."""
+    """u per step of the acting SAFARI policy's own solved sim episodes (`calibration.traces_step_reference`),
+    from starts `s.seed + REFERENCE_SEED_OFFSET ...` (seeded: the same for every checkpoint and on resume);
+    None when it solves none."""
     import torch
 
-    from lerobot_safari.calibration import per_step_reference
+    from lerobot_safari.calibration import traces_step_reference
     from lerobot_safari.evaluation import rollout_policy
 
     if s.env_cfg is None:
@@ -711,12 +711,8 @@ def policy_step_reference(s: ActiveSession, bundle: SafariBundle) -> list[float]
     finally:
         policy.config.beta, policy.config.stop_on_failure = kept
     solved = [r.uncertainty for r in results if r.success and r.uncertainty]
-    if not solved:
-        return None
-    u = np.concatenate(solved)
-    steps = np.concatenate([np.arange(len(trace)) for trace in solved])
-    window, level = s.active.step_reference_window, policy.config.heldout_quantile
-    return per_step_reference(u, steps, window, level).tolist()
+    steps = traces_step_reference(solved, s.active.step_reference_window, policy.config.heldout_quantile)
+    return None if steps is None else steps.tolist()
 
 
 def commit_active_episode(

@@ -34,7 +34,7 @@ from lerobot.datasets import LeRobotDatasetMetadata
 from lerobot.envs.configs import EnvConfig
 from tqdm import tqdm
 
-from lerobot_safari.calibration import frames_threshold, per_step_reference
+from lerobot_safari.calibration import frames_threshold, traces_step_reference
 from lerobot_safari.envs.configs import TEST_SEED_START
 from lerobot_safari.experiments.judge.actor import train_lerobot_policy
 from lerobot_safari.experiments.judge.config import VALIDATION_SEED_START, ActorStudyConfig
@@ -205,12 +205,9 @@ def validation_threshold(cfg: DaggerStudyConfig, k: int, work: Path) -> dict:
 
 def validation_step_reference(solved_u: list[list[float]], window: int, q: float) -> list[float] | None:
     """The u typical at each step of the actor's successful validation rollouts
-    (`calibration.per_step_reference` of their frames); None without a successful episode."""
-    solved = [np.asarray(u, dtype=float) for u in solved_u if len(u)]
-    if not solved:
-        return None
-    steps = np.concatenate([np.arange(len(u)) for u in solved])
-    return per_step_reference(np.concatenate(solved), steps, window, q).tolist()
+    (`calibration.traces_step_reference`); None without a successful episode."""
+    steps = traces_step_reference(solved_u, window, q)
+    return None if steps is None else steps.tolist()
 
 
 def query_threshold(
