@@ -11,7 +11,7 @@ from pathlib import Path
 
 import torch
 from lerobot.policies.pretrained import PreTrainedPolicy
-from lerobot.utils.constants import ACTION, OBS_STATE
+from lerobot.utils.constants import ACTION, OBS_ENV_STATE, OBS_STATE
 from torch import Tensor
 
 from lerobot_safari.configuration_safari_guard import SafariGuardConfig
@@ -49,6 +49,28 @@ def load_part(folder: Path):
     return policy, pre, post
 
 
+def check_flat_state(config: SafariGuardConfig, parts: list) -> None:
+    """A flat-state guard reads one `observation.state` of len(flat_state) dims; every part that reads
+    `observation.environment_state` gets the marked dims as its state and the others as its environment."""
+    dims = len(config.flat_state)
+    robot, world = sum(config.flat_state), dims - sum(config.flat_state)
+    if OBS_ENV_STATE in config.input_features or config.input_features[OBS_STATE].shape != (dims,):
+        raise ValueError(
+            f"a flat_state guard reads one '{OBS_STATE}' of {dims} dims and no '{OBS_ENV_STATE}', got "
+            f"{ {k: tuple(v.shape) for k, v in config.input_features.items()} }"
+        )
+    for part in parts:
+        shapes = {
+            k: tuple(v.shape) for k, v in part.input_features.items() if k in (OBS_STATE, OBS_ENV_STATE)
+        }
+        if shapes != {OBS_STATE: (robot,), OBS_ENV_STATE: (world,)}:
+            raise ValueError(
+                f"flat_state splits '{OBS_STATE}' into {robot} robot dims and {world} environment dims, but the "
+                f"{part.type} part reads {shapes}: train it on the split layout of the same task "
+                "(--env.obs_layout=split)"
+            )
+
+
 @torch.no_grad()
 def actor_intent(actor, normalized: dict) -> Tensor:
     """The actor's predicted action chunk for this step, (B, H, A) normalized, without touching its random
@@ -84,8 +106,14 @@ class SafariGuardPolicy(PreTrainedPolicy):
             raise TypeError(f"the judge must be a SAFARI policy, got {type(self.judge).__name__}")
         self.judge.require_calibration("judge another policy")
         self.judge.config.stop_on_failure = False  # the guard stops; the judge only scores
+        self._robot_dims = None if config.flat_state is None else torch.tensor(config.flat_state)
+        if self._robot_dims is not None:
+            check_flat_state(config, [self.actor.config, self.judge.config])
         a = config.output_features[ACTION].shape[0]
-        if config.safe_action == "hold" and a > config.input_features[OBS_STATE].shape[0]:
+        robot = (
+            config.input_features[OBS_STATE].shape[0] if config.flat_state is None else sum(config.flat_state)
+        )
+        if config.safe_action == "hold" and a > robot:
             raise ValueError(
                 f"safe_action='hold' sends the current position: it needs action_dim <= '{OBS_STATE}' dim"
             )
@@ -164,10 +192,24 @@ class SafariGuardPolicy(PreTrainedPolicy):
             "a guarded policy is not trained: train its actor and judge, then safari-guard"
         )
 
+    def parts_batch(self, batch: dict[str, Tensor]) -> dict[str, Tensor]:
+        """The observation batch as the actor and the judge read it: a flat state split into the robot's and the
+        environment's dims (`config.flat_state`), else (no flat_state, or a batch already split) as it came."""
+        if self._robot_dims is None or OBS_ENV_STATE in batch:
+            return batch
+        state, robot = batch[OBS_STATE], self._robot_dims.to(batch[OBS_STATE].device)
+        if state.shape[-1] != len(robot):
+            raise ValueError(
+                f"a flat_state guard reads the whole state as '{OBS_STATE}' ({len(robot)} dims, or the split "
+                f"layout with '{OBS_ENV_STATE}'), got '{OBS_STATE}' of shape {tuple(state.shape)}"
+            )
+        return {**batch, OBS_STATE: state[..., robot], OBS_ENV_STATE: state[..., ~robot]}
+
     @torch.no_grad()
     def judge_uncertainty(self, batch: dict[str, Tensor]) -> Tensor:
         """The judge's score of the raw observation batch, (B,): u(s_t), or with `score="intent"` u along the
         actor's own predicted chunk (its first T actions) imagined through the judge's dynamics."""
+        batch = self.parts_batch(batch)
         judged = self.judge_pre({k: batch[k] for k in self.judge.config.input_features})
         if self.config.score == "u":
             state, m = self.judge.policy_state(judged), self.judge.model
@@ -184,12 +226,12 @@ class SafariGuardPolicy(PreTrainedPolicy):
 
     @torch.no_grad()
     def predict_action_chunk(self, batch: dict[str, Tensor], **kwargs) -> Tensor:
-        return self.actor_post(self.actor.predict_action_chunk(self.actor_pre(dict(batch))))
+        return self.actor_post(self.actor.predict_action_chunk(self.actor_pre(dict(self.parts_batch(batch)))))
 
     @torch.no_grad()
     def select_action(self, batch: dict[str, Tensor], **kwargs) -> Tensor:
         """The actor's action in raw units, (B, A), or the safe action where a failure was predicted."""
-        action = self.actor_post(self.actor.select_action(self.actor_pre(dict(batch))))  # (B, A), raw
+        action = self.actor_post(self.actor.select_action(self.actor_pre(dict(self.parts_batch(batch)))))
         uncertainty = self.judge_uncertainty(batch)  # (B,)
         self.last_uncertainty = uncertainty
         failed = uncertainty > self.failure_threshold
@@ -224,5 +266,5 @@ class SafariGuardPolicy(PreTrainedPolicy):
         """The raw action of a stop, (B, A): zero, or the current position (hold)."""
         if self.config.safe_action == "zero":
             return torch.zeros_like(action)
-        state = batch[OBS_STATE].reshape(action.shape[0], -1).to(action)
+        state = self.parts_batch(batch)[OBS_STATE].reshape(action.shape[0], -1).to(action)
         return state[:, : action.shape[1]]

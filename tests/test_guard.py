@@ -115,6 +115,71 @@ def test_the_guard_folder_loads_and_acts_as_its_actor_until_the_judge_stops_it(g
 
 
 @pytest.mark.slow
+def test_a_flat_state_guard_runs_its_split_layout_act_in_unpatched_lerobot_rollout(guarded):
+    from lerobot.envs.utils import preprocess_observation
+    from lerobot.policies.factory import make_pre_post_processors
+
+    from lerobot_safari.envs.factory import make_safari_env
+    from lerobot_safari.modeling_safari_guard import SafariGuardPolicy
+    from tests.test_rollout import rollout
+
+    tmp, flat = guarded["tmp"], guarded["tmp"] / "guarded_flat"
+    run(
+        "safari-guard", f"--actor.path={guarded['actor']}", f"--judge.path={guarded['judge']}",
+        f"--output_dir={flat}", "--env.type=safari_fetch_pick_place", "--flat_state=true", cwd=tmp,
+    )  # fmt: skip
+    features = json.loads((flat / "config.json").read_text())["input_features"]
+    assert list(features) == ["observation.state"] and features["observation.state"]["shape"] == [28]
+    assert "robot dims" in (flat / "README.md").read_text()
+    # The same ACT and judge fed the same states, whole (flat guard) and split (the split guard): the same
+    # action and u at every step.
+    guards = {}
+    for name, folder in (("flat", flat), ("split", guarded["out"])):
+        guard = SafariGuardPolicy.from_pretrained(folder)
+        guard.config.stop_threshold = float("inf")
+        guard.reset()
+        guards[name] = guard, *make_pre_post_processors(guard.config, pretrained_path=str(folder))
+    envs = {
+        "flat": make_safari_env(SafariFetchPickPlaceEnv(perturb_steps=10)),
+        "split": make_safari_env(SPLIT),
+    }
+    obs = {name: env.reset(seed=1002)[0] for name, env in envs.items()}
+    for _ in range(7):
+        acted = {}
+        for name, (guard, pre, post) in guards.items():
+            action = post(
+                guard.select_action(pre(preprocess_observation({k: v[None] for k, v in obs[name].items()})))
+            )
+            acted[name] = action, guard.last_uncertainty
+        torch.testing.assert_close(acted["flat"], acted["split"])
+        obs = {name: env.step(acted[name][0][0].numpy())[0] for name, env in envs.items()}
+    for env in envs.values():
+        env.close()
+    # Through LeRobot's deploy command on the sim robot (flat state only): ACT acts, and the stop holds.
+    acting, stopped = tmp / "flat_acting.jsonl", tmp / "flat_stopped.jsonl"
+    rollout(tmp, flat, acting, "--policy.stop_threshold=1e30")
+    rollout(tmp, flat, stopped, "--policy.stop_threshold=0.0")
+    runs = [[json.loads(line) for line in path.read_text().splitlines()] for path in (acting, stopped)]
+    assert all(len(episodes) >= 1 for episodes in runs)
+    assert all(e["zero_actions"] == 0 for e in runs[0])
+    assert all(e["zero_actions"] == e["steps"] == 50 and not e["success"] for e in runs[1])
+
+
+@pytest.mark.slow
+def test_a_flat_state_guard_names_a_part_not_trained_on_the_split_layout(guarded):
+    from lerobot_safari.cli.guard import build_guard, flat_layout
+    from lerobot_safari.envs.configs import SafariFetchStackEnv
+
+    _, robot, feature = flat_layout(SafariFetchPickPlaceEnv())
+    guard, _, _ = build_guard(guarded["actor"], guarded["judge"], flat_state=(robot, feature))
+    with pytest.raises(ValueError, match="reads the whole state as 'observation.state' \\(28 dims"):
+        guard.parts_batch({"observation.state": torch.zeros(1, 27)})
+    _, robot, feature = flat_layout(SafariFetchStackEnv())  # the stack's dims: not this ACT's
+    with pytest.raises(ValueError, match="train it on the split layout of the same task"):
+        build_guard(guarded["actor"], guarded["judge"], flat_state=(robot, feature))
+
+
+@pytest.mark.slow
 def test_the_intent_score_imagines_the_actors_own_chunk_through_the_judge(guarded):
     from lerobot.envs.utils import preprocess_observation
     from lerobot.policies.factory import make_pre_post_processors

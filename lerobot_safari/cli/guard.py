@@ -6,19 +6,26 @@ safari-guard --actor.path=outputs/train/act/checkpoints/last/pretrained_model \\
     --validation_episodes=50 --false_stop_rate=0.1
 lerobot-eval --policy.path=outputs/guarded --env.type=safari_fetch_pick_place --env.obs_layout=split ...
 
+--flat_state=true (with --env.type) writes a guard that reads the task's whole state as one observation.state, the
+only state LeRobot 0.6.1's `lerobot-rollout` hands a policy, and splits it for an actor and a judge trained on the
+split layout: `lerobot-rollout --robot.type=safari_sim --policy.path=outputs/guarded` then deploys an ACT
+(which needs observation.environment_state) on a state task. Its validation rollouts run in the flat layout.
+
 With --env.type and --validation_episodes, the guarded actor runs that many validation episodes (starts 3000+,
 outside the test seeds) without a stop, and the stop threshold becomes the conformal level of u over its
 successful episodes (at most --false_stop_rate of them would have been stopped). Without them, the judge's
 own failure threshold stops. --push_to_hub=true --repo_id=<hf_user>/<name> uploads the folder it wrote.
 """
 
+import dataclasses
 import json
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from lerobot.configs import parser
+from lerobot.configs import FeatureType, PolicyFeature, parser
 from lerobot.envs.configs import EnvConfig
+from lerobot.utils.constants import OBS_ENV_STATE, OBS_STATE
 
 from lerobot_safari.cli.common import run_cli
 from lerobot_safari.configuration_safari_guard import SafariGuardConfig
@@ -41,6 +48,8 @@ class SafariGuardCliConfig:
     stop_on_failure: bool = True
     # "u" (u along the judge's BC head) or "intent" (u along the actor's own predicted chunk): SafariGuardConfig.
     score: str = "u"
+    # Read one flat observation.state and split it for split-layout parts (SafariGuardConfig.flat_state).
+    flat_state: bool = False
     env: EnvConfig | None = None
     validation_episodes: int = 0
     false_stop_rate: float = 0.1
@@ -56,16 +65,35 @@ class SafariGuardCliConfig:
             raise ValueError("--output_dir is required: the folder the guarded policy is written to")
         if self.validation_episodes and self.env is None:
             raise ValueError("--validation_episodes needs --env.type=... (the task to run the actor in)")
+        if self.flat_state and self.env is None:
+            raise ValueError("--flat_state=true needs --env.type=... (the task whose state dims it splits)")
         if not 0 < self.false_stop_rate < 1:
             raise ValueError(f"--false_stop_rate must be in (0, 1), got {self.false_stop_rate}")
         if self.push_to_hub and not self.repo_id:
             raise ValueError("--push_to_hub=true needs --repo_id=<hf_user>/<name>")
 
 
+def flat_layout(env_cfg: EnvConfig) -> tuple[EnvConfig, list[bool], PolicyFeature]:
+    """The task in its flat layout, which of its state dims are the robot's, and its whole-state feature."""
+    from lerobot_safari.envs.base import proprio_mask
+
+    names = env_cfg.feature_names.get("agent_pos")
+    if names is None:
+        raise ValueError(f"--flat_state=true needs a state task with named state dims, got {env_cfg.type}")
+    flat = dataclasses.replace(env_cfg, obs_layout="flat")
+    return flat, proprio_mask(names).tolist(), PolicyFeature(type=FeatureType.STATE, shape=(len(names),))
+
+
 def build_guard(
-    actor_path, judge_path, safe_action: str = "zero", stop_on_failure: bool = True, score: str = "u"
+    actor_path,
+    judge_path,
+    safe_action: str = "zero",
+    stop_on_failure: bool = True,
+    score: str = "u",
+    flat_state: tuple[list[bool], PolicyFeature] | None = None,
 ):
-    """The guarded policy of an actor folder and a judge folder, with its own processors."""
+    """The guarded policy of an actor folder and a judge folder, with its own processors; `flat_state` (robot
+    dims, whole-state feature) makes it read one flat observation.state (SafariGuardConfig.flat_state)."""
     from lerobot_safari.processor_safari_guard import make_safari_guard_pre_post_processors
 
     actor = load_part(resolve_folder(actor_path))
@@ -76,9 +104,14 @@ def build_guard(
             f"the judge reads {missing}, which the actor's observations lack: train the judge on the actor's "
             "dataset (the same features, e.g. --env.obs_layout=split for both)"
         )
+    inputs = dict(actor[0].config.input_features)
+    if flat_state is not None:
+        inputs = {k: v for k, v in inputs.items() if k not in (OBS_STATE, OBS_ENV_STATE)}
+        inputs = {OBS_STATE: flat_state[1], **inputs}
     config = SafariGuardConfig(
         device="cpu", actor_type=actor[0].config.type, safe_action=safe_action, stop_on_failure=stop_on_failure, score=score,
-        input_features=dict(actor[0].config.input_features), output_features=dict(actor[0].config.output_features),
+        flat_state=None if flat_state is None else flat_state[0],
+        input_features=inputs, output_features=dict(actor[0].config.output_features),
     )  # fmt: skip
     guard = SafariGuardPolicy(config, actor=actor, judge=judge).eval()
     pre, post = make_safari_guard_pre_post_processors(config)
@@ -133,6 +166,13 @@ def guard_card(guard: SafariGuardPolicy, actor_path: str, judge_path: str) -> st
         + (f"{guard.config.query_threshold:.4g} (the judge's rule over every frame of the successful validation "
            "rollouts)" if guard.config.query_threshold is not None else "the stop threshold"),
     ]  # fmt: skip
+    if guard.config.flat_state is not None:
+        robot = sum(guard.config.flat_state)
+        lines.append(
+            f"- reads one flat `observation.state` ({len(guard.config.flat_state)} dims, the state `lerobot-rollout` "
+            f"hands a policy) and gives the actor and the judge its {robot} robot dims as `observation.state`, the "
+            "others as `observation.environment_state`"
+        )
     if cal:
         lines += [
             f"- calibration: {cal.get('validation_success', 0) * 100:.0f} % of {cal['validation_seeds']} validation "
@@ -143,12 +183,16 @@ def guard_card(guard: SafariGuardPolicy, actor_path: str, judge_path: str) -> st
 
 
 def guard(cfg: SafariGuardCliConfig) -> Path:
+    env_cfg, flat = cfg.env, None
+    if cfg.flat_state:
+        env_cfg, robot_dims, feature = flat_layout(cfg.env)
+        flat = robot_dims, feature
     policy, pre, post = build_guard(
-        cfg.actor.path, cfg.judge.path, cfg.safe_action, cfg.stop_on_failure, cfg.score
+        cfg.actor.path, cfg.judge.path, cfg.safe_action, cfg.stop_on_failure, cfg.score, flat
     )
     if cfg.validation_episodes:
         policy.config.calibration = calibrate_stop(
-            policy, pre, post, cfg.env, cfg.validation_episodes, cfg.false_stop_rate
+            policy, pre, post, env_cfg, cfg.validation_episodes, cfg.false_stop_rate
         )
         policy.config.stop_threshold = policy.config.calibration["stop_threshold"]
         policy.config.query_threshold = policy.config.calibration["query_threshold"]
