@@ -174,6 +174,10 @@ def test_a_flat_state_guard_names_a_part_not_trained_on_the_split_layout(guarded
     guard, _, _ = build_guard(guarded["actor"], guarded["judge"], flat_state=(robot, feature))
     with pytest.raises(ValueError, match="reads the whole state as 'observation.state' \\(28 dims"):
         guard.parts_batch({"observation.state": torch.zeros(1, 27)})
+    flat = {"observation.state": torch.randn(2, 28)}  # a batch already split passes as it is
+    split = guard.parts_batch(flat)
+    assert guard.parts_batch(split) is split
+    torch.testing.assert_close(guard.judge_uncertainty(split), guard.judge_uncertainty(flat))
     _, robot, feature = flat_layout(SafariFetchStackEnv())  # the stack's dims: not this ACT's
     with pytest.raises(ValueError, match="train it on the split layout of the same task"):
         build_guard(guarded["actor"], guarded["judge"], flat_state=(robot, feature))
