@@ -50,8 +50,8 @@ def load_part(folder: Path):
 
 
 def check_flat_state(config: SafariGuardConfig, parts: list) -> None:
-    """A flat-state guard reads one `observation.state` of len(flat_state) dims; every part that reads
-    `observation.environment_state` gets the marked dims as its state and the others as its environment."""
+    """A flat-state guard reads one `observation.state` of len(flat_state) dims, and each part (the actor, the
+    judge) reads the split layout: the marked dims as its `observation.state`, the others as its environment."""
     dims = len(config.flat_state)
     robot, world = sum(config.flat_state), dims - sum(config.flat_state)
     if OBS_ENV_STATE in config.input_features or config.input_features[OBS_STATE].shape != (dims,):
