@@ -231,7 +231,8 @@ class SafariGuardPolicy(PreTrainedPolicy):
     @torch.no_grad()
     def select_action(self, batch: dict[str, Tensor], **kwargs) -> Tensor:
         """The actor's action in raw units, (B, A), or the safe action where a failure was predicted."""
-        action = self.actor_post(self.actor.select_action(self.actor_pre(dict(self.parts_batch(batch)))))
+        batch = self.parts_batch(batch)  # split once: judge_uncertainty and safe_action take it as it is
+        action = self.actor_post(self.actor.select_action(self.actor_pre(dict(batch))))  # (B, A), raw
         uncertainty = self.judge_uncertainty(batch)  # (B,)
         self.last_uncertainty = uncertainty
         failed = uncertainty > self.failure_threshold
@@ -266,5 +267,5 @@ class SafariGuardPolicy(PreTrainedPolicy):
         """The raw action of a stop, (B, A): zero, or the current position (hold)."""
         if self.config.safe_action == "zero":
             return torch.zeros_like(action)
-        state = self.parts_batch(batch)[OBS_STATE].reshape(action.shape[0], -1).to(action)
+        state = self.parts_batch(batch)[OBS_STATE].reshape(action.shape[0], -1).to(action)  # the robot's dims
         return state[:, : action.shape[1]]
