@@ -1,8 +1,11 @@
 import json
 import os
 import shlex
+import shutil
+import signal
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -143,6 +146,40 @@ def run_cli(*args: str) -> subprocess.CompletedProcess:
     env = {**os.environ, "MUJOCO_GL": "egl", "HF_HUB_OFFLINE": "1", "OMP_NUM_THREADS": "1"}
     exe = Path(sys.executable).with_name("safari-experiment")
     return subprocess.run([str(exe), *args], cwd=REPO, env=env, capture_output=True, text=True, timeout=900)
+
+
+def test_a_seed_killed_mid_way_goes_on_from_its_partial_file_without_its_work_folder(tmp_path):
+    # A session's end mid-seed on one machine, the next invocation on a fresh checkout: only the partial file
+    # (committed beside the results) travels, the work folder (demos, checkpoints) does not.
+    out, work = tmp_path / "out", tmp_path / "work"
+    args = (
+        "--config_path=configs/table1_pick_place.yaml", "--quick=true", "--methods=[pl,zero]",
+        f"--output_dir={out}", f"--work_dir={work}",
+    )  # fmt: skip
+    env = {**os.environ, "MUJOCO_GL": "egl", "HF_HUB_OFFLINE": "1", "OMP_NUM_THREADS": "1"}
+    exe = Path(sys.executable).with_name("safari-experiment")
+    partial = out / "partial" / "seed_000.json"
+    proc = subprocess.Popen(
+        [str(exe), *args], cwd=REPO, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+        start_new_session=True,
+    )  # fmt: skip
+    deadline = time.monotonic() + 600
+    while not partial.exists() and proc.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.2)
+    os.killpg(proc.pid, signal.SIGKILL)
+    stderr = proc.communicate()[1].decode()
+    assert partial.exists(), stderr[-3000:]
+    first = json.loads(partial.read_text())
+    assert set(first["methods"]) == {"pl"} and not (out / "seed_000.json").exists()
+    shutil.rmtree(work)
+    again = run_cli(*args)
+    assert again.returncode == 0, again.stderr[-3000:]
+    seed = json.loads((out / "seed_000.json").read_text())
+    assert set(seed["methods"]) == {"pl", "zero"}
+    assert seed["methods"]["pl"] == first["methods"]["pl"]  # kept (its timings too), not run again
+    assert seed["wall_s"] > first["wall_s"] and not (out / "partial").exists()
+    table = (out / "results.md").read_text()
+    assert table.count("| pl |") == 1 and table.count("| zero |") == 1
 
 
 def test_safari_experiment_quick_table1_from_the_config_file_and_resume(tmp_path):

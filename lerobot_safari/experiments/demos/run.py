@@ -173,7 +173,9 @@ def run_method(cfg: ExperimentConfig, k: int, method: str, initial: Path, n_init
 
 
 def run_seed(cfg: ExperimentConfig, k: int) -> dict:
-    """One experiment: shared initial demos, then every run of the seed; each run's result is kept on disk."""
+    """One experiment: shared initial demos, then every run of the seed; each run's result is kept on disk:
+    in the work folder (with its demos, so an interrupted active phase goes on) and in the seed's partial file
+    beside the results (so a fresh checkout, or another machine, goes on from the runs finished)."""
     torch.set_num_threads(1)
     work = cfg.work_dir / str(cfg.results_dir).strip("/").replace("/", "_") / f"seed_{k:03d}"
     work.mkdir(parents=True, exist_ok=True)
@@ -181,13 +183,26 @@ def run_seed(cfg: ExperimentConfig, k: int) -> dict:
     base = demo_seed_start(cfg, k)
     started = time.perf_counter()
     initial_record_s = 0.0
-    # Runs already in the seed's result file (an earlier invocation with fewer methods) are kept.
-    previous = json.loads(seed_file(cfg, k).read_text()) if seed_file(cfg, k).exists() else {}
+    # Runs already in the seed's partial file (an interrupted invocation: it holds every run the result file
+    # holds, and more) or result file (an earlier invocation with fewer methods) are kept.
+    kept = next((p for p in (partial_file(cfg, k), seed_file(cfg, k)) if p.exists()), None)
+    previous = json.loads(kept.read_text()) if kept else {}
     methods = dict(previous.get("methods", {}))
+
+    def so_far() -> dict:
+        return {
+            "seed": k,
+            "test_seeds": [own_test_seeds(cfg, k)[0], own_test_seeds(cfg, k)[-1]],
+            "demo_seed_start": base,
+            "methods": dict(methods),
+            "initial_record_s": initial_record_s + previous.get("initial_record_s", 0.0),
+            "wall_s": time.perf_counter() - started + previous.get("wall_s", 0.0),
+        }
+
     for name, method, n_initial in runs:
         done = work / f"{name}.json"
         if name in methods:
-            check_reusable(methods[name], cfg, name, seed_file(cfg, k))
+            check_reusable(methods[name], cfg, name, kept)
             continue
         if done.exists():
             methods[name] = check_reusable(json.loads(done.read_text()), cfg, name, done)
@@ -202,23 +217,29 @@ def run_seed(cfg: ExperimentConfig, k: int) -> dict:
         logging.info("seed %d: %s", k, name)
         result = run_method(cfg, k, method, initial, n_initial, work / name)
         result["gamma"] = (cfg.n_demos - n_initial) / cfg.n_demos
-        tmp = done.with_suffix(".tmp")
-        tmp.write_text(json.dumps(result, indent=2))
-        os.replace(tmp, done)
+        write_json(done, result)
         shutil.rmtree(work / name)  # the datasets and checkpoints are large; the result is what we keep
         methods[name] = result
-    return {
-        "seed": k,
-        "test_seeds": [own_test_seeds(cfg, k)[0], own_test_seeds(cfg, k)[-1]],
-        "demo_seed_start": base,
-        "methods": methods,
-        "initial_record_s": initial_record_s + previous.get("initial_record_s", 0.0),
-        "wall_s": time.perf_counter() - started + previous.get("wall_s", 0.0),
-    }
+        write_json(partial_file(cfg, k), so_far())
+    return so_far()
 
 
 def seed_file(cfg: ExperimentConfig, k: int) -> Path:
     return cfg.results_dir / f"seed_{k:03d}.json"
+
+
+def partial_file(cfg: ExperimentConfig, k: int) -> Path:
+    """The runs of seed k finished so far, while the seed is under way (no table reads it; commit it with the
+    results, and a later invocation anywhere runs only the seed's other runs)."""
+    return cfg.results_dir / "partial" / f"seed_{k:03d}.json"
+
+
+def write_json(path: Path, data: dict) -> None:
+    """Write a result file whole or not at all (a kill mid-write leaves the previous one)."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(".tmp")
+    tmp.write_text(json.dumps(data, indent=2))
+    os.replace(tmp, path)
 
 
 def seed_done(cfg: ExperimentConfig, k: int, wanted: set[str]) -> bool:
@@ -232,10 +253,11 @@ def run_and_save_seed(cfg: ExperimentConfig, k: int, made_by: str) -> int:
     init_worker()
     result = run_seed(cfg, k)
     result["command"] = made_by
-    path = seed_file(cfg, k)
-    tmp = path.with_suffix(".tmp")
-    tmp.write_text(json.dumps(result, indent=2))
-    os.replace(tmp, path)
+    write_json(seed_file(cfg, k), result)
+    partial = partial_file(cfg, k)
+    partial.unlink(missing_ok=True)
+    if partial.parent.exists() and not any(partial.parent.iterdir()):
+        partial.parent.rmdir()
     return k
 
 
