@@ -142,25 +142,32 @@ def test_explicit_experiment_seeds_replace_the_seed_range():
     assert ExperimentConfig(first_seed=2, n_seeds=3, seeds=[11, 16]).experiment_seeds() == [11, 16]
 
 
+CLI_ENV = {**os.environ, "MUJOCO_GL": "egl", "HF_HUB_OFFLINE": "1", "OMP_NUM_THREADS": "1"}
+EXPERIMENT = str(Path(sys.executable).with_name("safari-experiment"))
+
+
 def run_cli(*args: str) -> subprocess.CompletedProcess:
-    env = {**os.environ, "MUJOCO_GL": "egl", "HF_HUB_OFFLINE": "1", "OMP_NUM_THREADS": "1"}
-    exe = Path(sys.executable).with_name("safari-experiment")
-    return subprocess.run([str(exe), *args], cwd=REPO, env=env, capture_output=True, text=True, timeout=900)
+    return subprocess.run(
+        [EXPERIMENT, *args], cwd=REPO, env=CLI_ENV, capture_output=True, text=True, timeout=900
+    )
+
+
+def quick_table1(out: Path, work: Path, methods: str) -> tuple[str, ...]:
+    """safari-experiment's arguments for a quick Table I of `methods` (e.g. "[pl,zero]") in out, working in work."""
+    return (
+        "--config_path=configs/table1_pick_place.yaml", "--quick=true", f"--methods={methods}",
+        f"--output_dir={out}", f"--work_dir={work}",
+    )  # fmt: skip
 
 
 def test_a_seed_killed_mid_way_goes_on_from_its_partial_file_without_its_work_folder(tmp_path):
     # A session's end mid-seed on one machine, the next invocation on a fresh checkout: only the partial file
     # (committed beside the results) travels, the work folder (demos, checkpoints) does not.
     out, work = tmp_path / "out", tmp_path / "work"
-    args = (
-        "--config_path=configs/table1_pick_place.yaml", "--quick=true", "--methods=[pl,zero]",
-        f"--output_dir={out}", f"--work_dir={work}",
-    )  # fmt: skip
-    env = {**os.environ, "MUJOCO_GL": "egl", "HF_HUB_OFFLINE": "1", "OMP_NUM_THREADS": "1"}
-    exe = Path(sys.executable).with_name("safari-experiment")
+    args = quick_table1(out, work, "[pl,zero]")
     partial = out / "partial" / "seed_000.json"
     proc = subprocess.Popen(
-        [str(exe), *args], cwd=REPO, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+        [EXPERIMENT, *args], cwd=REPO, env=CLI_ENV, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
         start_new_session=True,
     )  # fmt: skip
     deadline = time.monotonic() + 600
@@ -184,10 +191,7 @@ def test_a_seed_killed_mid_way_goes_on_from_its_partial_file_without_its_work_fo
 
 def test_safari_experiment_quick_table1_from_the_config_file_and_resume(tmp_path):
     out, work = tmp_path / "out", tmp_path / "work"
-    args = (
-        "--config_path=configs/table1_pick_place.yaml", "--quick=true", "--methods=[pl,zero,al]",
-        f"--output_dir={out}", f"--work_dir={work}",
-    )  # fmt: skip
+    args = quick_table1(out, work, "[pl,zero,al]")
     proc = run_cli(*args)
     assert proc.returncode == 0, proc.stderr[-3000:]
     seed = json.loads((out / "seed_000.json").read_text())
@@ -290,18 +294,10 @@ def test_safari_experiment_quick_table2_runs_each_method_at_each_gamma(tmp_path)
 def test_an_interrupted_active_run_continues_where_it_stopped(tmp_path):
     """A session's end kills a long active phase; the next invocation continues it (same demos, checkpoints and
     log) instead of starting the method over, and its result counts the episodes from before the kill."""
-    import signal
-    import time
-
     out, work = tmp_path / "out", tmp_path / "work"
-    args = (
-        "--config_path=configs/table1_pick_place.yaml", "--quick=true", "--methods=[al]",
-        f"--output_dir={out}", f"--work_dir={work}",
-    )  # fmt: skip
-    env = {**os.environ, "MUJOCO_GL": "egl", "HF_HUB_OFFLINE": "1", "OMP_NUM_THREADS": "1"}
-    exe = Path(sys.executable).with_name("safari-experiment")
+    args = quick_table1(out, work, "[al]")
     proc = subprocess.Popen(
-        [str(exe), *args], cwd=REPO, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL
+        [EXPERIMENT, *args], cwd=REPO, env=CLI_ENV, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL
     )
     deadline, logged = time.time() + 600, []
     while not logged and time.time() < deadline and proc.poll() is None:
