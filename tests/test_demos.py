@@ -412,6 +412,33 @@ def test_compare_experiments_pairs_runs_by_seed_and_refuses_other_test_starts(tm
         compare_experiments(a, b)
 
 
+def test_tuning_choice_takes_the_best_mean_the_nearer_candidate_within_the_margin_and_only_complete_ones(
+    tmp_path,
+):
+    from lerobot_safari.experiments.demos import tuning_choice
+
+    def candidate(name, per_seed):
+        folder = tmp_path / name
+        folder.mkdir()
+        for k, runs in per_seed.items():
+            methods = {r: {"success": s / 100} for r, s in runs.items()}
+            (folder / f"seed_{k:03d}.json").write_text(json.dumps({"seed": k, "methods": methods}))
+        return folder
+
+    near = candidate("near", {12: {"a": 40, "b": 50, "c": 0}, 13: {"a": 60, "b": 50, "c": 0}})  # mean 50
+    far = candidate("far", {12: {"a": 50, "b": 52, "c": 90}, 13: {"a": 52, "b": 50, "c": 90}})  # mean 51
+    best = candidate("best", {12: {"a": 80, "b": 80}, 13: {"a": 80}})  # one seed lacks run b: not chosen
+    c = tuning_choice([near, far, best], ["a", "b"], n_seeds=2, margin=2)
+    assert c["chosen"] == "near" and c["rule_means"] == {
+        "near": pytest.approx(50),
+        "far": pytest.approx(51),
+        "best": None,
+    }
+    assert tuning_choice([near, far], ["a", "b"], n_seeds=2, margin=0.5)["chosen"] == "far"
+    assert tuning_choice([near, far], ["a", "b"], n_seeds=3, margin=2)["chosen"] is None  # two seeds of three
+    assert c["seeds"]["far"][13] == pytest.approx({"a": 52, "b": 50, "c": 90})
+
+
 def test_a_gate_that_never_asks_is_kept_marked_incomplete_and_its_seed_excluded(tmp_path):
     from lerobot_safari.experiments.demos import run_experiment
 

@@ -21,7 +21,7 @@ Fig. 5A runs `al` with the share of active demos gamma = (N - initial) / N swept
 Resumable: a seed whose result file exists is skipped, and within a seed a method whose result exists.
 """
 
-from lerobot_safari.experiments.demos.compare import compare_experiments
+from lerobot_safari.experiments.demos.compare import compare_experiments, tuning_choice
 from lerobot_safari.experiments.demos.config import (
     METHODS,
     ExperimentConfig,
@@ -35,5 +35,5 @@ from lerobot_safari.experiments.demos.run import final_train_seed, run_experimen
 
 __all__ = [
     "METHODS", "ExperimentConfig", "check_reusable", "compare_experiments", "final_train_seed", "markdown",
-    "own_test_seeds", "run_experiment", "run_settings", "seed_runs", "summarize", "win_share",
+    "own_test_seeds", "run_experiment", "run_settings", "seed_runs", "summarize", "tuning_choice", "win_share",
 ]  # fmt: skip

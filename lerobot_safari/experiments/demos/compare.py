@@ -34,3 +34,26 @@ def compare_experiments(a_dir: Path, b_dir: Path, pairs: list[tuple[str, str]] |
         name = run_a if run_a == run_b else f"{run_a} vs {run_b}"
         out[name] = {"seeds": seeds, "solved_a": sa, "solved_b": sb, **seed_by_seed(sa, sb, pa, pb)}
     return out
+
+
+def tuning_choice(folders: list[Path], runs: list[str], n_seeds: int, margin: float) -> dict:
+    """A setting chosen among tuning candidates (one results folder each, nearest the config first) by a rule
+    fixed before they ran: the highest mean over the seeds of the mean success of `runs` wins, and within
+    `margin` points of the best the candidate listed first. A candidate short of `n_seeds` seeds or of a run is
+    not chosen (its mean is None). Per candidate and seed: 100 x success of each run it holds (a run that
+    stopped short of its demos counts as run)."""
+    found, means = {}, {}
+    for folder in folders:
+        seeds = [json.loads(p.read_text()) for p in sorted(Path(folder).glob("seed_*.json"))]
+        found[Path(folder).name] = per_seed = {
+            s["seed"]: {r: 100 * m["success"] for r, m in s["methods"].items()} for s in seeds
+        }
+        complete = len(per_seed) >= n_seeds and all(set(runs) <= set(r) for r in per_seed.values())
+        means[Path(folder).name] = (
+            sum(sum(r[x] for x in runs) / len(runs) for r in per_seed.values()) / len(per_seed)
+            if complete
+            else None
+        )
+    ranked = [m for m in means.values() if m is not None]
+    chosen = next((n for n, m in means.items() if m is not None and m >= max(ranked) - margin), None)
+    return {"chosen": chosen, "rule_means": means, "seeds": found}
