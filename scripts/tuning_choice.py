@@ -44,11 +44,15 @@ def main() -> None:
     rule = ", ".join(
         f"{n} {m:.1f}" if m is not None else f"{n} not complete" for n, m in result["rule_means"].items()
     )
+    short = [n for n, m in result["rule_means"].items() if m is None]
+    final = (
+        f" (among the complete ones; final once {', '.join(short)} ran or were abandoned)" if short else ""
+    )
     lines += [
         "",
         f"Success in % of each seed's own test starts. Rule: the mean of {', '.join(args.runs)} over "
         f"{args.n_seeds} seeds; within {args.margin:g} points of the best, the candidate listed first: {rule}. "
-        f"**Chosen: {result['chosen'] or 'none (no candidate complete)'}.**",
+        f"**Chosen: {result['chosen'] or 'none (no candidate complete)'}**{final}.",
         "",
         f"Made by: `{command}`",
     ]
