@@ -166,25 +166,34 @@ def test_a_seed_killed_mid_way_goes_on_from_its_partial_file_without_its_work_fo
     out, work = tmp_path / "out", tmp_path / "work"
     args = quick_table1(out, work, "[pl,zero]")
     partial = out / "partial" / "seed_000.json"
-    proc = subprocess.Popen(
-        [EXPERIMENT, *args], cwd=REPO, env=CLI_ENV, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
-        start_new_session=True,
-    )  # fmt: skip
-    deadline = time.monotonic() + 600
-    while not partial.exists() and proc.poll() is None and time.monotonic() < deadline:
-        time.sleep(0.2)
-    os.killpg(proc.pid, signal.SIGKILL)
-    stderr = proc.communicate()[1].decode()
-    assert partial.exists(), stderr[-3000:]
-    first = json.loads(partial.read_text())
+
+    def killed_once_the_partial_file_is_written() -> dict:
+        proc = subprocess.Popen(
+            [EXPERIMENT, *args], cwd=REPO, env=CLI_ENV, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+            start_new_session=True,
+        )  # fmt: skip
+        deadline = time.monotonic() + 600
+        while not partial.exists() and proc.poll() is None and time.monotonic() < deadline:
+            time.sleep(0.2)
+        os.killpg(proc.pid, signal.SIGKILL)
+        stderr = proc.communicate()[1].decode()
+        assert partial.exists(), stderr[-3000:]
+        return json.loads(partial.read_text())
+
+    first = killed_once_the_partial_file_is_written()
     assert set(first["methods"]) == {"pl"} and not (out / "seed_000.json").exists()
+    # A run finished in the work folder but missing from the partial file (written before partial files were,
+    # or the file lost) joins it before the next run starts, so it too survives the work folder.
+    partial.unlink()
+    second = killed_once_the_partial_file_is_written()
+    assert second["methods"] == first["methods"]
     shutil.rmtree(work)
     again = run_cli(*args)
     assert again.returncode == 0, again.stderr[-3000:]
     seed = json.loads((out / "seed_000.json").read_text())
     assert set(seed["methods"]) == {"pl", "zero"}
     assert seed["methods"]["pl"] == first["methods"]["pl"]  # kept (its timings too), not run again
-    assert seed["wall_s"] > first["wall_s"] and not (out / "partial").exists()
+    assert seed["wall_s"] > second["wall_s"] and not (out / "partial").exists()
     table = (out / "results.md").read_text()
     assert table.count("| pl |") == 1 and table.count("| zero |") == 1
 

@@ -31,6 +31,7 @@ from lerobot_safari.experiments.demos.config import (
     seed_runs,
 )
 from lerobot_safari.experiments.demos.report import markdown, plot, plot_query_steps, summarize
+from lerobot_safari.experiments.headline import seed_files
 from lerobot_safari.experiments.launch import run_seeds
 from lerobot_safari.experiments.made_by import made_by
 from lerobot_safari.experiments.workers import init_worker
@@ -206,6 +207,7 @@ def run_seed(cfg: ExperimentConfig, k: int) -> dict:
             continue
         if done.exists():
             methods[name] = check_reusable(json.loads(done.read_text()), cfg, name, done)
+            write_json(partial_file(cfg, k), so_far())
             continue
         initial = work / f"initial_{n_initial}"
         marker = initial.with_suffix(".done")
@@ -295,8 +297,7 @@ def run_experiment(cfg: ExperimentConfig, made_by: str | None = None) -> dict:
                 finished(k, result)
         if failed:
             raise RuntimeError(f"experiment seeds failed: {failed}")
-    seeds = [json.loads(p.read_text()) for p in sorted(out.glob("seed_*.json"))]
-    seeds = [s for s in seeds if wanted <= set(s["methods"])]
+    seeds = [s for s in seed_files(out) if wanted <= set(s["methods"])]
     for s in seeds:  # a table is made only from results that this command reproduces
         for name, _, _ in seed_runs(cfg):
             check_reusable(s["methods"][name], cfg, name, seed_file(cfg, s["seed"]))
