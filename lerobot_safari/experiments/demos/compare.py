@@ -4,6 +4,7 @@ import json
 from pathlib import Path
 
 from lerobot_safari.experiments.demos.report import seed_by_seed
+from lerobot_safari.experiments.headline import seed_files
 
 
 def compare_experiments(a_dir: Path, b_dir: Path, pairs: list[tuple[str, str]] | None = None) -> dict:
@@ -44,9 +45,9 @@ def tuning_choice(folders: list[Path], runs: list[str], n_seeds: int, margin: fl
     stopped short of its demos counts as run)."""
     found, means = {}, {}
     for folder in folders:
-        seeds = [json.loads(p.read_text()) for p in sorted(Path(folder).glob("seed_*.json"))]
         found[Path(folder).name] = per_seed = {
-            s["seed"]: {r: 100 * m["success"] for r, m in s["methods"].items()} for s in seeds
+            s["seed"]: {r: 100 * m["success"] for r, m in s["methods"].items()}
+            for s in seed_files(Path(folder))
         }
         complete = len(per_seed) >= n_seeds and all(set(runs) <= set(r) for r in per_seed.values())
         means[Path(folder).name] = (
