@@ -13,6 +13,7 @@ import sys
 from pathlib import Path
 
 from lerobot_safari.experiments.demos import tuning_choice
+from lerobot_safari.experiments.stats import mean_and_se
 
 
 def main() -> None:
@@ -39,8 +40,8 @@ def main() -> None:
                 f"| {name} | {k} | " + " | ".join(f"{r[x]:.0f}" if x in r else "—" for x in shown) + " |"
             )
         held = [[r[x] for r in seeds.values() if x in r] for x in shown]
-        means = [f"**{sum(v) / len(v):.1f}**" if v else "—" for v in held]
-        lines.append(f"| **{name}** | mean | " + " | ".join(means) + " |")
+        means = [("**{:.1f}** ± {:.1f}".format(*mean_and_se(v))) if v else "—" for v in held]
+        lines.append(f"| **{name}** | mean ± se | " + " | ".join(means) + " |")
     rule = ", ".join(
         f"{n} {m:.1f}" if m is not None else f"{n} not complete" for n, m in result["rule_means"].items()
     )
