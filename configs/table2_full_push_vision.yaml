@@ -8,6 +8,7 @@
 # --policy.calibration_outlier_std=100):
 #   safari-experiment --config_path=configs/table2_full_push_vision.yaml --tune=true --n_seeds=3 \
 #     '--methods=[al,al_restart]' --output_dir=docs/results/table2_tune/full_power
+# Chosen by the rule fixed before they ran: these settings (docs/results/table2_tune/full_power/choice.md).
 experiment: table2
 env:
   type: safari_sawyer_push_vision
