@@ -48,3 +48,39 @@ def test_an_incomplete_run_counts_as_run_and_its_exclusion_is_a_labelled_sensiti
     table = headline_markdown(RESULTS)
     stack = [line for line in table.splitlines() if line.startswith("| AL − PL | 2-cube stack")]
     assert len(stack) == 2 and "| 12 |" in stack[0] and "sensitivity" in stack[1] and "| 11 |" in stack[1]
+
+
+def test_the_push_rows_move_to_the_full_power_table_once_its_command_wrote_results_md(tmp_path):
+    root = tmp_path / "docs" / "results"
+    shutil.copytree(RESULTS, root, ignore=shutil.ignore_patterns("*.npz", "*.png"))
+    full = root / "table2" / "full_power"
+    full.mkdir(parents=True, exist_ok=True)
+    zero_success = {12: 0.2, 13: 0.4, 14: 0.3}
+    for (
+        k,
+        zero,
+    ) in zero_success.items():  # three seeds of the full-power layout: every method x gamma, one file
+        data = json.loads(
+            (RESULTS / "table2_tune" / "full_power" / "as_configured" / f"seed_{k:03d}.json").read_text()
+        )
+        for gamma in ("0.5", "0.8"):
+            data["methods"][f"zero_gamma_{gamma}"] = {**data["methods"][f"al_gamma_{gamma}"], "success": zero}
+        (full / f"seed_{k:03d}.json").write_text(json.dumps(data))
+
+    def push_rows() -> list[str]:
+        return [x for x in headline_markdown(root).splitlines() if "| push, 32x32 camera |" in x]
+
+    running = push_rows()  # seed files but no table yet: the 5-seed rows stay
+    assert len(running) == 4 and all("| 5 |" in x and "full_power" not in x for x in running)
+    (full / "results.md").write_text("the table\n")
+    rows = push_rows()
+    assert len(rows) == 4 and all(
+        "| 3 |" in x and "(docs/results/table2/full_power/results.md)" in x for x in rows
+    )
+    seeds = [json.loads((full / f"seed_{k:03d}.json").read_text())["methods"] for k in zero_success]
+    gap = sum(100 * (s["al_gamma_0.8"]["success"] - s["zero_gamma_0.8"]["success"]) for s in seeds) / 3
+    assert (
+        next(x for x in rows if x.startswith("| AL − ZERO, γ = 0.8 |"))
+        .split(" | ")[3]
+        .startswith(f"{gap:+.1f} (")
+    )

@@ -99,13 +99,7 @@ def headline_markdown(root: Path = RESULTS) -> str:
         "| result | task | seeds | difference in points (95% t-CI) | wins / ties / losses | stored results |",
         "|---|---|---|---|---|---|",
     ]
-    rows = table1_rows("pl", "AL − PL", root)
-    push = root / "table2" / "safari_sawyer_push_vision"
-    seeds = seed_files(push)
-    for gamma in ("0.5", "0.8"):
-        xs, ys, _ = paired_points(seeds, seeds, f"gamma_{gamma}", "gamma_0")
-        rows.append(paired_row(f"AL − PL, γ = {gamma}", TASK_NAMES[push.name], xs, ys,
-                               push / "results.md"))  # fmt: skip
+    rows = table1_rows("pl", "AL − PL", root) + table2_rows("pl", "AL − PL", root)
     rows += table1_rows("zero", "AL − ZERO", root)
     nut = root / "table1" / "safari_sawyer_nut_peg"  # the gate judged against the policy's own u per step
     nut_seeds = seed_files(nut)
@@ -113,11 +107,7 @@ def headline_markdown(root: Path = RESULTS) -> str:
         xs, ys, _ = paired_points(nut_seeds, nut_seeds, "al_restart_policy_step", "zero")
         rows.append(paired_row("AL (restart, u per step vs the policy's own) − ZERO", TASK_NAMES[nut.name], xs, ys,
                                nut / "policy_step_reference.md"))  # fmt: skip
-    zero = seed_files(root / "table2" / "zero_control")
-    for gamma in ("0.5", "0.8"):
-        xs, ys, _ = paired_points(seeds, zero, f"gamma_{gamma}", f"gamma_{gamma}")
-        rows.append(paired_row(f"AL − ZERO, γ = {gamma}", TASK_NAMES[push.name], xs, ys,
-                               root / "table2" / "gate_vs_zero.md"))  # fmt: skip
+    rows += table2_rows("zero", "AL − ZERO", root)
     for task in ("safari_fetch_pick_place", "safari_fetch_stack", "safari_sawyer_nut_peg"):
         folder = root / "table3" / task / "test"
         seeds = seed_files(folder)
@@ -128,6 +118,36 @@ def headline_markdown(root: Path = RESULTS) -> str:
     rows += dagger_rows(root)
     lines = head + rows + ["", failure_prediction_line(root), *judge_lines(root), speed_line(root)]
     return "\n".join(lines)
+
+
+def table2_rows(baseline: str, label: str, root: Path) -> list[str]:
+    """Table II (push from the camera): AL at gamma 0.5 and 0.8 against `baseline` ("pl" or "zero") at the same
+    gamma (PL: gamma 0), paired by seed. From the full-power table (table2/full_power/: every method, one
+    folder) once its command has written results.md; until then from the 5-seed table and its ZERO control."""
+    task = TASK_NAMES["safari_sawyer_push_vision"]
+    full = root / "table2" / "full_power"
+    rows = []
+    if (full / "results.md").exists():
+        seeds = seed_files(full)
+        for gamma in ("0.5", "0.8"):
+            other = "gamma_0" if baseline == "pl" else f"{baseline}_gamma_{gamma}"
+            xs, ys, short = paired_points(seeds, seeds, f"al_gamma_{gamma}", other)
+            note = f" (counted as run: {short} seed(s) with a run that ended incomplete)" if short else ""
+            rows.append(paired_row(f"{label}, γ = {gamma}", task, xs, ys, full / "results.md", note))
+        return rows
+    push = root / "table2" / "safari_sawyer_push_vision"
+    seeds = seed_files(push)
+    zero = seed_files(root / "table2" / "zero_control")
+    for gamma in ("0.5", "0.8"):
+        if baseline == "pl":
+            xs, ys, _ = paired_points(seeds, seeds, f"gamma_{gamma}", "gamma_0")
+            rows.append(paired_row(f"{label}, γ = {gamma}", task, xs, ys, push / "results.md"))
+        else:
+            xs, ys, _ = paired_points(seeds, zero, f"gamma_{gamma}", f"gamma_{gamma}")
+            rows.append(
+                paired_row(f"{label}, γ = {gamma}", task, xs, ys, root / "table2" / "gate_vs_zero.md")
+            )
+    return rows
 
 
 def dagger_rows(root: Path) -> list[str]:
