@@ -124,29 +124,25 @@ def table2_rows(baseline: str, label: str, root: Path) -> list[str]:
     """Table II (push from the camera): AL at gamma 0.5 and 0.8 against `baseline` ("pl" or "zero") at the same
     gamma (PL: gamma 0), paired by seed. From the full-power table (table2/full_power/: every method, one
     folder) once its command has written results.md; until then from the 5-seed table and its ZERO control."""
-    task = TASK_NAMES["safari_sawyer_push_vision"]
     full = root / "table2" / "full_power"
-    rows = []
-    if (full / "results.md").exists():
-        seeds = seed_files(full)
-        for gamma in ("0.5", "0.8"):
-            other = "gamma_0" if baseline == "pl" else f"{baseline}_gamma_{gamma}"
-            xs, ys, short = paired_points(seeds, seeds, f"al_gamma_{gamma}", other)
-            note = f" (counted as run: {short} seed(s) with a run that ended incomplete)" if short else ""
-            rows.append(paired_row(f"{label}, γ = {gamma}", task, xs, ys, full / "results.md", note))
-        return rows
     push = root / "table2" / "safari_sawyer_push_vision"
-    seeds = seed_files(push)
-    zero = seed_files(root / "table2" / "zero_control")
+    if (full / "results.md").exists():
+        a = b = seed_files(full)
+        source = full / "results.md"
+        pair = ("al_gamma_{}", "gamma_0" if baseline == "pl" else baseline + "_gamma_{}")  # {}: gamma
+    elif baseline == "pl":
+        a = b = seed_files(push)
+        source = push / "results.md"
+        pair = ("gamma_{}", "gamma_0")
+    else:
+        a, b = seed_files(push), seed_files(root / "table2" / "zero_control")
+        source = root / "table2" / "gate_vs_zero.md"
+        pair = ("gamma_{}", "gamma_{}")
+    rows = []
     for gamma in ("0.5", "0.8"):
-        if baseline == "pl":
-            xs, ys, _ = paired_points(seeds, seeds, f"gamma_{gamma}", "gamma_0")
-            rows.append(paired_row(f"{label}, γ = {gamma}", task, xs, ys, push / "results.md"))
-        else:
-            xs, ys, _ = paired_points(seeds, zero, f"gamma_{gamma}", f"gamma_{gamma}")
-            rows.append(
-                paired_row(f"{label}, γ = {gamma}", task, xs, ys, root / "table2" / "gate_vs_zero.md")
-            )
+        xs, ys, short = paired_points(a, b, *(run.format(gamma) for run in pair))
+        note = f" (counted as run: {short} seed(s) with a run that ended incomplete)" if short else ""
+        rows.append(paired_row(f"{label}, γ = {gamma}", TASK_NAMES[push.name], xs, ys, source, note))
     return rows
 
 
