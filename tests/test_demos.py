@@ -1,4 +1,5 @@
 import json
+import logging
 import os
 import shlex
 import shutil
@@ -52,6 +53,16 @@ def test_table2_runs_every_method_at_each_gamma_on_shared_initial_demos_and_pl_o
         ("al_gamma_0.5", "al", 10), ("zero_gamma_0.5", "zero", 10), ("dart_gamma_0.5", "dart", 10),
         ("al_gamma_0.8", "al", 4), ("zero_gamma_0.8", "zero", 4), ("dart_gamma_0.8", "dart", 4),
     ]  # fmt: skip
+
+
+def test_a_stored_result_is_reused_without_a_warning_to_wade_through(tmp_path, caplog):
+    from lerobot_safari.experiments.demos import check_reusable, run_settings
+
+    cfg = ExperimentConfig()
+    stored = {"method": "al", "settings": json.loads(json.dumps(run_settings(cfg, "al"), default=str))}
+    with caplog.at_level(logging.WARNING):
+        assert check_reusable(stored, cfg, "al", tmp_path) is stored
+    assert [r.getMessage() for r in caplog.records] == []
 
 
 def test_stored_results_are_reused_only_under_the_settings_they_depend_on(tmp_path):

@@ -278,7 +278,8 @@ def check_reusable(result: dict, cfg: ExperimentConfig, name: str, where: Path) 
     if stored and isinstance(stored.get("policy"), dict):
         # A policy field added after the result was made is what the result was made with at the value that
         # reproduces the code before it (its default, unless PRE_FIELD_VALUES says otherwise).
-        default = json.loads(json.dumps(dataclasses.asdict(SafariConfig()), default=str))
+        # device given: LeRobot warns on every default config that it picks the device itself
+        default = json.loads(json.dumps(dataclasses.asdict(SafariConfig(device="cpu")), default=str))
         before = {**default, **PRE_FIELD_VALUES}
         added = {k for k, v in expected["policy"].items() if k not in stored["policy"] and before.get(k) == v}
         expected = {**expected, "policy": {k: v for k, v in expected["policy"].items() if k not in added}}
