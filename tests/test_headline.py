@@ -70,17 +70,18 @@ def test_the_push_rows_move_to_the_full_power_table_once_its_command_wrote_resul
     def push_rows() -> list[str]:
         return [x for x in headline_markdown(root).splitlines() if "| push, 32x32 camera |" in x]
 
-    running = push_rows()  # seed files but no table yet: the 5-seed rows stay
+    running = push_rows()  # seed files but no table yet: the 5-seed rows stay, named by the method they ran
     assert len(running) == 4 and all("| 5 |" in x and "full_power" not in x for x in running)
+    assert all(x.startswith("| AL (restart) − ") for x in running)  # its gamma_method: al_restart
     (full / "results.md").write_text("the table\n")
-    rows = push_rows()
-    assert len(rows) == 4 and all(
+    rows = push_rows()  # both gates of the full-power table against PL and ZERO
+    assert len(rows) == 8 and all(
         "| 3 |" in x and "(docs/results/table2/full_power/results.md)" in x for x in rows
     )
     seeds = [json.loads((full / f"seed_{k:03d}.json").read_text())["methods"] for k in zero_success]
-    gap = sum(100 * (s["al_gamma_0.8"]["success"] - s["zero_gamma_0.8"]["success"]) for s in seeds) / 3
-    assert (
-        next(x for x in rows if x.startswith("| AL − ZERO, γ = 0.8 |"))
-        .split(" | ")[3]
-        .startswith(f"{gap:+.1f} (")
-    )
+    for gate, label in (("al", "AL"), ("al_restart", "AL (restart)")):
+        gap = (
+            sum(100 * (s[f"{gate}_gamma_0.8"]["success"] - s["zero_gamma_0.8"]["success"]) for s in seeds) / 3
+        )
+        row = next(x for x in rows if x.startswith(f"| {label} − ZERO, γ = 0.8 |"))
+        assert row.split(" | ")[3].startswith(f"{gap:+.1f} (")

@@ -94,12 +94,13 @@ def headline_markdown(root: Path = RESULTS) -> str:
         "AL: demos the robot asked for (its uncertainty gate); PL: passive demos; ZERO: full expert demos from the same",
         "perturbed starts; equal demo counts; γ: the share asked for. Hybrid: eq. (1) against BC, same networks. DAgger: a",
         "LeRobot ACT fine-tuned on the expert's takeovers when SAFARI asked, against the same expert frames spent otherwise.",
-        "Success in points, paired by seed; the AL rows use the paper's gate unless they name another.",
+        "Success in points, paired by seed; the AL rows use the paper's gate unless they name another; AL (restart):"
+        " when it asks, the expert demonstrates the episode from its start.",
         "",
         "| result | task | seeds | difference in points (95% t-CI) | wins / ties / losses | stored results |",
         "|---|---|---|---|---|---|",
     ]
-    rows = table1_rows("pl", "AL − PL", root) + table2_rows("pl", "AL − PL", root)
+    rows = table1_rows("pl", "AL − PL", root) + table2_rows("pl", "PL", root)
     rows += table1_rows("zero", "AL − ZERO", root)
     nut = root / "table1" / "safari_sawyer_nut_peg"  # the gate judged against the policy's own u per step
     nut_seeds = seed_files(nut)
@@ -107,7 +108,7 @@ def headline_markdown(root: Path = RESULTS) -> str:
         xs, ys, _ = paired_points(nut_seeds, nut_seeds, "al_restart_policy_step", "zero")
         rows.append(paired_row("AL (restart, u per step vs the policy's own) − ZERO", TASK_NAMES[nut.name], xs, ys,
                                nut / "policy_step_reference.md"))  # fmt: skip
-    rows += table2_rows("zero", "AL − ZERO", root)
+    rows += table2_rows("zero", "ZERO", root)
     for task in ("safari_fetch_pick_place", "safari_fetch_stack", "safari_sawyer_nut_peg"):
         folder = root / "table3" / task / "test"
         seeds = seed_files(folder)
@@ -120,29 +121,41 @@ def headline_markdown(root: Path = RESULTS) -> str:
     return "\n".join(lines)
 
 
-def table2_rows(baseline: str, label: str, root: Path) -> list[str]:
-    """Table II (push from the camera): AL at gamma 0.5 and 0.8 against `baseline` ("pl" or "zero") at the same
-    gamma (PL: gamma 0), paired by seed. From the full-power table (table2/full_power/: every method, one
-    folder) once its command has written results.md; until then from the 5-seed table and its ZERO control."""
+# The uncertainty-gated methods of Table II by their README names: the paper's takeovers, and the expert
+# demonstrating the episode from its start when the gate fires.
+GATE_LABELS = {"al": "AL", "al_restart": "AL (restart)"}
+
+
+def table2_rows(baseline: str, name: str, root: Path) -> list[str]:
+    """Table II (push from the camera): each gate at gamma 0.5 and 0.8 against `baseline` ("pl" or "zero", shown
+    as `name`) at the same gamma (PL: gamma 0), paired by seed. From the full-power table (table2/full_power/:
+    every method, one folder; both gates) once its command has written results.md; until then from the 5-seed
+    table (one gate, the method its gamma runs were made with) and its ZERO control."""
     full = root / "table2" / "full_power"
     push = root / "table2" / "safari_sawyer_push_vision"
+    control = "gamma_0" if baseline == "pl" else baseline + "_gamma_{}"  # {}: gamma
     if (full / "results.md").exists():
         a = b = seed_files(full)
         source = full / "results.md"
-        pair = ("al_gamma_{}", "gamma_0" if baseline == "pl" else baseline + "_gamma_{}")  # {}: gamma
-    elif baseline == "pl":
-        a = b = seed_files(push)
-        source = push / "results.md"
-        pair = ("gamma_{}", "gamma_0")
+        pairs = [(gate, gate + "_gamma_{}", control) for gate in GATE_LABELS]
     else:
-        a, b = seed_files(push), seed_files(root / "table2" / "zero_control")
-        source = root / "table2" / "gate_vs_zero.md"
-        pair = ("gamma_{}", "gamma_{}")
+        a = seed_files(push)
+        b = a if baseline == "pl" else seed_files(root / "table2" / "zero_control")
+        source = push / "results.md" if baseline == "pl" else root / "table2" / "gate_vs_zero.md"
+        pairs = [
+            (
+                a[0]["methods"]["gamma_0.5"]["method"],
+                "gamma_{}",
+                "gamma_0" if baseline == "pl" else "gamma_{}",
+            )
+        ]
     rows = []
-    for gamma in ("0.5", "0.8"):
-        xs, ys, short = paired_points(a, b, *(run.format(gamma) for run in pair))
-        note = f" (counted as run: {short} seed(s) with a run that ended incomplete)" if short else ""
-        rows.append(paired_row(f"{label}, γ = {gamma}", TASK_NAMES[push.name], xs, ys, source, note))
+    for gate, run, other in pairs:
+        for gamma in ("0.5", "0.8"):
+            xs, ys, short = paired_points(a, b, run.format(gamma), other.format(gamma))
+            note = f" (counted as run: {short} seed(s) with a run that ended incomplete)" if short else ""
+            label = f"{GATE_LABELS[gate]} − {name}, γ = {gamma}"
+            rows.append(paired_row(label, TASK_NAMES[push.name], xs, ys, source, note))
     return rows
 
 
