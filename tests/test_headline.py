@@ -54,7 +54,8 @@ def test_the_push_rows_move_to_the_full_power_table_once_its_command_wrote_resul
     root = tmp_path / "docs" / "results"
     shutil.copytree(RESULTS, root, ignore=shutil.ignore_patterns("*.npz", "*.png"))
     full = root / "table2" / "full_power"
-    full.mkdir(parents=True, exist_ok=True)
+    shutil.rmtree(full)  # the seeds stored so far give way to three seeds of its layout, made up here
+    full.mkdir(parents=True)
     zero_success = {12: 0.2, 13: 0.4, 14: 0.3}
     for (
         k,
