@@ -30,3 +30,5 @@ n_seeds: 12
 first_seed: 12  # seeds 12-23: test starts 1300-1599, which no earlier Table II run has seen
 n_test: 25
 output_dir: docs/results/table2/full_power
+# Reported beside the table (results.md), not part of it: the first attempt, abandoned on test seeds.
+abandoned: [docs/results/table2/u_thr1.5_first_attempt]

@@ -525,3 +525,31 @@ def test_every_stored_result_is_reproduced_by_the_command_it_records(folder, mad
         for name, result in json.loads(path.read_text())["methods"].items():
             if name in wanted:
                 check_reusable(result, cfg, name, path)
+
+
+def test_an_abandoned_attempt_is_reported_beside_the_table_run_by_run(tmp_path):
+    from lerobot_safari.experiments.demos import markdown, summarize
+
+    earlier = tmp_path / "first_attempt"
+    earlier.mkdir()
+    gate = {"settings": {"policy": {"u_thr": 1.5}}, "method": "al", "failed_takeovers": 7}
+    pl = {**run_result(3), "method": "pl", "n_test": 10, "tries": 0}
+    al = {**run_result(4), **gate, "n_test": 10, "tries": 30}
+    (earlier / "seed_000.json").write_text(
+        json.dumps({"seed": 0, "methods": {"gamma_0": pl, "al_gamma_0.5": al}})
+    )
+    (earlier / "seed_001_al_gamma_0.5.json").write_text(json.dumps({**al, "solved": 2, "tries": 12}))
+    kwargs = {"experiment": "table2", "n_demos": 20, "n_heldout": 1, "gammas": [0.0, 0.5], "methods": ["al"]}
+    kwargs["n_test"] = 10
+    with pytest.raises(ValueError, match=r"abandoned: \['.*empty'\] hold no seed_\*\.json"):
+        ExperimentConfig(**kwargs, abandoned=[tmp_path / "empty"])
+    cfg = ExperimentConfig(**kwargs, abandoned=[earlier], output_dir=tmp_path / "table")
+    seeds = [{"methods": {"gamma_0": run_result(5), "al_gamma_0.5": run_result(6)}, "wall_s": 1.0}] * 2
+    text = markdown(cfg, summarize(cfg, seeds), seeds)
+    rows = [x for x in text.splitlines() if x.startswith("| [first_attempt](../first_attempt/)")]
+    assert rows == [
+        "| [first_attempt](../first_attempt/) | 0 | gamma_0 | pl | – | 3 / 10 | 0 | – |",
+        "| [first_attempt](../first_attempt/) | 0 | al_gamma_0.5 | al | 1.5 | 4 / 10 | 30 | 7 |",
+        "| [first_attempt](../first_attempt/) | 1 | al_gamma_0.5 | al | 1.5 | 2 / 10 | 12 | 7 |",
+    ]
+    assert "| pl | 50.0 (" in text  # the table itself holds this experiment's seeds alone

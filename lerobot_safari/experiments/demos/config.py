@@ -113,6 +113,9 @@ class ExperimentConfig:
     # first_seed + n_seeds - 1.
     seeds: list[int] = field(default_factory=list)
     n_test: int = 50
+    # Folders of this experiment's earlier attempts abandoned on test seeds: every run stored there is
+    # reported beside the table (docs/protocol.md), never mixed into it.
+    abandoned: list[Path] = field(default_factory=list)
     # Tuning runs: demo and test seeds outside everything the reported tables use.
     tune: bool = False
     # Parallel worker processes (one experiment seed each, one torch thread each).
@@ -167,6 +170,11 @@ class ExperimentConfig:
         for name in ("n_seeds", "n_test", "train_steps", "final_train_steps", "workers"):
             if getattr(self, name) < 1:
                 raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
+        missing = [str(p) for p in self.abandoned if not any(Path(p).glob("seed_*.json"))]
+        if missing:
+            raise ValueError(
+                f"abandoned: {missing} hold no seed_*.json result files (expected earlier runs' folders)"
+            )
         check_launcher(self.launcher)
 
     def experiment_seeds(self) -> list[int]:

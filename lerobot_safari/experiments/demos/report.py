@@ -1,6 +1,8 @@
 """Report a demonstrations experiment: summary statistics, the Markdown tables, the Fig. 5C bars and where
 the robot asked."""
 
+import json
+import os
 from pathlib import Path
 
 import numpy as np
@@ -174,7 +176,42 @@ def markdown(cfg: ExperimentConfig, summary: dict, seeds: list[dict]) -> str:
         + ", ".join(f"{k[:-2]} {v:.0f} s" for k, v in split.items())
         + " (active episodes = simulation + uncertainty).",
     ]
+    if cfg.abandoned:
+        lines += ["", *abandoned_markdown(cfg.abandoned, cfg.results_dir)]
     return "\n".join(lines)
+
+
+def abandoned_runs(folder: Path) -> list[tuple[int, str, dict]]:
+    """(seed, run, result) for every run stored in an earlier attempt's folder: seed files (`seed_NNN.json`,
+    all its runs) and single runs kept from an unfinished seed (`seed_NNN_<run>.json`)."""
+    runs = []
+    for path in sorted(Path(folder).glob("seed_*.json")):
+        data = json.loads(path.read_text())
+        _, seed, *run = path.stem.split("_", 2)
+        stored = data["methods"] if "methods" in data else {run[0]: data}
+        runs += [(int(seed), name, result) for name, result in stored.items()]
+    return runs
+
+
+def abandoned_markdown(folders: list[Path], results_dir: Path) -> list[str]:
+    """The earlier attempts abandoned on test seeds, beside the table: each stored run as it came out."""
+    lines = [
+        "Earlier attempts abandoned on test seeds, reported beside this table and not part of it: every run "
+        "stored in their folders, with the gate threshold it ran with.",
+        "",
+        "| attempt | seed | run | method | u_thr | solved | tries | failed takeovers |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for folder in folders:
+        link = f"[{Path(folder).name}]({Path(os.path.relpath(folder, results_dir)).as_posix()}/)"
+        for seed, name, r in abandoned_runs(folder):
+            u_thr = r["settings"]["policy"]["u_thr"] if r.get("tries") else "–"
+            failed = r.get("failed_takeovers", "–")
+            lines.append(
+                f"| {link} | {seed} | {name} | {r['method']} | {u_thr} | {r['solved']} / {r['n_test']} | {r['tries']} "
+                f"| {failed} |"
+            )
+    return lines
 
 
 def table2_markdown(cfg: ExperimentConfig, summary: dict) -> list[str]:
