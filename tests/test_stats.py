@@ -18,3 +18,15 @@ def test_auroc_known_values():
     assert auroc([1, 2, 3, 4], [False, False, True, True]) == 1.0
     assert auroc([1, 1], [False, True]) == 0.5
     assert np.isnan(auroc([1, 2], [True, True]))
+
+
+def test_defined_mean_skips_undefined_values_and_is_silent_when_none_is_defined():
+    import warnings
+
+    from lerobot_safari.experiments.stats import defined_mean
+
+    assert defined_mean([0.5, float("nan"), 1.0]) == 0.75
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # numpy's "Mean of empty slice" would raise here
+        assert np.isnan(defined_mean([float("nan"), float("nan")]))
+        assert np.isnan(defined_mean([]))

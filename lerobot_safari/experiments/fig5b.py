@@ -42,7 +42,7 @@ from lerobot_safari.envs.configs import TEST_SEED_START, SafariFetchPickPlaceEnv
 from lerobot_safari.evaluation import rollout_policy
 from lerobot_safari.experiments.made_by import made_by
 from lerobot_safari.experiments.seeds import seed_policy
-from lerobot_safari.experiments.stats import auroc, mean_and_se, t_interval
+from lerobot_safari.experiments.stats import auroc, defined_mean, mean_and_se, t_interval
 from lerobot_safari.training import load_frames
 
 VALIDATION_SEED_START = (
@@ -304,12 +304,12 @@ def run_fig5b(cfg: Fig5BConfig) -> list[dict]:
         mean_f1, _ = mean_and_se(f1)
         low, high = t_interval(f1)
         lines.append(
-            f"| {t} | {np.nanmean([r['precision'] for r in rows]):.2f} | {np.nanmean([r['recall'] for r in rows]):.2f}"
-            f" | {mean_f1:.2f} ({low:.2f}..{high:.2f}) | {np.nanmean([r['always_fail_f1'] for r in rows]):.2f}"
-            f" | {np.nanmean([r['best_f1_max_u'] for r in rows]):.2f}"
-            f" | {np.nanmean([r['mean_step_to_predict'] for r in rows]):.1f}"
-            f" | {np.nanmean([r['auroc_max_u'] for r in rows]):.2f}"
-            f" | {np.nanmean([r['auroc_max_normalized_u'] for r in rows]):.2f} |"
+            f"| {t} | {defined_mean([r['precision'] for r in rows]):.2f} | {defined_mean([r['recall'] for r in rows]):.2f}"
+            f" | {mean_f1:.2f} ({low:.2f}..{high:.2f}) | {defined_mean([r['always_fail_f1'] for r in rows]):.2f}"
+            f" | {defined_mean([r['best_f1_max_u'] for r in rows]):.2f}"
+            f" | {defined_mean([r['mean_step_to_predict'] for r in rows]):.1f}"
+            f" | {defined_mean([r['auroc_max_u'] for r in rows]):.2f}"
+            f" | {defined_mean([r['auroc_max_normalized_u'] for r in rows]):.2f} |"
         )
     titles = {
         "conformal": "Conformal threshold on u",
@@ -350,7 +350,7 @@ def conformal_row(t: int, rows: list[dict]) -> str:
         (r["precision_den"] - r["tp"]) / r["successes"] if r["successes"] else float("nan") for r in rows
     ]
     return (
-        f"| {t} | {np.nanmean([r['precision'] for r in rows]):.2f} | {np.nanmean([r['recall'] for r in rows]):.2f}"
-        f" | {np.nanmean(f1):.2f} ({low:.2f}..{high:.2f}) | {np.nanmean([r['mean_step_to_predict'] for r in rows]):.1f}"
-        f" | {np.nanmean(false_stops):.2f} |"
+        f"| {t} | {defined_mean([r['precision'] for r in rows]):.2f} | {defined_mean([r['recall'] for r in rows]):.2f}"
+        f" | {defined_mean(f1):.2f} ({low:.2f}..{high:.2f}) | {defined_mean([r['mean_step_to_predict'] for r in rows]):.1f}"
+        f" | {defined_mean(false_stops):.2f} |"
     )

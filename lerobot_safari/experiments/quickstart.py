@@ -24,7 +24,7 @@ from lerobot_safari.envs.configs import TEST_SEED_COUNT, TEST_SEED_START, Safari
 from lerobot_safari.envs.experts import make_expert
 from lerobot_safari.evaluation import EpisodeResult, failure_prediction_scores, rollout_policy
 from lerobot_safari.experiments.plots import plot_uncertainty_by_outcome
-from lerobot_safari.experiments.stats import auroc, mean_and_se, paired_summary
+from lerobot_safari.experiments.stats import auroc, defined_mean, mean_and_se, paired_summary
 from lerobot_safari.experiments.workers import cpu_kernels, init_worker
 from lerobot_safari.record.loop import record_expert_episodes, record_features
 from lerobot_safari.training import (
@@ -166,8 +166,8 @@ def results_table(seeds: list[dict]) -> str:
         mean, se = mean_and_se([100 * s["success"][method] for s in seeds])
         predicted = sum(s["failure_prediction"][method]["predicted_failures"] for s in seeds)
         failures = sum(s["failure_prediction"][method]["failures"] for s in seeds)
-        f1 = np.nanmean([s["failure_prediction"][method]["f1"] for s in seeds])
-        roc = np.nanmean([s["auroc_max_u"][method] for s in seeds])
+        f1 = defined_mean([s["failure_prediction"][method]["f1"] for s in seeds])
+        roc = defined_mean([s["auroc_max_u"][method] for s in seeds])
         label = f"hybrid (beta={seeds[0]['beta']})" if method == "hybrid" else "BC (beta=0)"
         lines.append(
             f"| {label} | {mean:.1f} ± {se:.1f} % | {predicted} | {failures} | {f1:.2f} | {roc:.2f} |"

@@ -11,6 +11,14 @@ def mean_and_se(values) -> tuple[float, float]:
     return float(x.mean()), se
 
 
+def defined_mean(values) -> float:
+    """Mean of the defined (non-NaN) values; NaN when none is (e.g. every seed's AUROC undefined because all
+    its episodes solved), without numpy's empty-slice warning."""
+    x = np.asarray(values, dtype=float)
+    x = x[~np.isnan(x)]
+    return float(x.mean()) if len(x) else float("nan")
+
+
 def t_interval(values, level: float = 0.95) -> tuple[float, float]:
     """Student-t confidence interval of the mean (n - 1 degrees of freedom: right for a few seeds, where the
     normal 1.96 is too narrow). A single value gives (nan, nan)."""

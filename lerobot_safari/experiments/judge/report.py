@@ -17,7 +17,7 @@ import numpy as np
 
 from lerobot_safari.calibration import conformal_threshold
 from lerobot_safari.experiments.judge.scores import SCORES
-from lerobot_safari.experiments.stats import auroc, mean_and_se, paired_summary, t_interval
+from lerobot_safari.experiments.stats import auroc, defined_mean, mean_and_se, paired_summary, t_interval
 
 SCORE_TITLES = {
     "u_bc": "u along the judge's BC head (T steps; the guard's score)",
@@ -225,7 +225,7 @@ def plot(cfg, seeds: list[dict], path) -> None:
                 continue
             xs = ["max", *[str(h) for h in cfg.matched_horizons]]
             keys = ["auroc_max", *[f"auroc_first_{h}" for h in cfg.matched_horizons]]
-            ys = [np.nanmean([e[k] for e in entries]) for k in keys]
+            ys = [defined_mean([e[k] for e in entries]) for k in keys]
             ax.plot(xs, ys, marker="o", label=score)
         ax.axhline(0.5, color="gray", lw=0.8, ls=":")
         ax.set_ylim(0.3, 1.0)
@@ -257,7 +257,7 @@ def tuning_summary(folder) -> str:
         bc = [100 * s["actors"]["bc"]["success"] for s in seeds]
         p = paired_summary(actor, bc)
         aucs = [
-            np.nanmean([s["actors"]["actor"]["scores"][k]["auroc_first_20"] for s in seeds])
+            defined_mean([s["actors"]["actor"]["scores"][k]["auroc_first_20"] for s in seeds])
             for k in ("u_bc", "u_intent", "knn")
         ]
         config = summary.get("actor", {})
