@@ -55,3 +55,19 @@ def test_step_scale_is_the_per_step_median_and_carries_its_last_value():
 def test_fig5b_rejects_a_false_stop_rate_outside_0_1():
     with pytest.raises(ValueError, match="false_stop_rate must be in"):
         Fig5BConfig(false_stop_rate=1.5)
+
+
+def test_fig5b_plot_draws_a_horizon_where_no_seed_predicted_a_failure_without_warnings(tmp_path):
+    import warnings
+
+    from lerobot_safari.experiments.fig5b import plot
+
+    never = {"f1": 0.0, "mean_step_to_predict": float("nan")}  # no failure predicted: no step
+    seeds = [
+        {"T": {t: {**row, "conformal": row, "learned": row} for t, row in (("0", never), ("2", predicted))}}
+        for predicted in ({"f1": 0.5, "mean_step_to_predict": 7.0}, {"f1": 0.7, "mean_step_to_predict": 9.0})
+    ]
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # numpy's "Mean of empty slice" would raise here
+        plot(seeds, [0, 2], tmp_path / "fig5b.png")
+    assert (tmp_path / "fig5b.png").stat().st_size > 0

@@ -20,13 +20,15 @@ def test_auroc_known_values():
     assert np.isnan(auroc([1, 2], [True, True]))
 
 
-def test_defined_mean_skips_undefined_values_and_is_silent_when_none_is_defined():
+def test_defined_mean_and_std_skip_undefined_values_and_are_silent_when_none_is_defined():
     import warnings
 
-    from lerobot_safari.experiments.stats import defined_mean
+    from lerobot_safari.experiments.stats import defined_mean, defined_std
 
     assert defined_mean([0.5, float("nan"), 1.0]) == 0.75
+    assert defined_std([0.5, float("nan"), 1.0]) == 0.25
     with warnings.catch_warnings():
-        warnings.simplefilter("error")  # numpy's "Mean of empty slice" would raise here
-        assert np.isnan(defined_mean([float("nan"), float("nan")]))
-        assert np.isnan(defined_mean([]))
+        warnings.simplefilter("error")  # numpy's empty-slice / degrees-of-freedom warnings would raise
+        for f in (defined_mean, defined_std):
+            assert np.isnan(f([float("nan"), float("nan")]))
+            assert np.isnan(f([]))

@@ -42,7 +42,7 @@ from lerobot_safari.envs.configs import TEST_SEED_START, SafariFetchPickPlaceEnv
 from lerobot_safari.evaluation import rollout_policy
 from lerobot_safari.experiments.made_by import made_by
 from lerobot_safari.experiments.seeds import seed_policy
-from lerobot_safari.experiments.stats import auroc, defined_mean, mean_and_se, t_interval
+from lerobot_safari.experiments.stats import auroc, defined_mean, defined_std, mean_and_se, t_interval
 from lerobot_safari.training import load_frames
 
 VALIDATION_SEED_START = (
@@ -259,12 +259,14 @@ def plot(seeds: list[dict], horizons: list[int], path: Path) -> None:
             [s["T"][str(t)] if rule == "calibrated" else s["T"][str(t)][rule] for t in horizons]
             for s in seeds
         ]
-        f1 = np.array([[r["f1"] for r in row] for row in rows])
-        steps = np.array([[r["mean_step_to_predict"] for r in row] for row in rows])
-        ax.errorbar(horizons, np.nanmean(f1, 0), yerr=np.nanstd(f1, 0), color="tab:blue", marker="o",
-                    linestyle=style, capsize=2, label=f"F1, {rule} threshold")  # fmt: skip
-        twin.errorbar(horizons, np.nanmean(steps, 0), yerr=np.nanstd(steps, 0), color="tab:red", marker="s",
-                      linestyle=style, capsize=2, label=f"steps, {rule} threshold")  # fmt: skip
+        # Per horizon over seeds; a horizon where no seed predicted a failure has no step (NaN, not plotted).
+        f1 = [[r["f1"] for r in column] for column in zip(*rows, strict=True)]
+        steps = [[r["mean_step_to_predict"] for r in column] for column in zip(*rows, strict=True)]
+        ax.errorbar(horizons, [defined_mean(c) for c in f1], yerr=[defined_std(c) for c in f1], color="tab:blue",
+                    marker="o", linestyle=style, capsize=2, label=f"F1, {rule} threshold")  # fmt: skip
+        twin.errorbar(horizons, [defined_mean(c) for c in steps], yerr=[defined_std(c) for c in steps],
+                      color="tab:red", marker="s", linestyle=style, capsize=2,
+                      label=f"steps, {rule} threshold")  # fmt: skip
     ax.set_xlabel("imagined steps T")
     ax.set_ylabel("F1 of failure prediction", color="tab:blue")
     ax.set_ylim(0, 1)

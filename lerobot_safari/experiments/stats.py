@@ -19,6 +19,13 @@ def defined_mean(values) -> float:
     return float(x.mean()) if len(x) else float("nan")
 
 
+def defined_std(values) -> float:
+    """Standard deviation of the defined (non-NaN) values; NaN when none is, without numpy's warning."""
+    x = np.asarray(values, dtype=float)
+    x = x[~np.isnan(x)]
+    return float(x.std()) if len(x) else float("nan")
+
+
 def t_interval(values, level: float = 0.95) -> tuple[float, float]:
     """Student-t confidence interval of the mean (n - 1 degrees of freedom: right for a few seeds, where the
     normal 1.96 is too narrow). A single value gives (nan, nan)."""
