@@ -197,7 +197,7 @@ def abandoned_markdown(folders: list[Path], results_dir: Path) -> list[str]:
     """The earlier attempts abandoned on test seeds, beside the table: each stored run as it came out."""
     lines = [
         "Earlier attempts abandoned on test seeds, reported beside this table and not part of it: every run "
-        "stored in their folders, with the gate threshold it ran with.",
+        "stored in their folders, with the uncertainty gate's threshold it ran with (– for a run without that gate).",
         "",
         "| attempt | seed | run | method | u_thr | solved | tries | failed takeovers |",
         "|---|---|---|---|---|---|---|---|",
@@ -205,7 +205,8 @@ def abandoned_markdown(folders: list[Path], results_dir: Path) -> list[str]:
     for folder in folders:
         link = f"[{Path(folder).name}]({Path(os.path.relpath(folder, results_dir)).as_posix()}/)"
         for seed, name, r in abandoned_runs(folder):
-            u_thr = r["settings"]["policy"]["u_thr"] if r.get("tries") else "–"
+            uncertainty_gate = METHODS[r["method"]][1].get("gate") == "uncertainty"
+            u_thr = r["settings"]["policy"]["u_thr"] if uncertainty_gate else "–"
             failed = r.get("failed_takeovers", "–")
             lines.append(
                 f"| {link} | {seed} | {name} | {r['method']} | {u_thr} | {r['solved']} / {r['n_test']} | {r['tries']} "
