@@ -532,12 +532,32 @@ def test_an_abandoned_attempt_is_reported_beside_the_table_run_by_run(tmp_path):
 
     earlier = tmp_path / "first_attempt"
     earlier.mkdir()
-    gate = {"settings": {"policy": {"u_thr": 1.5}}, "method": "al", "failed_takeovers": 7}
-    pl = {**run_result(3), "method": "pl", "n_test": 10, "tries": 0}
-    al = {**run_result(4), **gate, "n_test": 10, "tries": 30}
-    zero = {**al, **run_result(5), "method": "zero", "failed_takeovers": 0}  # asks; uses no u_thr
+    policy = {"u_thr": 1.5}
+    gate = {
+        "settings": {"method": ["active", {"gate": "uncertainty"}], "policy": policy},
+        "failed_takeovers": 7,
+    }
+    pl = {
+        **run_result(3),
+        "settings": {"method": ["passive", {}], "policy": policy},
+        "method": "pl",
+        "tries": 0,
+    }
+    al = {**run_result(4), **gate, "method": "al", "n_test": 10, "tries": 30}
+    pl["n_test"] = 10
+    zero_settings = {"method": ["active", {"gate": "zero"}], "policy": policy}  # asks; uses no u_thr
+    zero = {**al, **run_result(5), "settings": zero_settings, "method": "zero", "failed_takeovers": 0}
+    renamed = {
+        **al,
+        "method": "al_since_renamed",
+    }  # a method the code no longer names: its stored settings tell
     (earlier / "seed_000.json").write_text(
-        json.dumps({"seed": 0, "methods": {"gamma_0": pl, "al_gamma_0.5": al, "zero_gamma_0.5": zero}})
+        json.dumps(
+            {
+                "seed": 0,
+                "methods": {"gamma_0": pl, "al_gamma_0.5": al, "zero_gamma_0.5": zero, "old_0.5": renamed},
+            }
+        )
     )
     (earlier / "seed_001_al_gamma_0.5.json").write_text(json.dumps({**al, "solved": 2, "tries": 12}))
     kwargs = {"experiment": "table2", "n_demos": 20, "n_heldout": 1, "gammas": [0.0, 0.5], "methods": ["al"]}
@@ -552,6 +572,7 @@ def test_an_abandoned_attempt_is_reported_beside_the_table_run_by_run(tmp_path):
         "| [first_attempt](../first_attempt/) | 0 | gamma_0 | pl | – | 3 / 10 | 0 | – |",
         "| [first_attempt](../first_attempt/) | 0 | al_gamma_0.5 | al | 1.5 | 4 / 10 | 30 | 7 |",
         "| [first_attempt](../first_attempt/) | 0 | zero_gamma_0.5 | zero | – | 5 / 10 | 10 | 0 |",
+        "| [first_attempt](../first_attempt/) | 0 | old_0.5 | al_since_renamed | 1.5 | 4 / 10 | 30 | 7 |",
         "| [first_attempt](../first_attempt/) | 1 | al_gamma_0.5 | al | 1.5 | 2 / 10 | 12 | 7 |",
     ]
     assert "| pl | 50.0 (" in text  # the table itself holds this experiment's seeds alone

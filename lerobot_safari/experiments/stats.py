@@ -11,18 +11,22 @@ def mean_and_se(values) -> tuple[float, float]:
     return float(x.mean()), se
 
 
+def _defined(values) -> np.ndarray:
+    """The defined (non-NaN) values as a float array."""
+    x = np.asarray(values, dtype=float)
+    return x[~np.isnan(x)]
+
+
 def defined_mean(values) -> float:
     """Mean of the defined (non-NaN) values; NaN when none is (e.g. every seed's AUROC undefined because all
     its episodes solved), without numpy's empty-slice warning."""
-    x = np.asarray(values, dtype=float)
-    x = x[~np.isnan(x)]
+    x = _defined(values)
     return float(x.mean()) if len(x) else float("nan")
 
 
 def defined_std(values) -> float:
     """Standard deviation of the defined (non-NaN) values; NaN when none is, without numpy's warning."""
-    x = np.asarray(values, dtype=float)
-    x = x[~np.isnan(x)]
+    x = _defined(values)
     return float(x.std()) if len(x) else float("nan")
 
 

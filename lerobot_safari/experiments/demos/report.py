@@ -205,7 +205,8 @@ def abandoned_markdown(folders: list[Path], results_dir: Path) -> list[str]:
     for folder in folders:
         link = f"[{Path(folder).name}]({Path(os.path.relpath(folder, results_dir)).as_posix()}/)"
         for seed, name, r in abandoned_runs(folder):
-            uncertainty_gate = METHODS[r["method"]][1].get("gate") == "uncertainty"
+            # The run's own stored settings, so a method renamed or dropped since still reports.
+            uncertainty_gate = r["settings"]["method"][1].get("gate") == "uncertainty"
             u_thr = r["settings"]["policy"]["u_thr"] if uncertainty_gate else "–"
             failed = r.get("failed_takeovers", "–")
             lines.append(
