@@ -20,15 +20,18 @@ def test_auroc_known_values():
     assert np.isnan(auroc([1, 2], [True, True]))
 
 
-def test_defined_mean_and_std_skip_undefined_values_and_are_silent_when_none_is_defined():
+def test_defined_mean_std_and_median_skip_undefined_values_and_are_silent_when_none_is_defined():
     import warnings
 
-    from lerobot_safari.experiments.stats import defined_mean, defined_std
+    from lerobot_safari.experiments.stats import defined_mean, defined_median, defined_std
 
     assert defined_mean([0.5, float("nan"), 1.0]) == 0.75
     assert defined_std([0.5, float("nan"), 1.0]) == 0.25
+    assert defined_median([3.0, float("nan"), 1.0, 8.0]) == 3.0
     with warnings.catch_warnings():
-        warnings.simplefilter("error")  # numpy's empty-slice / degrees-of-freedom warnings would raise
-        for f in (defined_mean, defined_std):
+        warnings.simplefilter(
+            "error"
+        )  # numpy's empty-slice / All-NaN / degrees-of-freedom warnings would raise
+        for f in (defined_mean, defined_std, defined_median):
             assert np.isnan(f([float("nan"), float("nan")]))
             assert np.isnan(f([]))

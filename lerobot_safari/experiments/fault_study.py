@@ -25,7 +25,7 @@ from lerobot_safari.envs.faults import FAULTS, FaultInjection
 from lerobot_safari.evaluation import rollout_policy
 from lerobot_safari.experiments.made_by import made_by
 from lerobot_safari.experiments.seeds import seed_policy
-from lerobot_safari.experiments.stats import mean_and_se, t_interval
+from lerobot_safari.experiments.stats import defined_median, mean_and_se, t_interval
 
 VALIDATION_SEED_START = 900  # validation starts: outside the demo seeds and outside the test range
 
@@ -160,8 +160,11 @@ def run_fault_study(cfg: FaultStudyConfig) -> list[dict]:
             cells.append(
                 f"{mean:.0f} % (95% CI {low:.0f}..{high:.0f})" if len(values) > 1 else f"{mean:.0f} %"
             )
-        lead = np.nanmedian([s["stops"][name]["median_steps_from_stop_to_end"] for s in seeds])
-        lines.append(f"| {name} | {cells[0]} | {cells[1]} | {cells[2]} | {lead:.0f} |")
+        # NaN where a seed's threshold never stopped an episode; "–" where none of the seeds' did.
+        lead = defined_median([s["stops"][name]["median_steps_from_stop_to_end"] for s in seeds])
+        lines.append(
+            f"| {name} | {cells[0]} | {cells[1]} | {cells[2]} | {'–' if np.isnan(lead) else f'{lead:.0f}'} |"
+        )
     success = {f: np.mean([s["success"][f] for s in seeds]) for f in seeds[0]["success"]}
     lines.append("")
     lines.append("Success per condition: " + ", ".join(f"{f} {100 * v:.0f} %" for f, v in success.items()))

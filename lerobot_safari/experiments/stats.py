@@ -30,6 +30,12 @@ def defined_std(values) -> float:
     return float(x.std()) if len(x) else float("nan")
 
 
+def defined_median(values) -> float:
+    """Median of the defined (non-NaN) values; NaN when none is, without numpy's All-NaN warning."""
+    x = _defined(values)
+    return float(np.median(x)) if len(x) else float("nan")
+
+
 def t_interval(values, level: float = 0.95) -> tuple[float, float]:
     """Student-t confidence interval of the mean (n - 1 degrees of freedom: right for a few seeds, where the
     normal 1.96 is too narrow). A single value gives (nan, nan)."""
