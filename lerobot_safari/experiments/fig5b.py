@@ -260,8 +260,9 @@ def plot(seeds: list[dict], horizons: list[int], path: Path) -> None:
             for s in seeds
         ]
         # Per horizon over seeds; a horizon where no seed predicted a failure has no step (NaN, not plotted).
-        f1 = [[r["f1"] for r in column] for column in zip(*rows, strict=True)]
-        steps = [[r["mean_step_to_predict"] for r in column] for column in zip(*rows, strict=True)]
+        columns = list(zip(*rows, strict=True))
+        f1 = [[r["f1"] for r in column] for column in columns]
+        steps = [[r["mean_step_to_predict"] for r in column] for column in columns]
         ax.errorbar(horizons, [defined_mean(c) for c in f1], yerr=[defined_std(c) for c in f1], color="tab:blue",
                     marker="o", linestyle=style, capsize=2, label=f"F1, {rule} threshold")  # fmt: skip
         twin.errorbar(horizons, [defined_mean(c) for c in steps], yerr=[defined_std(c) for c in steps],
