@@ -537,20 +537,13 @@ def test_an_abandoned_attempt_is_reported_beside_the_table_run_by_run(tmp_path):
         "settings": {"method": ["active", {"gate": "uncertainty"}], "policy": policy},
         "failed_takeovers": 7,
     }
-    pl = {
-        **run_result(3),
-        "settings": {"method": ["passive", {}], "policy": policy},
-        "method": "pl",
-        "tries": 0,
-    }
+    passive = {"method": ["passive", {}], "policy": policy}
+    pl = {**run_result(3), "settings": passive, "method": "pl", "n_test": 10, "tries": 0}
     al = {**run_result(4), **gate, "method": "al", "n_test": 10, "tries": 30}
-    pl["n_test"] = 10
     zero_settings = {"method": ["active", {"gate": "zero"}], "policy": policy}  # asks; uses no u_thr
     zero = {**al, **run_result(5), "settings": zero_settings, "method": "zero", "failed_takeovers": 0}
-    renamed = {
-        **al,
-        "method": "al_since_renamed",
-    }  # a method the code no longer names: its stored settings tell
+    # A method the code no longer names: its stored settings say which gate it ran with.
+    renamed = {**al, "method": "al_since_renamed"}
     (earlier / "seed_000.json").write_text(
         json.dumps(
             {

@@ -29,9 +29,8 @@ def test_defined_mean_std_and_median_skip_undefined_values_and_are_silent_when_n
     assert defined_std([0.5, float("nan"), 1.0]) == 0.25
     assert defined_median([3.0, float("nan"), 1.0, 8.0]) == 3.0
     with warnings.catch_warnings():
-        warnings.simplefilter(
-            "error"
-        )  # numpy's empty-slice / All-NaN / degrees-of-freedom warnings would raise
+        # numpy's empty-slice / All-NaN / degrees-of-freedom warnings would raise
+        warnings.simplefilter("error")
         for f in (defined_mean, defined_std, defined_median):
             assert np.isnan(f([float("nan"), float("nan")]))
             assert np.isnan(f([]))

@@ -162,9 +162,8 @@ def run_fault_study(cfg: FaultStudyConfig) -> list[dict]:
             )
         # NaN where a seed's threshold never stopped an episode; "–" where none of the seeds' did.
         lead = defined_median([s["stops"][name]["median_steps_from_stop_to_end"] for s in seeds])
-        lines.append(
-            f"| {name} | {cells[0]} | {cells[1]} | {cells[2]} | {'–' if np.isnan(lead) else f'{lead:.0f}'} |"
-        )
+        lead_cell = "–" if np.isnan(lead) else f"{lead:.0f}"
+        lines.append(f"| {name} | {cells[0]} | {cells[1]} | {cells[2]} | {lead_cell} |")
     success = {f: np.mean([s["success"][f] for s in seeds]) for f in seeds[0]["success"]}
     lines.append("")
     lines.append("Success per condition: " + ", ".join(f"{f} {100 * v:.0f} %" for f, v in success.items()))
