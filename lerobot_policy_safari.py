@@ -1,6 +1,8 @@
 """Discovery shim: LeRobot imports installed distributions named `lerobot_policy_*` as modules.
 
-Importing this module imports `lerobot_safari`, which registers the `safari` policy and its env types.
+Importing this module registers the `safari` and `safari_guard` policies, the env types and the sim robot.
 """
 
-import lerobot_safari  # noqa: F401
+import lerobot_safari
+
+lerobot_safari.register()

@@ -5,6 +5,8 @@ few demonstrations the autoencoder memorizes those states, so held-out episodes 
 scale that a fresh episode actually sees; thresholds can be set on either (`SafariConfig.threshold_reference`).
 """
 
+import math
+
 import numpy as np
 import torch
 from torch import Tensor
@@ -84,14 +86,11 @@ def solved_reference_level(u_solved: np.ndarray, q: float) -> float:
     return float(np.quantile(u, q))
 
 
-def query_threshold(config: SafariConfig, err_train_value: Tensor, quantiles: Tensor) -> Tensor:
-    """u above which the robot asks for a demonstration: u_thr x reference."""
-    return config.u_thr * reference_level(config, err_train_value, quantiles)
-
-
-def failure_threshold(config: SafariConfig, err_train_value: Tensor, quantiles: Tensor) -> Tensor:
-    """u above which a failure is predicted and execution stops: failure_factor x reference."""
-    return config.failure_factor * reference_level(config, err_train_value, quantiles)
+def level(factor, reference):
+    """A threshold as a rule times a reference: factor x reference. The query level is u_thr x the reference u,
+    the paper's stop failure_factor x it, a gate's scale multiplies in the same way. Every "factor x reference"
+    threshold of the project is made here (elementwise for arrays of references)."""
+    return factor * reference
 
 
 # A held-out state this many training standard deviations from the training mean means a dimension that barely
@@ -120,8 +119,6 @@ def conformal_threshold(max_u_successes, alpha: float) -> float:
 
     Returns inf (never stop) when n is too small for that guarantee (k > n).
     """
-    import math
-
     scores = sorted(float(v) for v in max_u_successes)
     k = math.ceil((len(scores) + 1) * (1 - alpha))
     return scores[k - 1] if 0 < k <= len(scores) else float("inf")
@@ -137,7 +134,7 @@ def frames_threshold(traces, u_thr: float, q: float) -> float:
     frames = [f for f in frames if f.size]
     if not frames:
         return float("inf")
-    return float(u_thr * np.quantile(np.concatenate(frames), q))
+    return float(level(u_thr, np.quantile(np.concatenate(frames), q)))
 
 
 # A learned failure predictor (Fig. 5B): logistic regression on features of the u trace so far, fitted on

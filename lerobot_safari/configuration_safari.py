@@ -162,8 +162,8 @@ class SafariConfig(PreTrainedConfig):
     calibration_outlier_std: float = 100.0
     # Which threshold predicts a failure (and stops): "factor" = failure_factor x the reference (the paper's);
     # "conformal" = the episode-max u quantile of successful validation rollouts (`safari-calibrate
-    # --validation_episodes=50 --false_stop_rate=0.1`); "auto" = conformal when calibrated so. Factor stopped 45 %
-    # of nominal successes, conformal 6 % (docs/results/faults/).
+    # --validation_episodes=50 --false_stop_rate=0.1`); "auto" = conformal when calibrated so. Factor stopped 45 percent
+    # of nominal successes, conformal 6 percent (docs/results/faults/).
     failure_rule: str = "auto"
     # Once a failure is predicted, output the safe action for the rest of the episode (until reset()):
     # "zero" = the zero action (delta actions, as in the SAFARI sims), "hold" = the current position

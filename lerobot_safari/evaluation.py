@@ -12,6 +12,7 @@ from lerobot.envs.configs import EnvConfig
 from lerobot.envs.utils import preprocess_observation
 from tqdm import trange
 
+from lerobot_safari.calibration import conformal_threshold
 from lerobot_safari.envs.factory import make_safari_env
 from lerobot_safari.modeling_safari import SafariPolicy
 
@@ -47,6 +48,7 @@ def rollout_policy(
     env_wrapper=None,
     record_states: bool = False,
     live=None,
+    beta: float | None = None,
 ) -> list[EpisodeResult]:
     """Run one episode per seed, all envs in lock-step and the policy batched over them.
 
@@ -58,7 +60,9 @@ def rollout_policy(
             other imagination horizons).
         live: a `live_view.LiveView`: per episode (timeline `episode` = index in `seeds`) the camera frames,
             u, the thresholds and failure / stop events.
+        beta: a SAFARI policy's eq. (1) weight for these rollouts (0 = its BC head); None: its config's.
     """
+    acting = {"stop": stop_on_failure} if beta is None else {"stop": stop_on_failure, "beta": beta}
     if stop_on_failure:
         policy.require_calibration("stop on predicted failures")
     envs = [make_safari_env(env_cfg) for _ in seeds]
@@ -77,7 +81,7 @@ def rollout_policy(
             # environment_state -> ...), so every task and feature set is fed as lerobot-eval feeds it.
             raw = {k: np.stack([obs[k] for obs in observations]) for k in observations[0]}  # (B, ...)
             batch = preprocessor(preprocess_observation(raw))
-            action = postprocessor(policy.select_action(batch)).numpy()  # (B, A)
+            action = postprocessor(policy.select_action(batch, **acting)).numpy()  # (B, A)
             uncertainty = policy.last_uncertainty.cpu().numpy()  # (B,)
             states = policy.policy_state(batch).cpu().numpy() if record_states else None  # (B, state_dim)
             failed = policy.failure_predicted.cpu().numpy() if policy.is_calibrated else np.zeros_like(active)
@@ -110,20 +114,18 @@ def rollout_policy(
     return results
 
 
-def validation_stop_threshold(
-    policy: SafariPolicy, preprocessor, postprocessor, env_cfg: EnvConfig, seeds: list[int], alpha: float
-) -> tuple[float, int]:
-    """(conformal stop threshold, successful episodes) from rollouts on validation `seeds`: the policy acts
-    as configured (BC or hybrid) with no stop, the planner seeded by the first seed, and the threshold is
-    `calibration.conformal_threshold` of the successes' episode-max u (inf when they are too few)."""
-    from lerobot_safari.calibration import conformal_threshold
+def validation_rollouts(
+    policy, preprocessor, postprocessor, env_cfg: EnvConfig, seeds: list[int], beta: float | None = None
+) -> list[EpisodeResult]:
+    """The policy's (a SAFARI policy or a guard) rollouts on validation `seeds`, run to their end with no stop, the
+    planner and any stochastic actor seeded by the first seed: what a stop level is calibrated on."""
+    torch.manual_seed(seeds[0])
+    return rollout_policy(policy, preprocessor, postprocessor, env_cfg, seeds, progress=False, beta=beta)
 
-    stops, policy.config.stop_on_failure = policy.config.stop_on_failure, False  # episodes run to their end
-    try:
-        torch.manual_seed(seeds[0])  # the planner samples: reproducible validation rollouts
-        results = rollout_policy(policy, preprocessor, postprocessor, env_cfg, seeds, progress=False)
-    finally:
-        policy.config.stop_on_failure = stops
+
+def validation_stop_threshold(results: list[EpisodeResult], alpha: float) -> tuple[float, int]:
+    """(conformal stop threshold, successful episodes) of validation rollouts: `calibration.conformal_threshold`
+    of the successes' episode-max u (inf when they are too few)."""
     solved = [max(r.uncertainty) for r in results if r.success and r.uncertainty]
     return conformal_threshold(solved, alpha), len(solved)
 

@@ -56,7 +56,7 @@ def model_card(
             + (f" (q{100 * c.heldout_quantile:g} of u on held-out episodes)" if c.threshold_reference == "heldout_quantile" else ""),
             f"- Ask for help (query) when u > {policy.query_threshold:.4g} (u_thr = {c.u_thr} x reference)",
             f"- Predict a failure when u > {policy.failure_threshold:.4g} ("
-            + ("the conformal stop from validation rollouts" if policy.failure_rule == "conformal"
+            + ("the conformal stop from validation rollouts" if policy.judge.failure_rule == "conformal"
                else f"failure_factor = {c.failure_factor} x reference") + ")",
             f"- err_train = {float(policy.err_train):.4g}; held-out u quantiles: {quantiles}",
         ]  # fmt: skip

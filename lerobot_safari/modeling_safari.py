@@ -4,7 +4,6 @@ Di Palo & Johns, "SAFARI: Safe and Active Robot Imitation Learning with Imaginat
 module works on normalized tensors; normalization lives in `processor_safari.py`.
 """
 
-import logging
 import math
 from pathlib import Path
 
@@ -14,18 +13,11 @@ from lerobot.policies.pretrained import PreTrainedPolicy
 from lerobot.utils.constants import ACTION, OBS_STATE
 from torch import Tensor, nn
 
-from lerobot_safari.calibration import (
-    N_QUANTILE_LEVELS,
-    err_train,
-    failure_threshold,
-    heldout_quantiles,
-    query_threshold,
-    reference_level,
-)
+from lerobot_safari.calibration import N_QUANTILE_LEVELS, err_train, heldout_quantiles, level
 from lerobot_safari.checkpoint import WEIGHTS_DIGEST, file_sha256, load_checked_state, write_digest  # noqa: F401
 from lerobot_safari.configuration_safari import SafariConfig
-from lerobot_safari.imagination import imagined_uncertainty
 from lerobot_safari.inputs import check_finite, check_input  # noqa: F401  (check_finite: re-exported)
+from lerobot_safari.judge import SafariJudge, StickyStop, check_hold, safe_action
 from lerobot_safari.networks import SafariDenoisingAutoencoder, SafariDynamicsNet, SafariPolicyNet
 from lerobot_safari.normalization import affine_normalization, floored_state_stats
 from lerobot_safari.planner import plan_familiar_actions, shift_plan
@@ -59,6 +51,8 @@ class SafariPolicy(PreTrainedPolicy):
         self.config = config
         self.vision = make_frozen_vision_encoder(config) if config.image_keys else None
         self.model = SafariModel(config)
+        self.judge = SafariJudge(self)  # scores, levels and the stop, read from these heads and buffers
+        self.stop = StickyStop("SAFARI")
         # Calibration (lerobot_safari.calibration), saved with the weights. NaN = not calibrated.
         self.register_buffer("err_train", torch.tensor(float("nan")))
         self.register_buffer("heldout_u_quantiles", torch.full((N_QUANTILE_LEVELS,), float("nan")))
@@ -71,11 +65,7 @@ class SafariPolicy(PreTrainedPolicy):
             self.register_buffer(name, torch.full((size,), float("nan")))
         if dataset_stats is not None:
             self.set_normalization(floored_state_stats(config, dataset_stats))
-        if config.safe_action == "hold" and a > d:
-            raise ValueError(
-                f"safe_action='hold' sends the current position as the action: it needs action_dim <= the "
-                f"'{OBS_STATE}' dim, got {a} > {d} (use safe_action='zero' for delta actions)"
-            )
+        check_hold(config.safe_action, a, d, OBS_STATE)
         if self.vision is not None:
             # True once trained encoder weights are in: loaded from the path now, or from a checkpoint later.
             self.register_buffer("vision_ready", torch.tensor(self.vision.ready))
@@ -137,26 +127,11 @@ class SafariPolicy(PreTrainedPolicy):
         """Raw actions (..., action_dim) in this policy's normalized action space (another policy's actions)."""
         return (raw.to(self.action_shift) - self.action_shift) / self.action_scale
 
-    def safe_action(self, state: Tensor) -> Tensor:
-        """The normalized action of a stop, (B, action_dim): raw zero, or the current position (hold)."""
-        if not (torch.isfinite(self.action_shift).all() and torch.isfinite(self.action_scale).all()):
-            raise RuntimeError(
-                "stop_on_failure needs the dataset statistics the policy was trained with; this policy was built "
-                "without them (build it with dataset_stats=..., as lerobot-train and make_policy_for_dataset do)"
-            )
-        if self.config.safe_action == "zero":
-            return ((0.0 - self.action_shift) / self.action_scale).expand(state.shape[0], -1)
-        start = len(self.config.image_keys) * self.config.vision_latent_dim  # observation.state's block in s
-        block = state[:, start : start + self.state_shift.shape[0]]
-        raw_position = block * self.state_scale + self.state_shift  # (B, D)
-        return (raw_position[:, : self.action_shift.shape[0]] - self.action_shift) / self.action_scale
-
     def reset(self):
         """Clear the planner's warm start and the per-episode uncertainty and failure state."""
-        self._steps = 0
         self._plan: Tensor | None = None
         self.last_uncertainty: Tensor | None = None
-        self._failure_predicted: Tensor | None = None
+        self.stop.reset()
 
     # Training.
 
@@ -181,7 +156,7 @@ class SafariPolicy(PreTrainedPolicy):
         info["valid_pairs"] = valid.float().mean().item()
         return losses["loss"], info
 
-    # Uncertainty, calibration and thresholds.
+    # The judge: scores, levels and the stop (lerobot_safari.judge).
 
     @torch.no_grad()
     def imagined_uncertainty(self, batch: dict[str, Tensor] | Tensor, horizon: int | None = None) -> Tensor:
@@ -190,33 +165,13 @@ class SafariPolicy(PreTrainedPolicy):
             state = self.policy_state(batch)
         else:
             state = checked_input({"SAFARI state": batch}, "SAFARI state", (self.config.state_dim,))
-        horizon = self.config.imagination_horizon if horizon is None else horizon
-        m = self.model
-        return imagined_uncertainty(m.policy, m.dynamics, m.dae, state, horizon)
+        return self.judge.u(state, horizon)
 
     @torch.no_grad()
     def set_calibration(self, u_train: Tensor, u_heldout: Tensor) -> None:
         """Store err_train (mean u on training states) and the quantiles of u on held-out states."""
         self.err_train.copy_(err_train(u_train.to(self.err_train)))
         self.heldout_u_quantiles.copy_(heldout_quantiles(u_heldout.to(self.heldout_u_quantiles)))
-
-    @property
-    def is_calibrated(self) -> bool:
-        return bool(torch.isfinite(self.err_train)) and bool(torch.isfinite(self.heldout_u_quantiles).all())
-
-    def require_calibration(self, what: str) -> None:
-        if not self.is_calibrated:
-            raise RuntimeError(
-                f"SAFARI cannot {what}: the policy is not calibrated (err_train and held-out u are unset). "
-                "Run `safari-calibrate --policy.path=...` (or lerobot_safari.training.calibrate_policy) "
-                "after training."
-            )
-
-    @property
-    def query_threshold(self) -> float:
-        """u above which the robot asks for an expert demonstration."""
-        self.require_calibration("gate on uncertainty")
-        return float(query_threshold(self.config, self.err_train, self.heldout_u_quantiles))
 
     @torch.no_grad()
     def set_conformal_stop(self, threshold: float) -> None:
@@ -228,45 +183,33 @@ class SafariPolicy(PreTrainedPolicy):
         self.conformal_stop_u.fill_(threshold)
 
     @property
-    def has_conformal_stop(self) -> bool:
-        return not bool(torch.isnan(self.conformal_stop_u))
+    def is_calibrated(self) -> bool:
+        return self.judge.is_calibrated
+
+    def require_calibration(self, what: str) -> None:
+        self.judge.require_calibration(what)
 
     @property
-    def failure_rule(self) -> str:
-        """The rule in use: "conformal" or "factor" (failure_rule="auto" picks conformal when calibrated)."""
-        rule = self.config.failure_rule
-        if rule == "auto":
-            return "conformal" if self.has_conformal_stop else "factor"
-        if rule == "conformal" and not self.has_conformal_stop:
-            raise RuntimeError(
-                "failure_rule='conformal' needs a stop threshold from validation rollouts: run `safari-calibrate "
-                "--policy_path=... --env.type=<task> --validation_episodes=50` (or set failure_rule='factor')"
-            )
-        return rule
+    def query_threshold(self) -> float:
+        """u above which the robot asks for an expert demonstration (`SafariJudge.query_level`)."""
+        return self.judge.query_level
 
     @property
     def failure_threshold(self) -> float:
-        """u above which a failure is predicted and execution should stop."""
-        self.require_calibration("predict failures")
-        if self.failure_rule == "conformal":
-            return float(self.conformal_stop_u)
-        return float(failure_threshold(self.config, self.err_train, self.heldout_u_quantiles))
+        """u above which a failure is predicted and execution should stop (`SafariJudge.stop_level`)."""
+        return self.judge.stop_level()
 
     def needs_expert(self, uncertainty: Tensor) -> Tensor:
         """Active-learning gate: u > u_thr x reference, elementwise (bool)."""
-        return uncertainty > self.query_threshold
-
-    def predicts_failure(self, uncertainty: Tensor) -> Tensor:
-        """Failure prediction: u > the failure threshold (`failure_rule`), elementwise (bool)."""
-        return uncertainty > self.failure_threshold
+        return self.judge.needs_expert(uncertainty)
 
     @property
     def failure_predicted(self) -> Tensor:
         """(B,) bool: which episodes predicted a failure since the last reset (sticky)."""
         self.require_calibration("report predicted failures")
-        if self._failure_predicted is None:
+        if self.stop.flags is None:
             raise RuntimeError("failure_predicted is set by select_action; call it first")
-        return self._failure_predicted
+        return self.stop.flags
 
     # Acting.
 
@@ -274,56 +217,61 @@ class SafariPolicy(PreTrainedPolicy):
     def predict_action_chunk(self, batch: dict[str, Tensor], **kwargs) -> Tensor:
         """The action eq. (1) would take now, (B, 1, action_dim). Pure: it reads the planner's warm start but
         changes no per-episode state (warm start, last_uncertainty, failure flags); `select_action` does."""
-        action, _, _ = self._act(self.current_state(batch))
+        action, _, _ = self._act(self.current_state(batch), self.config.beta)
         return action.unsqueeze(1)  # (B, 1, action_dim)
 
     @torch.no_grad()
-    def select_action(self, batch: dict[str, Tensor], **kwargs) -> Tensor:
+    def select_action(
+        self, batch: dict[str, Tensor], *, beta: float | None = None, stop: bool | None = None, **kwargs
+    ) -> Tensor:
         """Eq. (1): a_t = f(s_t) + beta * a_p0, with a_p the uncertainty-minimizing plan (MPC, warm start).
 
-        beta = 0 is plain BC (no planning). Owns the per-episode state: moves the warm start, records u(s_t) in
-        `last_uncertainty` and, when calibrated, updates the sticky `failure_predicted` flags.
+        beta = 0 is plain BC (no planning); `beta` and `stop` (send the safe action once a failure is predicted)
+        default to the config's `beta` and `stop_on_failure`, as LeRobot's commands run it. Owns the per-episode
+        state: moves the warm start, records u(s_t) in `last_uncertainty` and, when calibrated, updates the
+        sticky `failure_predicted` flags.
         """
+        beta = self.config.beta if beta is None else beta
+        stop = self.config.stop_on_failure if stop is None else stop
+        if stop:
+            self.require_calibration("stop on predicted failures")
         state = self.current_state(batch)  # once per step: the stop's hold action reads it too
-        action, plan, uncertainty = self._act(state)
+        action, plan, uncertainty = self._act(state, beta)
         self._plan = shift_plan(plan) if plan is not None else None
         self.last_uncertainty = uncertainty  # (B,)
-        if self.config.stop_on_failure:
-            self.require_calibration("stop on predicted failures")
         if self.is_calibrated:
-            failed = self.predicts_failure(uncertainty)
-            before = self._failure_predicted
-            if before is None or before.shape != failed.shape:
-                before = torch.zeros_like(failed)
-            self._failure_predicted = before | failed
-            newly = self._failure_predicted & ~before
-            if self.config.stop_on_failure and bool(newly.any()):
-                logging.warning(
-                    "SAFARI stopped episode(s) %s of the batch at step %d: failure predicted (u %s > %.4g); "
-                    "sending the safe action (%s) until reset",
-                    newly.nonzero().flatten().tolist(),
-                    self._steps,
-                    [round(float(v), 3) for v in uncertainty[newly]],
-                    self.failure_threshold,
-                    self.config.safe_action,
-                )
-            if self.config.stop_on_failure and bool(self._failure_predicted.any()):
-                stopped = self._failure_predicted[:, None]  # (B, 1)
-                action = torch.where(stopped, self.safe_action(state), action)  # (B, action_dim)
-        self._steps += 1
+            newly = self.stop.update(self.judge.predicts_failure(uncertainty))
+            if stop and newly:
+                self.stop.warn(newly, uncertainty, self.failure_threshold, self.config.safe_action)
+            if stop and self.stop.any:
+                action = self.stop.apply(action, self.safe_action(state))  # (B, action_dim)
         return action
+
+    def safe_action(self, state: Tensor) -> Tensor:
+        """The normalized action of a stop, (B, action_dim): `judge.safe_action` of the raw current position."""
+        if not (torch.isfinite(self.action_shift).all() and torch.isfinite(self.action_scale).all()):
+            raise RuntimeError(
+                "stop_on_failure needs the dataset statistics the policy was trained with; this policy was built "
+                "without them (build it with dataset_stats=..., as lerobot-train and make_policy_for_dataset do)"
+            )
+        start = len(self.config.image_keys) * self.config.vision_latent_dim  # observation.state's block in s
+        block = state[:, start : start + self.state_shift.shape[0]]
+        raw_position = block * self.state_scale + self.state_shift  # (B, D)
+        return self.normalized_action(
+            safe_action(self.config.safe_action, raw_position, self.config.action_dim)
+        )
 
     def current_state(self, batch: dict[str, Tensor]) -> Tensor:
         """s_t, (B, state_dim): the latest step of `policy_state` (camera frames encoded once)."""
         state = self.policy_state(batch)
         return state[:, -1] if state.dim() == 3 else state  # (B, n_obs_steps, state_dim) -> the last
 
-    def _act(self, state: Tensor) -> tuple[Tensor, Tensor | None, Tensor]:
+    def _act(self, state: Tensor, beta: float) -> tuple[Tensor, Tensor | None, Tensor]:
         """(action (B, A), plan (B, H, A) or None when beta = 0, u(s_t) (B,)) without touching any state."""
         m = self.model
         action = m.policy(state)  # (B, action_dim)
         plan, uncertainty = None, None
-        if self.config.beta > 0:
+        if beta > 0:
             warm = self._plan if self._plan is not None and self._plan.shape[0] == state.shape[0] else None
             # (B, H, A), and u(s_t) (B,) when the plan's own rollouts contain it (`plan_gives_uncertainty`)
             plan, uncertainty = plan_familiar_actions(
@@ -337,15 +285,13 @@ class SafariPolicy(PreTrainedPolicy):
                 pair_dae=m.pair_dae,
             )
         if uncertainty is None:
-            uncertainty = imagined_uncertainty(
-                m.policy, m.dynamics, m.dae, state, self.config.imagination_horizon
-            )  # (B,)
+            uncertainty = self.judge.u(state)  # (B,)
         if plan is not None:
-            correction = self.config.beta * plan[:, 0]  # (B, action_dim)
+            correction = beta * plan[:, 0]  # (B, action_dim)
             if self.config.hybrid_gate > 0:  # steer only where the state is unfamiliar
                 self.require_calibration("gate the plan's correction (hybrid_gate > 0)")
-                reference = reference_level(self.config, self.err_train, self.heldout_u_quantiles)
-                correction = correction * (uncertainty > self.config.hybrid_gate * reference)[:, None]
+                gate = level(self.config.hybrid_gate, self.judge.reference())
+                correction = correction * (uncertainty > gate)[:, None]
             action = action + correction
         if not torch.isfinite(action).all():
             raise FloatingPointError(

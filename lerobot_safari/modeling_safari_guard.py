@@ -6,7 +6,6 @@ Per step, on the raw observation batch that LeRobot's commands hand a policy:
     stop:  once predicted (sticky until reset), the safe action (raw zero, or hold the current position)
 """
 
-import logging
 from pathlib import Path
 
 import torch
@@ -15,7 +14,7 @@ from lerobot.utils.constants import ACTION, OBS_ENV_STATE, OBS_STATE
 from torch import Tensor
 
 from lerobot_safari.configuration_safari_guard import SafariGuardConfig
-from lerobot_safari.imagination import imagined_uncertainty_cpu, intent_uncertainty
+from lerobot_safari.judge import StickyStop, check_hold, safe_action
 from lerobot_safari.modeling_safari import SafariPolicy
 
 
@@ -41,6 +40,9 @@ def load_part(folder: Path):
     from lerobot.configs import PreTrainedConfig
     from lerobot.policies.factory import get_policy_class, make_pre_post_processors
 
+    from lerobot_safari import register
+
+    register()  # a SAFARI part's saved processors name SAFARI's processor steps
     if not (folder / "config.json").is_file():
         raise FileNotFoundError(f"{folder} is not a LeRobot policy folder (no config.json in it)")
     config = PreTrainedConfig.from_pretrained(folder)
@@ -104,8 +106,7 @@ class SafariGuardPolicy(PreTrainedPolicy):
         self.judge, self.judge_pre, self.judge_post = judge
         if not isinstance(self.judge, SafariPolicy):
             raise TypeError(f"the judge must be a SAFARI policy, got {type(self.judge).__name__}")
-        self.judge.require_calibration("judge another policy")
-        self.judge.config.stop_on_failure = False  # the guard stops; the judge only scores
+        self.judge.require_calibration("judge another policy")  # the guard stops; the judge only scores
         self._robot_dims = None if config.flat_state is None else torch.tensor(config.flat_state)
         if self._robot_dims is not None:
             check_flat_state(config, [self.actor.config, self.judge.config])
@@ -113,10 +114,8 @@ class SafariGuardPolicy(PreTrainedPolicy):
         robot = (
             config.input_features[OBS_STATE].shape[0] if config.flat_state is None else sum(config.flat_state)
         )
-        if config.safe_action == "hold" and a > robot:
-            raise ValueError(
-                f"safe_action='hold' sends the current position: it needs action_dim <= '{OBS_STATE}' dim"
-            )
+        check_hold(config.safe_action, a, robot, OBS_STATE)
+        self.stop = StickyStop(f"SAFARI guard ({config.actor_type or 'LeRobot'} actor)")
         self.reset()
 
     # Loading and saving: the guard's folder holds the actor's and the judge's folders.
@@ -172,17 +171,20 @@ class SafariGuardPolicy(PreTrainedPolicy):
 
     @property
     def failure_predicted(self) -> Tensor:
-        if self._failure_predicted is None:
+        if self.stop.flags is None:
             raise RuntimeError("failure_predicted is set by select_action; call it first")
-        return self._failure_predicted
+        return self.stop.flags
+
+    @property
+    def stop_steps(self) -> list[int | None]:
+        """The step each episode of the batch first predicted a failure at since reset (None: never)."""
+        return self.stop.stop_steps
 
     def reset(self):
         self.actor.reset()
         self.judge.reset()
-        self._steps = 0
+        self.stop.reset()
         self.last_uncertainty: Tensor | None = None
-        self._failure_predicted: Tensor | None = None
-        self.stop_steps: list[int | None] = []
 
     def get_optim_params(self) -> list:
         return []
@@ -206,66 +208,48 @@ class SafariGuardPolicy(PreTrainedPolicy):
         return {**batch, OBS_STATE: state[..., robot], OBS_ENV_STATE: state[..., ~robot]}
 
     @torch.no_grad()
-    def judge_uncertainty(self, batch: dict[str, Tensor]) -> Tensor:
-        """The judge's score of the raw observation batch, (B,): u(s_t), or with `score="intent"` u along the
-        actor's own predicted chunk (its first T actions) imagined through the judge's dynamics."""
+    def judge_uncertainty(self, batch: dict[str, Tensor], action: Tensor | None = None) -> Tensor:
+        """The judge's score (`config.score`, one of `judge.STEP_SCORES`) of the raw observation batch, (B,):
+        u(s_t) (on a CPU, the numpy pass: the per-step cost on a robot's computer), u_now, u along the actor's own
+        predicted chunk imagined through the judge's dynamics ("intent"), or the dynamics ensemble's
+        disagreement on the actor's raw action (B, A) ("ensemble")."""
         batch = self.parts_batch(batch)
         judged = self.judge_pre({k: batch[k] for k in self.judge.config.input_features})
+        state = self.judge.current_state(judged)
         if self.config.score == "u":
-            state, m = self.judge.policy_state(judged), self.judge.model
-            if state.device.type != "cpu":
-                return self.judge.imagined_uncertainty(state)
-            # the numpy pass: the per-step overhead on a robot's CPU (equal up to float32 rounding)
-            return imagined_uncertainty_cpu(
-                m.policy, m.dynamics, m.dae, state, self.judge.config.imagination_horizon
-            )
-        chunk = self.actor_post(actor_intent(self.actor, self.actor_pre(dict(batch))))  # (B, H, A) raw
-        actions = self.judge.normalized_action(chunk[:, : self.judge.config.imagination_horizon])
-        m = self.judge.model
-        return intent_uncertainty(m.dynamics, m.dae, self.judge.current_state(judged), actions)
+            return self.judge.judge.u(state, cpu=True)
+        chunk = None
+        if self.config.score == "intent":
+            chunk = self.actor_post(actor_intent(self.actor, self.actor_pre(dict(batch))))  # (B, H, A) raw
+        if self.config.score == "ensemble" and action is None:
+            action = self.actor_post(self.actor.predict_action_chunk(self.actor_pre(dict(batch))))[:, 0]
+        return self.judge.judge.score(self.config.score, state, action=action, chunk=chunk)
 
     @torch.no_grad()
     def predict_action_chunk(self, batch: dict[str, Tensor], **kwargs) -> Tensor:
         return self.actor_post(self.actor.predict_action_chunk(self.actor_pre(dict(self.parts_batch(batch)))))
 
     @torch.no_grad()
-    def select_action(self, batch: dict[str, Tensor], **kwargs) -> Tensor:
-        """The actor's action in raw units, (B, A), or the safe action where a failure was predicted."""
+    def select_action(self, batch: dict[str, Tensor], *, stop: bool | None = None, **kwargs) -> Tensor:
+        """The actor's action in raw units, (B, A), or the safe action where a failure was predicted. `stop`
+        (send the safe action) defaults to `config.stop_on_failure`; false, the guard only scores and flags."""
+        stop = self.config.stop_on_failure if stop is None else stop
         batch = self.parts_batch(batch)  # split once: judge_uncertainty and safe_action take it as it is
         action = self.actor_post(self.actor.select_action(self.actor_pre(dict(batch))))  # (B, A), raw
-        uncertainty = self.judge_uncertainty(batch)  # (B,)
+        uncertainty = self.judge_uncertainty(batch, action)  # (B,)
         self.last_uncertainty = uncertainty
-        failed = uncertainty > self.failure_threshold
-        before = self._failure_predicted
-        if before is None or before.shape != failed.shape:
-            before = self._failure_predicted = torch.zeros_like(failed)
-            self.stop_steps = [None] * failed.shape[0]
-        newly = []
-        if bool(failed.any()):  # the common step predicts nothing: no mask arithmetic then
-            self._failure_predicted = before | failed
-            newly = (self._failure_predicted & ~before).nonzero().flatten().tolist()
-        for i in newly:
-            self.stop_steps[i] = self._steps
-        if newly and self.config.stop_on_failure:
-            logging.warning(
-                "SAFARI guard: failure of the %s actor predicted in episode(s) %s of the batch at step %d "
-                "(u %s > %.4g)%s",
-                self.config.actor_type or "LeRobot", newly, self._steps,
-                [round(float(uncertainty[i]), 3) for i in newly], self.failure_threshold,
-                f"; sending the safe action ({self.config.safe_action}) until reset",
-            )  # fmt: skip
-        if self.config.stop_on_failure and any(step is not None for step in self.stop_steps):
-            action = torch.where(
-                self._failure_predicted[:, None].to(action.device), self.safe_action(batch, action), action
-            )
-        self._steps += 1
+        newly = self.stop.update(uncertainty > self.failure_threshold)
+        if newly and stop:
+            self.stop.warn(newly, uncertainty, self.failure_threshold, self.config.safe_action)
+        if stop and self.stop.any:
+            action = self.stop.apply(action, self.safe_action(batch, action))
         if not torch.isfinite(action).all():
             raise FloatingPointError("the guarded actor produced a non-finite action; refusing to act")
         return action
 
     def safe_action(self, batch: dict[str, Tensor], action: Tensor) -> Tensor:
-        """The raw action of a stop, (B, A): zero, or the current position (hold)."""
-        if self.config.safe_action == "zero":
-            return torch.zeros_like(action)
-        state = self.parts_batch(batch)[OBS_STATE].reshape(action.shape[0], -1).to(action)  # the robot's dims
-        return state[:, : action.shape[1]]
+        """The raw action of a stop, (B, A): `judge.safe_action` of the robot's current position."""
+        position = (
+            self.parts_batch(batch)[OBS_STATE].reshape(action.shape[0], -1).to(action)
+        )  # the robot's dims
+        return safe_action(self.config.safe_action, position, action.shape[1])

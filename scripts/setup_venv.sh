@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # Create (or reuse) the project's virtual environment in .venv with a Python 3.12 interpreter and install the
-# package with its dev extras. Finds 3.12 wherever it usually lives, without the user exporting anything:
+# package with its dev and experiments extras (the research harness runs from this checkout). Finds 3.12
+# wherever it usually lives, without the user exporting anything:
 #   1. $SAFARI_PYTHON, if set (a path or command name of a 3.12 interpreter);
 #   2. `python3.12` on PATH (when it really runs: a pyenv shim may answer "command not found");
 #   3. a pyenv-installed 3.12.x, selected for this command only;
@@ -59,4 +60,4 @@ else
   rm -rf .venv
   "$PYTHON" -m venv .venv
 fi
-.venv/bin/pip install -e ".[dev]"
+.venv/bin/pip install -e ".[dev,experiments]"

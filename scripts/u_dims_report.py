@@ -11,7 +11,7 @@ from pathlib import Path
 
 from lerobot.envs.configs import EnvConfig
 
-import lerobot_safari  # noqa: F401  (registers the SAFARI envs)
+import lerobot_safari.envs  # noqa: F401  (registers the SAFARI envs)
 from lerobot_safari.experiments.u_dims import u_dims_report
 
 

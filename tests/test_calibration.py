@@ -171,7 +171,7 @@ def test_calibrate_with_validation_rollouts_stores_a_conformal_stop(trained, dem
     summary = calibrate(cfg)
     policy = SafariPolicy.from_pretrained(folder)
     pre, post = make_pre_post_processors(policy.config, pretrained_path=str(folder))
-    assert policy.failure_rule == "conformal" and policy.failure_threshold == pytest.approx(
+    assert policy.judge.failure_rule == "conformal" and policy.failure_threshold == pytest.approx(
         summary["conformal_stop_u"]
     )
     # Recomputed from a fresh rollout of the loaded policy on the same validation starts (same planner seed).
@@ -189,7 +189,7 @@ def test_calibrate_with_validation_rollouts_stores_a_conformal_stop(trained, dem
     # A policy without validation rollouts: "auto" is the factor rule, "conformal" says what to run.
     bare = SafariPolicy.from_pretrained(folder)
     bare.conformal_stop_u.fill_(float("nan"))
-    assert bare.failure_rule == "factor"
+    assert bare.judge.failure_rule == "factor"
     bare.config.failure_rule = "conformal"
     with pytest.raises(RuntimeError, match="--validation_episodes"):
         _ = bare.failure_threshold

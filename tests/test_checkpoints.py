@@ -125,7 +125,9 @@ def test_a_checkpoint_saved_before_the_conformal_stop_loads_without_one(folder):
     save_file(state, weights)
     (folder / WEIGHTS_DIGEST).write_text(json.dumps({"sha256": file_sha256(weights)}))
     policy = SafariPolicy.from_pretrained(folder)
-    assert not policy.has_conformal_stop and policy.failure_rule == "factor" and policy.is_calibrated
+    assert (
+        not policy.judge.has_conformal_stop and policy.judge.failure_rule == "factor" and policy.is_calibrated
+    )
     del state["err_train"]
     save_file(state, weights)
     (folder / WEIGHTS_DIGEST).write_text(json.dumps({"sha256": file_sha256(weights)}))

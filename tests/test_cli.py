@@ -115,7 +115,7 @@ def test_safari_calibrate_with_validation_rollouts_writes_the_conformal_stop(pip
     summary = json.loads(proc.stdout[proc.stdout.index("{") : proc.stdout.rindex("}") + 1])
     assert summary["validation_seeds"] == [3000, 3005] and summary["false_stop_rate"] == 0.1
     policy = SafariPolicy.from_pretrained(out)  # the folder that would be uploaded
-    assert policy.failure_rule == "conformal"
+    assert policy.judge.failure_rule == "conformal"
     assert policy.failure_threshold == pytest.approx(summary["conformal_stop_u"])
     # 6 episodes cannot bound false stops at 10 % (it needs >= 9 successes): the stop never fires, and says so.
     assert summary["conformal_stop_u"] == float("inf") and "too few" in proc.stderr

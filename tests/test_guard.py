@@ -85,8 +85,8 @@ def test_the_guard_folder_loads_and_acts_as_its_actor_until_the_judge_stops_it(g
     assert config["type"] == "safari_guard" and config["actor_type"] == "act"
     assert config["calibration"]["validation_seeds"] == [3000, 3003] and config["stop_threshold"] is not None
     assert (
-        config["query_threshold"] == config["calibration"]["query_threshold"]
-    )  # None: no validation success
+        "query_threshold" not in config["calibration"] and "stop_threshold" not in config["calibration"]
+    )  # the levels live once, in the config's own fields
     assert (
         "act" in (folder / "README.md").read_text() and "stop threshold" in (folder / "README.md").read_text()
     )

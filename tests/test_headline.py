@@ -25,8 +25,24 @@ def test_the_readme_headline_and_the_results_index_are_what_the_stored_results_g
     )
 
 
-def test_the_readme_is_a_front_door_of_at_most_250_lines():
-    assert len((REPO / "README.md").read_text().splitlines()) <= 250
+def test_the_readme_is_a_front_door_of_at_most_250_lines_of_at_most_120_characters():
+    lines = (REPO / "README.md").read_text().splitlines()
+    assert len(lines) <= 250 and [line for line in lines if len(line) > 120] == []
+
+
+def test_the_headline_is_grouped_by_the_question_each_result_answers():
+    table = headline_markdown(RESULTS)
+    questions = [line for line in table.splitlines() if line.startswith("**Does")]
+    assert [q.split("?")[0] for q in questions] == [
+        "**Does asking beat passive demos (PL) and full expert demos (ZERO)",
+        "**Does hybrid acting (eq. 1) beat BC",
+        "**Does the judge beat a kNN distance and a person taking over at random",
+        "**Does u predict SAFARI's own failures",
+    ]
+    # each asking row answers both controls for its task; every link is a reference defined once below
+    pick = next(line for line in table.splitlines() if line.startswith("| pick-place | paper's |"))
+    assert pick.count(" (") == 2 and pick.endswith("| [1] |")
+    assert "[1]: docs/results/table1/safari_fetch_pick_place/results.md" in table.splitlines()
 
 
 def test_a_changed_stored_seed_changes_the_headline(tmp_path):
@@ -38,15 +54,15 @@ def test_a_changed_stored_seed_changes_the_headline(tmp_path):
     data["methods"]["al"]["success"] = 1.0  # AL solves every test start of seed 0
     seed.write_text(json.dumps(data))
     after = headline_markdown(root)
-    row = next(line for line in after.splitlines() if line.startswith("| AL − PL | pick-place"))
+    row = next(line for line in after.splitlines() if line.startswith("| pick-place | paper's |"))
     assert after != before and row != next(
-        x for x in before.splitlines() if x.startswith("| AL − PL | pick-place")
+        x for x in before.splitlines() if x.startswith("| pick-place | paper's |")
     )
 
 
 def test_an_incomplete_run_counts_as_run_and_its_exclusion_is_a_labelled_sensitivity_row():
     table = headline_markdown(RESULTS)
-    stack = [line for line in table.splitlines() if line.startswith("| AL − PL | 2-cube stack")]
+    stack = [line for line in table.splitlines() if line.startswith("| 2-cube stack | paper's")]
     assert len(stack) == 2 and "| 12 |" in stack[0] and "sensitivity" in stack[1] and "| 11 |" in stack[1]
 
 
@@ -68,21 +84,30 @@ def test_the_push_rows_move_to_the_full_power_table_once_its_command_wrote_resul
             data["methods"][f"zero_gamma_{gamma}"] = {**data["methods"][f"al_gamma_{gamma}"], "success": zero}
         (full / f"seed_{k:03d}.json").write_text(json.dumps(data))
 
-    def push_rows() -> list[str]:
-        return [x for x in headline_markdown(root).splitlines() if "| push, 32x32 camera |" in x]
+    def push_rows() -> tuple[list[str], str]:
+        table = headline_markdown(root)
+        return [x for x in table.splitlines() if x.startswith("| push, camera |")], table
 
-    running = push_rows()  # seed files but no table yet: the 5-seed rows stay, named by the method they ran
-    assert len(running) == 4 and all("| 5 |" in x and "full_power" not in x for x in running)
-    assert all(x.startswith("| AL (restart) − ") for x in running)  # its gamma_method: al_restart
+    def source(row: str, table: str) -> str:
+        ref = row.rsplit("| ", 1)[1].strip(" |")
+        return next(x for x in table.splitlines() if x.startswith(f"{ref}: ")).split(": ", 1)[1]
+
+    running, table = (
+        push_rows()
+    )  # seed files but no table yet: the 5-seed rows stay, named by the method they ran
+    assert len(running) == 4 and all("| 5 |" in x and "full_power" not in source(x, table) for x in running)
+    assert all("| restart, γ = " in x for x in running)  # its gamma_method: al_restart
     (full / "results.md").write_text("the table\n")
-    rows = push_rows()  # both gates of the full-power table against PL and ZERO
-    assert len(rows) == 8 and all(
-        "| 3 |" in x and "(docs/results/table2/full_power/results.md)" in x for x in rows
+    rows, table = (
+        push_rows()
+    )  # both gates of the full-power table against PL and ZERO, one row per gate and γ
+    assert len(rows) == 4 and all(
+        "| 3 |" in x and source(x, table) == "docs/results/table2/full_power/results.md" for x in rows
     )
     seeds = [json.loads((full / f"seed_{k:03d}.json").read_text())["methods"] for k in zero_success]
-    for gate, label in (("al", "AL"), ("al_restart", "AL (restart)")):
+    for gate, label in (("al", "paper's"), ("al_restart", "restart")):
         gap = (
             sum(100 * (s[f"{gate}_gamma_0.8"]["success"] - s["zero_gamma_0.8"]["success"]) for s in seeds) / 3
         )
-        row = next(x for x in rows if x.startswith(f"| {label} − ZERO, γ = 0.8 |"))
-        assert row.split(" | ")[3].startswith(f"{gap:+.1f} (")
+        row = next(x for x in rows if x.startswith(f"| push, camera | {label}, γ = 0.8 |"))
+        assert row.split(" | ")[5].startswith(f"{gap:+.1f} (")  # the AL − ZERO column

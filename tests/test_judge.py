@@ -11,8 +11,9 @@ import torch
 from lerobot_safari.envs.configs import SafariFetchPickPlaceEnv
 from lerobot_safari.experiments.judge import JudgeStudyConfig, run_judge_study
 from lerobot_safari.experiments.judge.rollout import point_of_no_return
-from lerobot_safari.experiments.judge.scores import SCORES, nearest_distance
+from lerobot_safari.experiments.judge.scores import SCORES
 from lerobot_safari.imagination import imagine_policy_rollout, imagined_uncertainty, intent_uncertainty
+from lerobot_safari.judge import nearest_distance
 from lerobot_safari.networks import SafariDenoisingAutoencoder, SafariDynamicsNet, SafariPolicyNet
 
 REPO = Path(__file__).resolve().parents[1]

@@ -3,35 +3,76 @@
 import ast
 from pathlib import Path
 
-PACKAGE = Path(__file__).resolve().parents[1] / "lerobot_safari"
+REPO = Path(__file__).resolve().parents[1]
+PACKAGE = REPO / "lerobot_safari"
 # The policy itself (what runs unchanged on a real robot): never imports the sims, recording or experiments.
 POLICY_CORE = (
     "configuration_safari", "modeling_safari", "networks", "imagination", "planner", "calibration", "vision",
-    "checkpoint", "normalization", "inputs",
+    "checkpoint", "normalization", "inputs", "judge", "seeds", "kernels", "quiet",
 )  # fmt: skip
+# The repository's layers, bottom up: a module imports only from its own layer or the ones below it.
+LAYERS = (
+    ("core", lambda s: s in POLICY_CORE),
+    ("policies", lambda s: s in (
+        "configuration_safari_guard", "modeling_safari_guard", "processor_safari", "processor_safari_guard",
+        "hub", "training")),
+    ("envs", lambda s: s == "envs" or s.startswith("envs.")),
+    ("evaluation", lambda s: s in ("evaluation", "live_view")),
+    ("record", lambda s: s == "record" or s.startswith("record.")),
+    ("cli", lambda s: s == "cli" or (s.startswith("cli.") and s not in HARNESS_CLI)),
+    ("experiments", lambda s: s == "experiments" or s.startswith("experiments.")),
+    ("harness cli", lambda s: s in HARNESS_CLI),
+    ("outside", lambda s: s.split(".")[0] in ("scripts", "tests", "safari_reach_plugin", "lerobot_policy_safari")),
+)  # fmt: skip
+HARNESS_CLI = ("cli.experiment", "cli.quickstart", "cli.launch")
+FIRST_PARTY = ("lerobot_safari", "lerobot_policy_safari", "scripts", "tests", "safari_reach_plugin")
+
+
+def repository_modules() -> dict[str, Path]:
+    """Every Python module of the repository by its import name: the package, the top-level shim, scripts/,
+    tests/ and the user-task fixture package (imported by its own name, as a user's package would be)."""
+    files = [
+        *PACKAGE.rglob("*.py"),
+        *REPO.glob("*.py"),
+        *(REPO / "scripts").glob("*.py"),
+        *(REPO / "tests").rglob("*.py"),
+    ]
+    modules = {}
+    for path in files:
+        base = REPO / "tests" / "user_task" if "user_task" in path.parts else REPO
+        rel = path.relative_to(base).with_suffix("")
+        parts = rel.parts[:-1] if rel.name == "__init__" else rel.parts
+        modules[".".join(parts)] = path
+    return modules
 
 
 def module_name(path: Path) -> str:
-    rel = path.relative_to(PACKAGE.parent).with_suffix("")
-    parts = rel.parts[:-1] if rel.name == "__init__" else rel.parts
-    return ".".join(parts)
+    return next(name for name, p in repository_modules().items() if p == path)
 
 
 def import_graph() -> dict[str, set[str]]:
-    """Each module of the package and the package modules it imports (at module level or inside functions)."""
-    modules = {module_name(p): p for p in PACKAGE.rglob("*.py")}
+    """Each module of the repository and the repository modules it imports (at module level or in functions)."""
+    modules = repository_modules()
     graph = {}
     for name, path in modules.items():
         targets = set()
         for node in ast.walk(ast.parse(path.read_text())):
-            if isinstance(node, ast.ImportFrom) and node.module and node.module.startswith("lerobot_safari"):
+            if isinstance(node, ast.ImportFrom) and node.module and node.module.startswith(FIRST_PARTY):
                 for alias in node.names:
                     sub = f"{node.module}.{alias.name}"
                     targets.add(sub if sub in modules else node.module)
             elif isinstance(node, ast.Import):
-                targets |= {a.name for a in node.names if a.name.startswith("lerobot_safari")}
+                targets |= {a.name for a in node.names if a.name.startswith(FIRST_PARTY)}
         graph[name] = {t for t in targets if t in modules and t != name}
     return graph
+
+
+def layer(module: str) -> int | None:
+    """The index in LAYERS of a repository module (None: the package root, which only registers)."""
+    short = module.removeprefix("lerobot_safari.") if module != "lerobot_safari" else None
+    if short is None:
+        return None
+    return next(i for i, (_, member) in enumerate(LAYERS) if member(short))
 
 
 def cycles(graph: dict[str, set[str]]) -> list[list[str]]:
@@ -70,17 +111,38 @@ def test_the_import_graph_has_no_circle():
     assert cycles(graph) == []
 
 
+def test_every_module_of_the_repository_has_a_layer():
+    assert all(layer(m) is not None for m in repository_modules() if m != "lerobot_safari")
+    assert {
+        "lerobot_policy_safari",
+        "scripts.results_index",
+        "tests.test_layout",
+        "safari_reach_plugin",
+    } <= set(repository_modules())
+
+
 def test_no_import_runs_back_up_the_layers():
-    graph = import_graph()
+    bad = [
+        (name, LAYERS[layer(name)][0], t, LAYERS[layer(t)][0])
+        for name, targets in import_graph().items()
+        if name != "lerobot_safari"
+        for t in targets
+        if t != "lerobot_safari" and layer(t) > layer(name)
+    ]
+    assert bad == []
+
+
+def test_the_policy_core_and_the_plain_install_never_import_the_harness_or_its_extra():
+    """Outside the harness (experiments/ and its two commands) no module imports it or the experiments extra."""
+    harness = {i for i, (n, _) in enumerate(LAYERS) if n in ("experiments", "harness cli", "outside")}
+    extra = ("matplotlib", "submitit", "scipy")
     bad = []
-    for name, targets in graph.items():
-        short = name.removeprefix("lerobot_safari.")
-        for t in targets:
-            layer = t.removeprefix("lerobot_safari.").split(".")[0]
-            if short.startswith("record") and layer in ("experiments", "cli"):
-                bad.append((name, t))
-            if short.startswith(("envs", "experiments")) and layer == "cli":
-                bad.append((name, t))
-            if short in POLICY_CORE and layer in ("envs", "record", "experiments", "cli", "processor_safari"):
-                bad.append((name, t))
+    for name, path in repository_modules().items():
+        if name == "lerobot_safari" or layer(name) in harness:
+            continue
+        for node in ast.walk(ast.parse(path.read_text())):
+            names = [a.name for a in node.names] if isinstance(node, ast.Import) else []
+            if isinstance(node, ast.ImportFrom) and node.module:
+                names = [node.module]
+            bad += [(name, n) for n in names if n.split(".")[0] in extra]
     assert bad == []

@@ -167,7 +167,7 @@ def test_predict_action_chunk_has_no_side_effects(trained):
     torch.manual_seed(0)
     chunk = policy.predict_action_chunk(batch)  # (B, 1, A)
     assert chunk.shape == (3, 1, policy.config.action_dim)
-    assert policy._plan is None and policy.last_uncertainty is None and policy._failure_predicted is None
+    assert policy._plan is None and policy.last_uncertainty is None and policy.stop.flags is None
     torch.manual_seed(0)
     action = policy.select_action(batch)
     torch.testing.assert_close(action, chunk[:, 0], rtol=0, atol=0)  # the same computation, same samples

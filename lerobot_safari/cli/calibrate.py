@@ -29,21 +29,18 @@ from lerobot.envs.configs import EnvConfig
 from lerobot.policies.factory import make_pre_post_processors
 from lerobot.utils.constants import OBS_STATE
 
-from lerobot_safari.calibration import failure_threshold
 from lerobot_safari.cli.common import run_cli
 from lerobot_safari.envs.configs import TEST_SEEDS
 from lerobot_safari.hub import push_policy_to_hub, write_policy_folder
 from lerobot_safari.modeling_safari import SafariPolicy
+from lerobot_safari.seeds import VALIDATION_SEED_START as VALIDATION_SEED
+from lerobot_safari.seeds import validation_seeds
 from lerobot_safari.training import (
     calibrate_policy,
     check_dataset_matches,
     check_same_dataset,
     load_frames,
     state_dim_names,
-)
-
-VALIDATION_SEED = (
-    3000  # validation rollouts start here: outside the test (1000-1999) and tuning (2000+) starts
 )
 
 
@@ -173,10 +170,11 @@ def calibrate(cfg: CalibrateConfig) -> dict:
 def calibrate_conformal_stop(policy: SafariPolicy, pre, post, cfg: CalibrateConfig) -> dict:
     """Roll the policy out (as configured: BC or hybrid, no stop) on the validation starts and store the
     conformal stop threshold of its successful episodes."""
-    from lerobot_safari.evaluation import validation_stop_threshold
+    from lerobot_safari.evaluation import validation_rollouts, validation_stop_threshold
 
-    seeds = list(range(cfg.validation_seed, cfg.validation_seed + cfg.validation_episodes))
-    threshold, n_solved = validation_stop_threshold(policy, pre, post, cfg.env, seeds, cfg.false_stop_rate)
+    seeds = validation_seeds(cfg.validation_episodes, cfg.validation_seed)
+    results = validation_rollouts(policy, pre, post, cfg.env, seeds)
+    threshold, n_solved = validation_stop_threshold(results, cfg.false_stop_rate)
     if math.isinf(threshold):
         logging.warning(
             "%d successful validation episodes of %d are too few for a %.0f%% false-stop bound: the conformal "
@@ -191,9 +189,7 @@ def calibrate_conformal_stop(policy: SafariPolicy, pre, post, cfg: CalibrateConf
         "false_stop_rate": cfg.false_stop_rate,
         "validation_seeds": [seeds[0], seeds[-1]],
         "validation_successes": n_solved,
-        "factor_failure_threshold": float(
-            failure_threshold(policy.config, policy.err_train, policy.heldout_u_quantiles)
-        ),
+        "factor_failure_threshold": policy.judge.stop_level("factor"),
     }
 
 

@@ -68,9 +68,11 @@ def run_cli(prog: str, command: Callable[[], None], level: int = logging.INFO) -
     """The `main()` of every SAFARI command: logging at `level` (LeRobot's torchcodec-fallback notice
     silenced), the datasets library's progress bars off (one "Map" bar per committed or loaded episode
     otherwise), then `command` under `run_with_clean_errors`. (The studies' console scripts pin the CPU
-    kernels before this module is imported: `lerobot_safari_launch`.)"""
-    from lerobot_safari.experiments.workers import silence_dataset_progress
+    kernels before this module is imported: `lerobot_safari.cli.launch`.)"""
+    from lerobot_safari import register
+    from lerobot_safari.quiet import silence_dataset_progress
 
+    register()  # every SAFARI type a command may parse or load
     logging.basicConfig(level=level)
     logging.getLogger("lerobot.utils.import_utils").setLevel(logging.ERROR)
     silence_dataset_progress()

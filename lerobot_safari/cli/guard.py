@@ -30,8 +30,7 @@ from lerobot.utils.constants import OBS_ENV_STATE, OBS_STATE
 from lerobot_safari.cli.common import run_cli
 from lerobot_safari.configuration_safari_guard import SafariGuardConfig
 from lerobot_safari.modeling_safari_guard import SafariGuardPolicy, load_part, resolve_folder
-
-VALIDATION_SEED_START = 3000  # as safari-calibrate: outside the reserved test seeds 1000-1999
+from lerobot_safari.seeds import VALIDATION_SEED_START, validation_seeds  # noqa: F401  (the starts it validates on)
 
 
 @dataclass
@@ -118,32 +117,30 @@ def build_guard(
     return guard, pre, post
 
 
-def calibrate_stop(guard, pre, post, env_cfg: EnvConfig, episodes: int, alpha: float) -> dict:
-    """The conformal stop threshold of this actor from `episodes` validation rollouts (no stop), and the query
-    threshold the active loop asks at with this guard (`safari-record --guard.path`): the judge's own rule over
-    every frame of the successful rollouts (the robot-gated DAgger study's evidence: docs/guard.md)."""
-    from lerobot_safari.calibration import conformal_threshold, frames_threshold
-    from lerobot_safari.evaluation import rollout_policy
+def calibrate_stop(
+    guard, pre, post, env_cfg: EnvConfig, episodes: int, alpha: float
+) -> tuple[float, float | None, dict]:
+    """(stop level, query level, what was measured) of this actor from `episodes` validation rollouts (no stop):
+    the stop is the conformal level of u over its successes; the query the active loop asks at with this guard
+    (`safari-record --guard.path`) is the judge's own rule over every frame of the successful rollouts (the
+    robot-gated DAgger study's evidence: docs/guard.md)."""
+    from lerobot_safari.calibration import frames_threshold
+    from lerobot_safari.evaluation import validation_rollouts, validation_stop_threshold
 
-    seeds = list(range(VALIDATION_SEED_START, VALIDATION_SEED_START + episodes))
-    stops, guard.config.stop_on_failure = guard.config.stop_on_failure, False
-    try:
-        results = rollout_policy(guard, pre, post, env_cfg, seeds, progress=False)
-    finally:
-        guard.config.stop_on_failure = stops
-    solved = [max(r.uncertainty) for r in results if r.success and r.uncertainty]
-    threshold = conformal_threshold(solved, alpha)
+    seeds = validation_seeds(episodes)
+    results = validation_rollouts(guard, pre, post, env_cfg, seeds)
+    threshold, n_solved = validation_stop_threshold(results, alpha)
     failed = [max(r.uncertainty) for r in results if not r.success and r.uncertainty]
     judge = guard.judge.config
     query = frames_threshold(
         [r.uncertainty for r in results if r.success], judge.u_thr, judge.heldout_quantile
     )
-    return {
-        "env": env_cfg.type, "validation_seeds": [seeds[0], seeds[-1]], "validation_success": len(solved) / episodes,
-        "false_stop_rate": alpha, "stop_threshold": threshold,
-        "query_threshold": query if math.isfinite(query) else None,
+    measured = {
+        "env": env_cfg.type, "validation_seeds": [seeds[0], seeds[-1]], "validation_success": n_solved / episodes,
+        "false_stop_rate": alpha,
         "validation_failures_over_threshold": sum(u > threshold for u in failed) / len(failed) if failed else None,
     }  # fmt: skip
+    return threshold, (query if math.isfinite(query) else None), measured
 
 
 def guard_card(guard: SafariGuardPolicy, actor_path: str, judge_path: str) -> str:
@@ -191,11 +188,10 @@ def guard(cfg: SafariGuardCliConfig) -> Path:
         cfg.actor.path, cfg.judge.path, cfg.safe_action, cfg.stop_on_failure, cfg.score, flat
     )
     if cfg.validation_episodes:
-        policy.config.calibration = calibrate_stop(
+        stop, query, policy.config.calibration = calibrate_stop(
             policy, pre, post, env_cfg, cfg.validation_episodes, cfg.false_stop_rate
         )
-        policy.config.stop_threshold = policy.config.calibration["stop_threshold"]
-        policy.config.query_threshold = policy.config.calibration["query_threshold"]
+        policy.config.stop_threshold, policy.config.query_threshold = stop, query
     out = Path(cfg.output_dir)
     policy.save_pretrained(out)
     pre.save_pretrained(out)

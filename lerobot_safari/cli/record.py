@@ -124,7 +124,7 @@ class SafariRecordConfig:
     # takes over when the gate fires (`--active.*`); --dataset.num_episodes counts robot-requested demos.
     mode: str = "passive"
     # DART noise (action units, all 4 dims, clipped to [-1, 1]). 0.1 keeps the Fetch experts' success at
-    # 100% (pick-and-place) and ~90% (stack) while visibly widening the visited states.
+    # 100 percent (pick-and-place) and ~90 percent (stack) while visibly widening the visited states.
     dart_noise_std: float = 0.1
     # Append to an existing dataset at --dataset.root, continuing after its largest recorded seed (active:
     # continue the interrupted active phase in --active.output_dir).

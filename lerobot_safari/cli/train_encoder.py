@@ -152,24 +152,24 @@ def encode_ms_per_frame(model: SafariConvAutoencoder, frame: torch.Tensor, repea
 
 @torch.no_grad()
 def save_reconstruction_grid(
-    model: SafariConvAutoencoder, frames: torch.Tensor, path: Path, n: int = 8
+    model: SafariConvAutoencoder, frames: torch.Tensor, path: Path, n: int = 8, zoom: int = 3
 ) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    """A PNG of n held-out frames (top row) over their reconstructions (bottom row), each frame `zoom` x
+    enlarged (nearest neighbour) with a 2-pixel white gap."""
+    from PIL import Image
 
     pick = frames[torch.linspace(0, len(frames) - 1, min(n, len(frames))).long()]
-    recon = model(pick)
-    fig, axes = plt.subplots(2, len(pick), figsize=(1.1 * len(pick), 2.4), squeeze=False)
-    for j in range(len(pick)):
-        for i, img in enumerate((pick[j], recon[j])):
-            axes[i, j].imshow(img.permute(1, 2, 0).numpy())
-            axes[i, j].axis("off")
-    fig.suptitle("held-out frames (top) / reconstructions (bottom)", fontsize=8)
-    fig.subplots_adjust(left=0.01, right=0.99, bottom=0.01, top=0.88, wspace=0.05, hspace=0.05)
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
+    rows = torch.stack([pick, model(pick).clamp(0, 1)])  # (2, n, 3, H, W)
+    size, gap = pick.shape[-1] * zoom, 2
+    grid = torch.ones(3, 2 * size + gap, len(pick) * (size + gap) - gap)
+    for i in range(2):
+        for j in range(len(pick)):
+            img = rows[i, j].repeat_interleave(zoom, -1).repeat_interleave(zoom, -2)
+            grid[
+                :, i * (size + gap) : i * (size + gap) + size, j * (size + gap) : j * (size + gap) + size
+            ] = img
+    pixels = (grid.permute(1, 2, 0).numpy() * 255).round().astype(np.uint8)
+    Image.fromarray(pixels).save(path)
 
 
 def encoder_card(summary: dict) -> str:

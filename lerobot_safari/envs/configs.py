@@ -6,10 +6,7 @@ from lerobot.configs import FeatureType, PolicyFeature
 from lerobot.envs.configs import EnvConfig
 from lerobot.utils.constants import ACTION, OBS_ENV_STATE, OBS_IMAGE, OBS_STATE
 
-# Episode seeds reserved for testing: safari-record refuses them, lerobot-eval's default --seed=1000 uses them.
-TEST_SEED_START = 1000
-TEST_SEED_COUNT = 1000
-TEST_SEEDS = range(TEST_SEED_START, TEST_SEED_START + TEST_SEED_COUNT)
+from lerobot_safari.seeds import TEST_SEED_COUNT, TEST_SEED_START, TEST_SEEDS  # noqa: F401  (the env types' starts)
 
 
 def xyz(name: str) -> list[str]:

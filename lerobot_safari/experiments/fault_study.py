@@ -26,8 +26,7 @@ from lerobot_safari.evaluation import rollout_policy
 from lerobot_safari.experiments.made_by import made_by
 from lerobot_safari.experiments.seeds import seed_policy
 from lerobot_safari.experiments.stats import defined_median, mean_and_se, t_interval
-
-VALIDATION_SEED_START = 900  # validation starts: outside the demo seeds and outside the test range
+from lerobot_safari.seeds import FAULT_VALIDATION_SEED_START as VALIDATION_SEED_START
 
 
 @dataclass

@@ -43,11 +43,9 @@ from lerobot_safari.evaluation import rollout_policy
 from lerobot_safari.experiments.made_by import made_by
 from lerobot_safari.experiments.seeds import seed_policy
 from lerobot_safari.experiments.stats import auroc, defined_mean, defined_std, mean_and_se, t_interval
+from lerobot_safari.seeds import VALIDATION_SEED_START
 from lerobot_safari.training import load_frames
 
-VALIDATION_SEED_START = (
-    3000  # outside the test starts (1000-1999) and the tuning starts (2000+) of the studies
-)
 TUNING_OFFSET = 1_000_000  # --tune=true: every seed of the run far from the reported ones
 
 

@@ -23,7 +23,7 @@ TASK_NAMES = {
     "safari_fetch_pick_place": "pick-place",
     "safari_fetch_stack": "2-cube stack",
     "safari_sawyer_nut_peg": "nut-peg",
-    "safari_sawyer_push_vision": "push, 32x32 camera",
+    "safari_sawyer_push_vision": "push, camera",
 }
 
 
@@ -65,106 +65,195 @@ def link_text(source: Path) -> str:
     return (rel.parent if rel.name == "results.md" else rel).as_posix()
 
 
+class Links:
+    """Reference-style links of one generated block: `[n]` in a table row, `[n]: path` once below it, so that
+    every line of the front door stays short."""
+
+    def __init__(self):
+        self.paths: list[str] = []
+
+    def ref(self, source: Path) -> str:
+        path = repo_path(source)
+        if path not in self.paths:
+            self.paths.append(path)
+        return f"[{self.paths.index(path) + 1}]"
+
+    def definitions(self) -> list[str]:
+        return [f"[{n}]: {path}" for n, path in enumerate(self.paths, 1)]
+
+
+LINKS = Links()  # reset by headline_markdown
+
+
+def paired_cells(xs, ys) -> tuple[int, str, str]:
+    """(seeds, "mean (95% t-CI)", "wins / ties / losses") of the paired differences xs - ys, in points."""
+    p = paired_summary(xs, ys)
+    value = f"{signed(p['mean_diff'])} ({signed(p['ci95_low'])} .. {signed(p['ci95_high'])})"
+    return p["n"], value, f"{p['wins']}/{p['ties']}/{p['losses']}"
+
+
+def asking_row(task: str, gate: str, versus: dict, source: Path, note: str = "") -> str:
+    """One row of the asking table: a gate against PL and against ZERO (`versus`: name -> (xs, ys)), paired by
+    seed; "–" where a control was not run."""
+    cells, seeds = [], set()
+    for name in ("pl", "zero"):
+        if name in versus and len(versus[name][0]):
+            n, value, wtl = paired_cells(*versus[name])
+            seeds.add(n)
+            cells += [value, wtl]
+        else:
+            cells += ["–", "–"]
+    n = " / ".join(str(x) for x in sorted(seeds))
+    return f"| {task} | {gate} | {n}{note} | {' | '.join(cells)} | {LINKS.ref(source)} |"
+
+
 def paired_row(label: str, task: str, xs, ys, source: Path, note: str = "") -> str:
     p = paired_summary(xs, ys)
     value = f"{signed(p['mean_diff'])} ({signed(p['ci95_low'])} .. {signed(p['ci95_high'])})"
     return (
-        f"| {label} | {task} | {p['n']} | {value} | {p['wins']} / {p['ties']} / {p['losses']} | "
-        f"[{link_text(source)}]({repo_path(source)}){note} |"
+        f"| {label} | {task} | {p['n']}{note} | {value} | {p['wins']} / {p['ties']} / {p['losses']} | "
+        f"{LINKS.ref(source)} |"
     )
 
 
-def table1_rows(baseline: str, label: str, root: Path) -> list[str]:
+def table1_rows(root: Path) -> list[str]:
+    """Table I (state tasks): the paper's gate against PL and ZERO per task; a seed whose AL run ended incomplete
+    counts as run, and a labelled sensitivity row leaves it out."""
     rows = []
     for task in ("safari_fetch_pick_place", "safari_fetch_stack", "safari_sawyer_nut_peg"):
         folder = root / "table1" / task
         seeds = seed_files(folder)
-        xs, ys, incomplete = paired_points(seeds, seeds, "al", baseline)
-        rows.append(paired_row(label, TASK_NAMES[task], xs, ys, folder / "results.md"))
+        versus = {b: paired_points(seeds, seeds, "al", b)[:2] for b in ("pl", "zero")}
+        incomplete = max(paired_points(seeds, seeds, "al", b)[2] for b in ("pl", "zero"))
+        rows.append(asking_row(TASK_NAMES[task], "paper's", versus, folder / "results.md"))
         if incomplete:
-            xs, ys, _ = paired_points(seeds, seeds, "al", baseline, keep_incomplete=False)
-            note = f" (sensitivity: without the {incomplete} seed(s) whose AL run ended incomplete)"
-            rows.append(paired_row(label, TASK_NAMES[task], xs, ys, folder / "results.md", note))
+            kept = {
+                b: paired_points(seeds, seeds, "al", b, keep_incomplete=False)[:2] for b in ("pl", "zero")
+            }
+            gate = "paper's, sensitivity"
+            rows.append(asking_row(TASK_NAMES[task], gate, kept, folder / "results.md"))
+        if (
+            task == "safari_sawyer_nut_peg"
+            and seeds
+            and all("al_restart_policy_step" in s["methods"] for s in seeds)
+        ):
+            # the gate judged against the policy's own u per step
+            versus = {b: paired_points(seeds, seeds, "al_restart_policy_step", b)[:2] for b in ("pl", "zero")}
+            gate = "restart, own u per step"
+            rows.append(asking_row(TASK_NAMES[task], gate, versus, folder / "policy_step_reference.md"))
     return rows
 
 
+TABLE_HEAD = [
+    "| comparison | task | seeds | difference in points (95% t-CI) | wins / ties / losses | stored results |",
+    "|---|---|---|---|---|---|",
+]
+ASKING_HEAD = [
+    "| task | gate | seeds | AL − PL (95% t-CI) | w / t / l | AL − ZERO (95% t-CI) | w / t / l | results |",
+    "|---|---|---|---|---|---|---|---|",
+]
+
+
 def headline_markdown(root: Path = RESULTS) -> str:
-    """The README's headline table, from the stored results under `root`."""
-    head = [
-        "AL: demos the robot asked for (its uncertainty gate); PL: passive demos; ZERO: full expert demos from the same",
-        "perturbed starts; equal demo counts; γ: the share asked for. Hybrid: eq. (1) against BC, same networks. DAgger: a",
-        "LeRobot ACT fine-tuned on the expert's takeovers when SAFARI asked, against the same expert frames spent otherwise.",
-        "Success in points, paired by seed; the AL rows use the paper's gate unless they name another; AL (restart):"
-        " when it asks, the expert demonstrates the episode from its start.",
-        "",
-        "| result | task | seeds | difference in points (95% t-CI) | wins / ties / losses | stored results |",
-        "|---|---|---|---|---|---|",
-    ]
-    rows = table1_rows("pl", "AL − PL", root) + table2_rows("pl", "PL", root)
-    rows += table1_rows("zero", "AL − ZERO", root)
-    nut = root / "table1" / "safari_sawyer_nut_peg"  # the gate judged against the policy's own u per step
-    nut_seeds = seed_files(nut)
-    if nut_seeds and all("al_restart_policy_step" in s["methods"] for s in nut_seeds):
-        xs, ys, _ = paired_points(nut_seeds, nut_seeds, "al_restart_policy_step", "zero")
-        rows.append(paired_row("AL (restart, u per step vs the policy's own) − ZERO", TASK_NAMES[nut.name], xs, ys,
-                               nut / "policy_step_reference.md"))  # fmt: skip
-    rows += table2_rows("zero", "ZERO", root)
+    """The README's headline, grouped by the question each result answers, from the stored results under `root`."""
+    global LINKS
+    LINKS = Links()
+    asking = table1_rows(root) + table2_rows(root)
+    hybrid_rows = []
     for task in ("safari_fetch_pick_place", "safari_fetch_stack", "safari_sawyer_nut_peg"):
         folder = root / "table3" / task / "test"
         seeds = seed_files(folder)
         hybrid = next(m for m in seeds[0]["methods"] if m != "bc")
         xs, ys, _ = paired_points(seeds, seeds, hybrid, "bc")
-        rows.append(paired_row("hybrid − BC", TASK_NAMES[task], xs, ys,
-                               folder / "results.md"))  # fmt: skip
-    rows += dagger_rows(root)
-    lines = head + rows + ["", failure_prediction_line(root), *judge_lines(root), speed_line(root)]
+        hybrid_rows.append(paired_row("hybrid − BC", TASK_NAMES[task], xs, ys, folder / "results.md"))
+    dagger, dagger_notes = dagger_rows(root)
+    lines = [
+        "**Does asking beat passive demos (PL) and full expert demos (ZERO)?** AL: the demos the robot asked for",
+        "(its uncertainty gate); PL: passive demos; ZERO: full expert demos from the same perturbed starts; γ: the",
+        "share asked for (camera task: 32x32 frames); restart: when it asks, the expert demonstrates the episode from",
+        "its start; sensitivity: the row above without the seeds whose AL run ended incomplete (counted as run there).",
+        "Success differences in points, paired by seed, at equal demo counts (DAgger below: equal expert frames).",
+        "",
+        *ASKING_HEAD,
+        *asking,
+        "",
+        "**Does hybrid acting (eq. 1) beat BC?** The same networks, with and without the plan's correction.",
+        "",
+        *TABLE_HEAD,
+        *hybrid_rows,
+        "",
+        "**Does the judge beat a kNN distance and a person taking over at random?** Robot-gated DAgger: a LeRobot",
+        "ACT fine-tuned on the expert's takeovers when SAFARI asked, against the same expert frames spent otherwise.",
+        "",
+        *TABLE_HEAD,
+        *dagger,
+        *([""] + dagger_notes if dagger_notes else []),
+        "",
+        *judge_table(root),
+        "",
+        *failure_prediction_lines(root),
+        "",
+        *speed_lines(root),
+        "",
+        *LINKS.definitions(),
+    ]
     return "\n".join(lines)
 
 
 # The uncertainty-gated methods of Table II by their README names: the paper's takeovers, and the expert
 # demonstrating the episode from its start when the gate fires.
 GATE_LABELS = {"al": "AL", "al_restart": "AL (restart)"}
+GATE_NAMES = {"al": "paper's", "al_restart": "restart"}
 
 
-def table2_rows(baseline: str, name: str, root: Path) -> list[str]:
-    """Table II (push from the camera): each gate at gamma 0.5 and 0.8 against `baseline` ("pl" or "zero", shown
-    as `name`) at the same gamma (PL: gamma 0), paired by seed. From the full-power table (table2/full_power/:
-    every method, one folder; both gates) once its command has written results.md; until then from the 5-seed
-    table (one gate, the method its gamma runs were made with) and its ZERO control."""
+def table2_rows(root: Path) -> list[str]:
+    """Table II (push from the camera): each gate at gamma 0.5 and 0.8 against PL (gamma 0) and ZERO at the same
+    gamma, paired by seed. From the full-power table (table2/full_power/: every method, one folder; both gates)
+    once its command has written results.md; until then from the 5-seed table (one gate, the method its gamma
+    runs were made with) and its ZERO control."""
     full = root / "table2" / "full_power"
     push = root / "table2" / "safari_sawyer_push_vision"
-    control = "gamma_0" if baseline == "pl" else baseline + "_gamma_{}"  # {}: gamma
     if (full / "results.md").exists():
-        a = b = seed_files(full)
-        source = full / "results.md"
-        pairs = [(gate, gate + "_gamma_{}", control) for gate in GATE_LABELS]
+        seeds = seed_files(full)
+        runs = {"pl": (seeds, seeds), "zero": (seeds, seeds)}
+        sources = {"pl": full / "results.md", "zero": full / "results.md"}
+        gates = [
+            (gate, gate + "_gamma_{}", {"pl": "gamma_0", "zero": "zero_gamma_{}"}) for gate in GATE_LABELS
+        ]
     else:
-        a = seed_files(push)
-        b = a if baseline == "pl" else seed_files(root / "table2" / "zero_control")
-        source = push / "results.md" if baseline == "pl" else root / "table2" / "gate_vs_zero.md"
-        pairs = [
-            (
-                a[0]["methods"]["gamma_0.5"]["method"],
-                "gamma_{}",
-                "gamma_0" if baseline == "pl" else "gamma_{}",
-            )
+        seeds = seed_files(push)
+        runs = {"pl": (seeds, seeds), "zero": (seeds, seed_files(root / "table2" / "zero_control"))}
+        sources = {"pl": push / "results.md", "zero": root / "table2" / "gate_vs_zero.md"}
+        gates = [
+            (seeds[0]["methods"]["gamma_0.5"]["method"], "gamma_{}", {"pl": "gamma_0", "zero": "gamma_{}"})
         ]
     rows = []
-    for gate, run, other in pairs:
+    for gate, run, controls in gates:
         for gamma in ("0.5", "0.8"):
-            xs, ys, short = paired_points(a, b, run.format(gamma), other.format(gamma))
-            note = f" (counted as run: {short} seed(s) with a run that ended incomplete)" if short else ""
-            label = f"{GATE_LABELS[gate]} − {name}, γ = {gamma}"
-            rows.append(paired_row(label, TASK_NAMES[push.name], xs, ys, source, note))
+            versus, short = {}, 0
+            for b, control in controls.items():
+                xs, ys, n_short = paired_points(*runs[b], run.format(gamma), control.format(gamma))
+                versus[b], short = (xs, ys), max(short, n_short)
+            note = "*" if short else ""
+            label = f"{GATE_NAMES[gate]}, γ = {gamma}"
+            if sources["pl"] == sources["zero"]:
+                rows.append(asking_row(TASK_NAMES[push.name], label, versus, sources["pl"], note))
+            else:  # the 5-seed table and its ZERO control: one row each, each with its own source
+                rows.append(
+                    asking_row(TASK_NAMES[push.name], label, {"pl": versus["pl"]}, sources["pl"], note)
+                )
+                rows.append(
+                    asking_row(TASK_NAMES[push.name], label, {"zero": versus["zero"]}, sources["zero"], note)
+                )
     return rows
 
 
-def dagger_rows(root: Path) -> list[str]:
+def dagger_rows(root: Path) -> tuple[list[str], list[str]]:
     """Robot-gated DAgger for a LeRobot ACT (docs/results/judge/dagger/<task>/): the ACT fine-tuned on the
     judge's takeovers against each other arm, at equal expert frames, paired by seed; a folder
     <task>_<gate_threshold> holds an earlier test attempt with that query threshold rule. A run still in progress
     (seed files, no report yet) is not shown until its command has written results.md."""
-    rows = []
+    rows, notes = [], []
     folders = sorted(f for f in (root / "judge" / "dagger").glob("*") if (f / "results.md").exists())
     for task, folder in [(t, f) for t in TASK_NAMES for f in folders if f.name.startswith(t)]:
         rule = folder.name.removeprefix(task).removeprefix("_")
@@ -172,20 +261,30 @@ def dagger_rows(root: Path) -> list[str]:
         if rule:
             seeds = [s for s in seeds if s["arms"]["judge"].get("gate_threshold") == rule]
         short = sum(bool(s["arms"]["judge"].get("incomplete")) for s in seeds)
-        note = (
-            f" (counted as run: {short} seed(s) whose judge fell short of the frame budget)" if short else ""
-        )
+        mark = "*" * (len(notes) + 1) if short else ""
+        if short:
+            notes.append(
+                f"{mark} counted as run: {short} seed(s) whose judge fell short of the frame budget "
+                f"({TASK_NAMES[task]}{f', `{rule}`' if rule else ''})."
+            )
         for other, name in (("random", "random takeovers"), ("zero", "ZERO"), ("pl", "PL")):
             pairs = [(100 * s["arms"]["judge"]["success"], 100 * s["arms"][other]["success"])
                      for s in seeds if other in s["arms"]]  # fmt: skip
             if pairs:
                 xs, ys = zip(*pairs, strict=True)
-                label = f"ACT + judge-gated DAgger{f' (earlier test attempt: `{rule}`)' if rule else ''} − ACT + {name}"
-                rows.append(paired_row(label, TASK_NAMES[task], xs, ys, folder / "results.md", note))
-    return rows
+                label = f"judge{f' (`{rule}`, earlier)' if rule else ''} − {name}"
+                rows.append(paired_row(label, TASK_NAMES[task], xs, ys, folder / "results.md", mark))
+    return rows, notes
 
 
-def failure_prediction_line(root: Path) -> str:
+def mean_ci(x, scale: float = 1.0, digits: int = 2) -> str:
+    """mean (95% t-CI) of the defined values of x, scaled."""
+    x = [scale * v for v in x if v == v]
+    low, high = t_interval(x)
+    return f"{np.mean(x):.{digits}f} ({low:.{digits}f} .. {high:.{digits}f})"
+
+
+def failure_prediction_lines(root: Path) -> list[str]:
     """Fig. 5B at T = 5: AUROC of episode-max u for failure, and the conformal stop's recall and false stops."""
     folder = root / "fig5b"
     seeds = [s["T"]["5"] for s in seed_files(folder)]
@@ -193,61 +292,60 @@ def failure_prediction_line(root: Path) -> str:
     conformal = [s["conformal"] for s in seeds]
     recall = [c["recall"] for c in conformal]
     false_stops = [(c["precision_den"] - c["tp"]) / c["successes"] for c in conformal]
-
-    def mean_ci(x) -> str:
-        low, high = t_interval(x)
-        return f"{np.mean(x):.2f} ({low:.2f} .. {high:.2f})"
-
-    return (
-        f"Failure prediction (pick-place, T = 5, {len(seeds)} seeds, [fig5b]({repo_path(folder / 'results.md')})): "
-        f"AUROC of episode-max u {mean_ci(auc)}; the conformal stop (≤ 10 % of validation successes) stops "
-        f"{mean_ci(recall)} of the failures and {mean_ci(false_stops)} of the test successes."
-    )
+    return [
+        f"**Does u predict SAFARI's own failures?** Pick-place, T = 5, {len(seeds)} seeds "
+        f"({LINKS.ref(folder / 'results.md')}): AUROC of episode-max u {mean_ci(auc)};",
+        f"the conformal stop (≤ 10 % of validation successes) stops {mean_ci(recall)} of the failures and",
+        f"{mean_ci(false_stops)} of the test successes.",
+    ]
 
 
-def judge_lines(root: Path) -> list[str]:
-    """The judge of a LeRobot ACT (docs/results/judge/<task>/): the actors' success, and per score its AUROC
-    over the first 20 steps (matched horizon) and the conformal stop's in-time warnings and false stops."""
-    lines = []
+# The judge's scores the headline compares, by their stored names.
+JUDGE_SCORES = (("u_bc", "u"), ("u_intent", "u along ACT's chunk"), ("knn", "kNN distance"))
+
+
+def judge_table(root: Path) -> list[str]:
+    """The judge of a LeRobot ACT (docs/results/judge/<task>/): per task the actors' success, and per score its
+    AUROC over the first 20 steps (matched horizon) and the conformal stop's in-time warnings and false stops."""
+    rows, solved = [], []
     for task in TASK_NAMES:
         folder = root / "judge" / task
         seeds = seed_files(folder)
         if not seeds:
             continue
-
-        def mean_ci(x, scale: float = 1.0, digits: int = 2) -> str:
-            x = [scale * v for v in x if v == v]
-            low, high = t_interval(x)
-            return f"{np.mean(x):.{digits}f} ({low:.{digits}f} .. {high:.{digits}f})"
-
         actor = [s["actors"]["actor"] for s in seeds]
         bc = [s["actors"]["bc"] for s in seeds]
-        parts = []
-        for score, name in (("u_bc", "u"), ("u_intent", "u along ACT's own chunk"), ("knn", "kNN distance")):
-            entries = [a["scores"][score] for a in actor]
-            parts.append(
-                f"{name}: AUROC over the first 20 steps {mean_ci([e['auroc_first_20'] for e in entries])}, "
-                f"in-time warnings {mean_ci([e['stop']['in_time'] for e in entries])}, false stops "
-                f"{mean_ci([e['stop']['false_stops'] for e in entries])}"
-            )
-        lines.append(
-            f"SAFARI judging a LeRobot ACT ({TASK_NAMES[task]}, {len(seeds)} seeds, "
-            f"[judge/{task}]({repo_path(folder / 'results.md')})): ACT solves "
-            f"{mean_ci([a['success'] for a in actor], 100, 1)} %, SAFARI's BC head on the same demos "
-            f"{mean_ci([b['success'] for b in bc], 100, 1)} %; " + "; ".join(parts) + "."
+        solved.append(
+            f"- success alone, {TASK_NAMES[task]}: ACT {mean_ci([a['success'] for a in actor], 100, 1)} %, SAFARI's BC head "
+            f"{mean_ci([b['success'] for b in bc], 100, 1)} % ({len(seeds)} seeds, {LINKS.ref(folder / 'results.md')})."
         )
-    return lines
+        for score, name in JUDGE_SCORES:
+            entries = [a["scores"][score] for a in actor]
+            rows.append(
+                f"| {TASK_NAMES[task]} | {name} | {mean_ci([e['auroc_first_20'] for e in entries])} | "
+                f"{mean_ci([e['stop']['in_time'] for e in entries])} | "
+                f"{mean_ci([e['stop']['false_stops'] for e in entries])} |"
+            )
+    return [
+        "SAFARI judging a LeRobot ACT, each score calibrated on the same validation rollouts:",
+        "",
+        "| task | score | AUROC, first 20 steps | in-time warnings | false stops |",
+        "|---|---|---|---|---|",
+        *rows,
+        "",
+        *solved,
+    ]
 
 
-def speed_line(root: Path) -> str:
+def speed_lines(root: Path) -> list[str]:
     path = root / "speed" / "results.json"
     ms = json.loads(path.read_text())["ms"]
     hybrid = next(v for k, v in ms.items() if k.startswith("SAFARI hybrid (default"))
     bc = next(v for k, v in ms.items() if k.startswith("SAFARI beta=0"))
-    return (
-        f"Speed (batch 1, one CPU thread, [speed/results.json]({repo_path(path)})): the hybrid action "
-        f"{hybrid:.2f} ms per `select_action`, BC with u every step {bc:.2f} ms."
-    )
+    return [
+        f"**Speed** (batch 1, one CPU thread, {LINKS.ref(path)}): the hybrid action {hybrid:.2f} ms per "
+        f"`select_action`, BC with u every step {bc:.2f} ms."
+    ]
 
 
 def study_index(root: Path = RESULTS) -> list[tuple[str, str]]:
@@ -272,7 +370,7 @@ def results_index(root: Path = RESULTS) -> str:
         "",
         "## Headline",
         "",
-        headline_markdown(root).replace("](docs/results/", "]("),
+        headline_markdown(root).replace("]: docs/results/", "]: "),
         "",
         "## Every study",
         "",
@@ -300,10 +398,11 @@ def quickstart_markdown(root: Path = RESULTS) -> str:
     ]
     active = run.get("active_round", {}).get("al_vs", {})
     lines = [
-        f"Stored run ([{link_text(path)}]({repo_path(path)}), {run['wall_s']:.0f} s on 2 cores; "
-        f"{len(seeds)} seeds × {run['config']['n_test']} own test starts). A rerun of this code here gives these numbers "
-        "(seeded; CPU kernels pinned to AVX2 so that other x86-64 CPUs compute the same, unverified off this "
-        "machine); other seeds would land anywhere in the 95% t-CIs, which 3 seeds leave wide.",
+        f"Stored run ([{link_text(path)}]({repo_path(path)}), {run['wall_s']:.0f} s on 2 cores;",
+        f"{len(seeds)} seeds × {run['config']['n_test']} own test starts). A rerun here gives these numbers (seeded;"
+        " CPU kernels pinned to AVX2",
+        "so that other x86-64 CPUs compute the same, unverified off this machine); other seeds would land anywhere",
+        "in the 95% t-CIs, which 3 seeds leave wide.",
         "",
         "| comparison | difference in points (95% t-CI) | wins / ties / losses |",
         "|---|---|---|",

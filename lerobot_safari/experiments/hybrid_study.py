@@ -25,6 +25,7 @@ from lerobot_safari.evaluation import rollout_policy
 from lerobot_safari.experiments.made_by import made_by
 from lerobot_safari.experiments.seeds import seed_policy
 from lerobot_safari.experiments.stats import mean_and_se, paired_summary
+from lerobot_safari.seeds import TUNING_SEED_START
 
 TRUST = {"planner_init_std": 0.1, "planner_min_std": 0.02, "planner_action_clip": 0.3}
 WIDE = {"planner_init_std": 1.0, "planner_min_std": 0.05, "planner_action_clip": 2.0}  # the paper's sampling
@@ -71,7 +72,6 @@ VARIANTS = {
         "planner": "gradient", **RESIDUAL_TRAJ, "beta": 0.2, "planner_iterations": 5, "planner_lr": 0.05, **TRUST,
     },
 }  # fmt: skip
-TUNING_SEED_START = TEST_SEED_START + TEST_SEED_COUNT  # 2000: starts outside the reserved test range
 
 
 @dataclass

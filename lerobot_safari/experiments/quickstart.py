@@ -45,7 +45,7 @@ class QuickstartConfig:
     # The task; its perturb_steps apply to the test episodes only (demos start from the nominal reset).
     env: SafariFetchPickPlaceEnv = field(default_factory=lambda: SafariFetchPickPlaceEnv(perturb_steps=10))
     policy: SafariConfig = field(default_factory=lambda: SafariConfig(device="cpu"))
-    # Training demos per seed: 20 is where BC is far from saturated on this task (platform.md: ~60-70%).
+    # Training demos per seed: 20 is where BC is far from saturated on this task (platform.md: ~60-70 percent).
     n_demos: int = 20
     # Held-out demos per seed, never trained on, for calibrating the thresholds.
     n_heldout: int = 4
@@ -123,12 +123,10 @@ def run_seed(cfg: QuickstartConfig, k: int, test_seeds: list[int]) -> dict:
     policy.save_pretrained(policy_dir)
     pre.save_pretrained(policy_dir)
     post.save_pretrained(policy_dir)
-    beta = policy.config.beta
-    runs = {}
-    for method, method_beta in (("hybrid", beta), ("bc", 0.0)):
-        policy.config.beta = method_beta
-        runs[method] = rollout_policy(policy, pre, post, cfg.env, test_seeds, progress=False)
-    policy.config.beta = beta
+    runs = {
+        method: rollout_policy(policy, pre, post, cfg.env, test_seeds, progress=False, beta=beta)
+        for method, beta in (("hybrid", policy.config.beta), ("bc", 0.0))
+    }
     return {
         "seed": k,
         "train_episodes": train_eps,

@@ -18,12 +18,11 @@ from lerobot.envs.configs import EnvConfig
 from lerobot.policies.factory import make_pre_post_processors
 
 from lerobot_safari.envs.configs import TEST_SEED_START, SafariFetchPickPlaceEnv
-from lerobot_safari.evaluation import rollout_policy, validation_stop_threshold
+from lerobot_safari.evaluation import rollout_policy, validation_rollouts, validation_stop_threshold
 from lerobot_safari.experiments.made_by import made_by
 from lerobot_safari.experiments.stats import t_interval
 from lerobot_safari.modeling_safari import SafariPolicy
-
-VALIDATION_SEED_START = 3000
+from lerobot_safari.seeds import VALIDATION_SEED_START
 
 
 def stop_scores(traces: list[list[float]], success: list[bool], threshold: float) -> dict:
@@ -44,27 +43,33 @@ def stop_scores(traces: list[list[float]], success: list[bool], threshold: float
 def study_policy(
     path: Path, k: int, env_cfg: EnvConfig, n_validation: int, n_test: int, alpha: float
 ) -> dict:
-    policy = SafariPolicy.from_pretrained(path)
-    policy.config.stop_on_failure = False  # every episode runs to its end; the rules are scored on its trace
+    policy = SafariPolicy.from_pretrained(path)  # every episode runs to its end: the rules score its trace
     policy.require_calibration("be scored as a stop")
     pre, post = make_pre_post_processors(policy.config, pretrained_path=str(path))
     first_validation = VALIDATION_SEED_START + k * n_validation
     validation = list(range(first_validation, first_validation + n_validation))
-    conformal, n_solved = validation_stop_threshold(policy, pre, post, env_cfg, validation, alpha)
+    conformal, n_solved = validation_stop_threshold(
+        validation_rollouts(policy, pre, post, env_cfg, validation), alpha
+    )
     first_test = TEST_SEED_START + k * n_test
     torch.manual_seed(first_test)
     test = rollout_policy(
-        policy, pre, post, env_cfg, list(range(first_test, first_test + n_test)), progress=False
+        policy,
+        pre,
+        post,
+        env_cfg,
+        list(range(first_test, first_test + n_test)),
+        progress=False,
+        stop_on_failure=False,
     )
     traces, success = [r.uncertainty for r in test], [r.success for r in test]
-    policy.config.failure_rule = "factor"
     return {
         "policy": str(path),
         "beta": policy.config.beta,
         "test_seeds": [first_test, first_test + n_test - 1],
         "validation_successes": n_solved,
         "test_success": float(np.mean(success)),
-        "factor": stop_scores(traces, success, policy.failure_threshold),
+        "factor": stop_scores(traces, success, policy.judge.stop_level("factor")),
         "conformal": stop_scores(traces, success, conformal),
     }
 

@@ -3,25 +3,8 @@
 import logging
 import os
 
-from lerobot_safari_launch import PINNED_KERNELS  # set by the studies' console scripts before torch starts
-
-
-def silence_dataset_progress() -> None:
-    """No "Map" progress bar per committed or loaded episode. `datasets.disable_progress_bars()` alone does not
-    last: LeRobot's `SuppressProgressBars` re-enables the bars on exit. The datasets library's environment
-    switch (HF_DATASETS_DISABLE_PROGRESS_BARS) has priority over both; it is read at import, so it is set here
-    on the module that holds it."""
-    import importlib
-    import warnings
-
-    import datasets
-
-    hf_tqdm = importlib.import_module(
-        "datasets.utils.tqdm"
-    )  # the module (datasets.utils.tqdm is also a class)
-    hf_tqdm.HF_DATASETS_DISABLE_PROGRESS_BARS = True
-    datasets.disable_progress_bars()
-    warnings.filterwarnings("ignore", message="Cannot enable progress bars")
+from lerobot_safari.kernels import PINNED_KERNELS  # set by the studies' console scripts before torch starts
+from lerobot_safari.quiet import silence_dataset_progress
 
 
 def init_worker(level: int = logging.INFO) -> None:

@@ -35,7 +35,7 @@ import numpy as np
 from lerobot.utils.constants import OBS_ENV_STATE, OBS_STATE
 from tqdm import tqdm
 
-from lerobot_safari.calibration import solved_reference_level
+from lerobot_safari.calibration import level, solved_reference_level
 from lerobot_safari.configuration_safari import SafariConfig
 from lerobot_safari.envs.configs import TEST_SEEDS
 from lerobot_safari.normalization import INSTANCE_SCALE_DIMS
@@ -63,6 +63,7 @@ from lerobot_safari.record.gates import (
 )
 from lerobot_safari.record.loop import Devices, EpisodeRecord, run_episode, sim_devices, write_episode
 from lerobot_safari.record.roles import BCHeadActor, make_roles  # noqa: F401  (BCHeadActor: re-exported)
+from lerobot_safari.seeds import REFERENCE_SEED_OFFSET
 
 STATE_FILE = "active_state.json"
 ACTORS = ("bc", "hybrid")
@@ -70,7 +71,6 @@ DEMO_FROM = ("query", "start")
 PREFIXES = ("drop", "relabel")
 # The policy's own reference episodes (active.step_reference_episodes) start at seed + this: far from the demo,
 # active and test starts of every experiment seed.
-REFERENCE_SEED_OFFSET = 5_000_000
 
 
 @dataclass
@@ -300,7 +300,7 @@ def solved_threshold(
         if heldout_u is None:
             raise ValueError("active.solved_reference_pool needs the held-out frames' u (heldout_frame_u)")
         solved = [heldout_u, *solved]
-    return config.u_thr * solved_reference_level(np.concatenate(solved), config.heldout_quantile)
+    return level(config.u_thr, solved_reference_level(np.concatenate(solved), config.heldout_quantile))
 
 
 def make_gate(
@@ -311,10 +311,10 @@ def make_gate(
     if active.gate == "uncertainty":
         # active.solved_reference: the policy's own successes set the scale, else a fixed or the judge's threshold
         base = solved if solved is not None else active.query_threshold or bundle.policy.query_threshold
-        threshold = scale * base
+        threshold = level(scale, base)
         steps = None
         if active.step_reference_window:
-            steps = scale * bundle.policy.config.u_thr * np.asarray(bundle.step_reference, dtype=float)
+            steps = level(scale * bundle.policy.config.u_thr, np.asarray(bundle.step_reference, dtype=float))
         return UncertaintyGate(threshold, active.grace_steps, active.start_relative, steps)
     if active.gate == "zero":
         return ZeroGate()
@@ -680,10 +680,9 @@ def policy_step_reference(s: ActiveSession, bundle: SafariBundle) -> list[float]
     """u per step of the acting SAFARI policy's own solved sim episodes (`calibration.traces_step_reference`),
     from starts `s.seed + REFERENCE_SEED_OFFSET ...` (seeded: the same for every checkpoint and on resume);
     None when it solves none."""
-    import torch
 
     from lerobot_safari.calibration import traces_step_reference
-    from lerobot_safari.evaluation import rollout_policy
+    from lerobot_safari.evaluation import validation_rollouts
 
     if s.env_cfg is None:
         raise ValueError(
@@ -699,17 +698,8 @@ def policy_step_reference(s: ActiveSession, bundle: SafariBundle) -> list[float]
     seeds = list(range(first, first + s.active.step_reference_episodes))
     if set(seeds) & set(TEST_SEEDS):
         raise ValueError(f"the reference episodes' seeds {seeds[0]}..{seeds[-1]} overlap the test seeds")
-    kept = policy.config.beta, policy.config.stop_on_failure
-    if s.active.actor == "bc":
-        policy.config.beta = 0.0  # the BC head alone, as it acts in the phase
-    policy.config.stop_on_failure = False  # episodes run to their end
-    try:
-        torch.manual_seed(first)  # the hybrid planner's samples
-        results = rollout_policy(
-            policy, bundle.preprocessor, bundle.postprocessor, s.env_cfg, seeds, progress=False
-        )
-    finally:
-        policy.config.beta, policy.config.stop_on_failure = kept
+    beta = 0.0 if s.active.actor == "bc" else None  # the BC head alone, as it acts in the phase
+    results = validation_rollouts(policy, bundle.preprocessor, bundle.postprocessor, s.env_cfg, seeds, beta)
     solved = [r.uncertainty for r in results if r.success and r.uncertainty]
     steps = traces_step_reference(solved, s.active.step_reference_window, policy.config.heldout_quantile)
     return None if steps is None else steps.tolist()

@@ -13,6 +13,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from lerobot_safari.calibration import level
 from lerobot_safari.configuration_safari import SafariConfig
 from lerobot_safari.modeling_safari import SafariPolicy
 from lerobot_safari.record.roles import ensemble_disagreement
@@ -137,8 +138,8 @@ def train_bundle(
         heldout = load_frames(repo_id, root, heldout_eps, config, trained.preprocessor)
         with torch.no_grad():
             disagreement = ensemble_disagreement(members, heldout)
-        level = torch.quantile(disagreement.double(), config.heldout_quantile).item()
-        bundle.ensemble, bundle.ensemble_threshold = members[1:], config.u_thr * level
+        quantile = torch.quantile(disagreement.double(), config.heldout_quantile).item()
+        bundle.ensemble, bundle.ensemble_threshold = members[1:], level(config.u_thr, quantile)
     return bundle
 
 

@@ -12,6 +12,7 @@ from lerobot_safari.configuration_safari import SafariConfig
 from lerobot_safari.envs.configs import TEST_SEED_COUNT, TEST_SEED_START, SafariFetchPickPlaceEnv
 from lerobot_safari.experiments.launch import SubmititConfig, check_launcher
 from lerobot_safari.record.active import ActiveConfig
+from lerobot_safari.seeds import DEMO_SEED_START, TUNING_SEED_OFFSET  # noqa: F401
 
 # method -> how its extra demos are collected: ("passive" | "dart", {}) or ("active", ActiveConfig overrides);
 # "train_seed_offset" in the dict shifts the final training's seed (default 0: every method of a seed alike).
@@ -29,7 +30,7 @@ METHODS = {
     "al_pool": ("active", {"gate": "uncertainty", "demo_from": "start", "pool": 4}),
     # DAgger's relabelling: the policy's frames before the takeover join the demo, labelled by the expert.
     "al_relabel": ("active", {"gate": "uncertainty", "prefix": "relabel"}),
-    # Each failed episode without a query lowers the query threshold by 20 % (a stalled gate recovers).
+    # Each failed episode without a query lowers the query threshold by 20 percent (a stalled gate recovers).
     "al_miss": ("active", {"gate": "uncertainty", "miss_decay": 0.8}),
     # u against the u typical at that point of the held-out demos (+-5 steps): a phase where u is high in every
     # episode (nut-peg's grasp) no longer asks by itself.
@@ -70,10 +71,7 @@ NOISE_FLOOR = ("pl_retrain", "pl")
 EXPERIMENTS = ("table1", "fig5a", "table2")
 
 
-DEMO_SEED_START = 10_000  # experiment seed k records its demos from seeds 10_000 + 1000 k onwards
-
-
-TUNING_SEED_OFFSET = 1_000_000  # tuning experiments: demo and test seeds far from the reported ones
+# experiment seed k records its demos from DEMO_SEED_START + 1000 k onwards; tuning runs at TUNING_SEED_OFFSET
 
 
 REPO_ID = "local/safari_table1"

@@ -68,12 +68,12 @@ def recorded_seeds(root: Path) -> list[int]:
 def train_final(cfg: ExperimentConfig, root: Path, seed: int):
     """SAFARI on every demo at `root` (normalization from them), acting with its BC head (beta = 0)."""
     config = copy.deepcopy(cfg.policy)
+    config.beta = 0.0  # a BC policy: it acts with its BC head
     meta = LeRobotDatasetMetadata(REPO_ID, root=root)
     episodes = list(range(meta.total_episodes))
     policy, pre, post = make_policy_for_dataset(config, meta, seed=seed, train_episodes=episodes)
     data = load_transitions(REPO_ID, root, episodes, config, pre)
     train_policy(policy, data, cfg.final_train_steps, cfg.batch_size, seed=seed, progress=False)
-    policy.config.beta = 0.0
     return policy, pre, post
 
 

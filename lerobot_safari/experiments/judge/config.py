@@ -10,15 +10,14 @@ from lerobot.envs.configs import EnvConfig
 from lerobot_safari.configuration_safari import SafariConfig
 from lerobot_safari.envs.configs import TEST_SEED_COUNT, SafariFetchPickPlaceEnv
 from lerobot_safari.experiments.launch import SubmititConfig, check_launcher
-
-VALIDATION_SEED_START = 3000  # outside the test starts (1000-1999); the conformal stop's rollouts
-TUNING_OFFSET = 1_000_000  # --tune=true: every seed of the run far from the reported ones
+from lerobot_safari.seeds import TUNING_SEED_OFFSET as TUNING_OFFSET  # noqa: F401  (--tune=true)
+from lerobot_safari.seeds import VALIDATION_SEED_START  # noqa: F401
 
 # The actor: LeRobot's ACT sized for 2 CPU cores (the default ACT costs ~6.5 s per update here), trained as
 # chosen on tuning seeds (the highest mean success, ties to fewer steps:
 # docs/results/judge_tune/safari_fetch_pick_place/results.md): the environment state normalized (ACT's default
-# normalization_mapping has no ENV entry, so observation.environment_state reaches the transformer raw: 32 %
-# vs 78 % solved there), no VAE (scripted demos are unimodal), chunks of 10 with n_action_steps 1 (it
+# normalization_mapping has no ENV entry, so observation.environment_state reaches the transformer raw: 32 percent
+# vs 78 percent solved there), no VAE (scripted demos are unimodal), chunks of 10 with n_action_steps 1 (it
 # re-plans every step), lr 3e-4, 4000 steps.
 ACT_FIELDS = {
     "dim_model": 64,

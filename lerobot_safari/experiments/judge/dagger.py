@@ -83,7 +83,7 @@ class DaggerStudyConfig(ActorStudyConfig):
     # max(the judge's own threshold, u_thr x the heldout_quantile of their u over steps t - step_window ..
     # t + step_window), as active.step_reference_window does with the held-out demos: a phase where u is high in
     # every episode, solved or not, does not ask by itself; on the stack's tuning seeds it asked earlier and
-    # solved 13 % against validation_frames' 33 %), or
+    # solved 13 percent against validation_frames' 33 percent), or
     # "heldout" the judge's own calibration on its held-out demos (the paper's gate). The default follows the
     # evidence (docs/guard.md): on the tuning seeds validation_frames solved +12 points over validation on both;
     # on the test seeds (a second attempt) +3.0 (t-CI -9.8 .. +15.8), with no seed short of the frame budget.

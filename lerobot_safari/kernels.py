@@ -1,10 +1,10 @@
-"""Entry points of the studies (`safari-quickstart`, `safari-experiment`) that pin the CPU kernels first.
+"""CPU-kernel pinning for the studies (stdlib only: it must run before torch is imported).
 
 torch and MKL pick their kernels by the CPU (AVX2, AVX-512, ...), and a few points of a 3-seed result move
 when the weights do. Pinned to AVX2 (measured on an AVX2 machine: the same weights as its default), the studies
 compute the same numbers on any x86-64 CPU with AVX2 or more. The variables take effect only before torch is
-imported, and importing anything in `lerobot_safari` imports torch: hence this module outside the package.
-`SAFARI_NATIVE_KERNELS=1` opts out; variables already set are kept.
+imported; importing `lerobot_safari` imports nothing, so `safari-quickstart` and `safari-experiment`
+(`lerobot_safari.cli.launch`) pin them first. `SAFARI_NATIVE_KERNELS=1` opts out; variables already set are kept.
 """
 
 import os
@@ -30,17 +30,3 @@ def pin_cpu_kernels() -> None:
     if cpu_has_avx2():
         for key, value in PINNED_KERNELS.items():
             os.environ.setdefault(key, value)
-
-
-def quickstart() -> None:
-    pin_cpu_kernels()
-    from lerobot_safari.cli.quickstart import main
-
-    main()
-
-
-def experiment() -> None:
-    pin_cpu_kernels()
-    from lerobot_safari.cli.experiment import main
-
-    main()

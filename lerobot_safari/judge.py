@@ -1,0 +1,270 @@
+"""The judge: how unfamiliar a state is (its scores), when to ask and when to stop (its levels), and the stop.
+
+One home for everything that judges: `SafariPolicy` (its own query and stop), `SafariGuardPolicy` (any LeRobot
+policy acts, a SAFARI policy judges), the record loop's gates, `safari-guard`, `safari-calibrate` and the studies
+all read the scores, the levels and the sticky stop from here.
+
+Scores of the current state s_t, each (B,) and NaN-free (an overflow is inf, the safe side of every level):
+    u         u(s_t): e averaged over s_t and the T states imagined along the judge's BC head (Sec. III.B)
+    u_now     e(s_t): the denoising error of the current state alone (T = 0)
+    intent    e averaged along an actor's own predicted action chunk imagined through the judge's dynamics
+    knn       the distance from s_t to the nearest training state (judge-normalized): a control
+    ensemble  the judge's dynamics ensemble disagreeing on the actor's action: a control
+
+Levels: `level(factor, reference)` = factor x reference, the query (u_thr) and the paper's stop (failure_factor);
+the conformal stop is `calibration.conformal_threshold` of validation episodes. Every threshold in the project is
+made by one of the two.
+"""
+
+import logging
+
+import torch
+from torch import Tensor
+
+from lerobot_safari.calibration import level, reference_level
+from lerobot_safari.imagination import (
+    denoising_error,
+    imagined_uncertainty,
+    imagined_uncertainty_cpu,
+    intent_uncertainty,
+)
+
+__all__ = ["SCORES", "SafariJudge", "StickyStop", "level", "safe_action"]
+
+SCORES = ("u", "u_now", "intent", "knn", "ensemble")
+# The scores a guard can stop on at every step with nothing but the judge's folder and the actor's outputs.
+STEP___all__ = ["SCORES", "SafariJudge", "StickyStop", "level", "safe_action"]
+
+SCORES = ("u", "u_now", "intent", "ensemble")
+SAFE_ACTIONS = ("zero", "hold")
+
+
+def check_hold(safe_action: str, action_dim: int, position_dim: int, position_key: str) -> None:
+    """safe_action='hold' sends the current position as the action: it needs action_dim <= the position's dims."""
+    if safe_action not in SAFE_ACTIONS:
+        raise ValueError(f"safe_action must be one of {SAFE_ACTIONS}, got {safe_action!r}")
+    if safe_action == "hold" and action_dim > position_dim:
+        raise ValueError(
+            f"safe_action='hold' sends the current position as the action: it needs action_dim <= the "
+            f"'{position_key}' dim, got {action_dim} > {position_dim} (use safe_action='zero' for delta actions)"
+        )
+
+
+def safe_action(kind: str, position: Tensor, action_dim: int) -> Tensor:
+    """The raw action of a stop, (B, action_dim): zero (delta actions), or hold the current raw position (B, D)
+    (absolute position actions, action = observation.state's first dims)."""
+    if kind == "zero":
+        return torch.zeros(position.shape[0], action_dim, dtype=position.dtype, device=position.device)
+    return position[:, :action_dim]
+
+
+def nearest_distance(states: Tensor, reference: Tensor, chunk: int = 4096) -> Tensor:
+    """The Euclidean distance from each state (B, D) to its nearest reference state (N, D), (B,)."""
+    return torch.cat(
+        [torch.cdist(states, reference[i : i + chunk]).min(dim=-1).values[:, None]
+         for i in range(0, len(reference), chunk)], dim=1,
+    ).min(dim=1).values  # fmt: skip
+
+
+class StickyStop:
+    """Which episodes of a batch have predicted a failure since `reset()` (sticky), and the step each first did.
+
+    `update(failed)` once per step; `apply(action, safe)` sends the safe action where the flag is up.
+    """
+
+    def __init__(self, who: str = "SAFARI"):
+        self.who = who
+        self.reset()
+
+    def reset(self) -> None:
+        self.steps_taken = 0
+        self.flags: Tensor | None = None
+        self.stop_steps: list[int | None] = []
+
+    def update(self, failed: Tensor) -> list[int]:
+        """Raise the flags of the episodes that predict a failure now (B,) bool; the newly raised indices."""
+        if self.flags is None or self.flags.shape != failed.shape:
+            self.flags = torch.zeros_like(failed)
+            self.stop_steps = [None] * failed.shape[0]
+        newly = []
+        if bool(failed.any()):  # the common step predicts nothing: no mask arithmetic then
+            newly = (failed & ~self.flags).nonzero().flatten().tolist()
+            self.flags = self.flags | failed
+        for i in newly:
+            self.stop_steps[i] = self.steps_taken
+        self.steps_taken += 1
+        return newly
+
+    @property
+    def any(self) -> bool:
+        return self.flags is not None and bool(self.flags.any())
+
+    def apply(self, action: Tensor, safe: Tensor) -> Tensor:
+        """The action (B, A) with the safe action (B, A) wherever a failure was predicted."""
+        return torch.where(self.flags[:, None].to(action.device), safe.to(action), action)
+
+    def warn(self, newly: list[int], scores: Tensor, threshold: float, safe_kind: str) -> None:
+        logging.warning(
+            "%s stopped episode(s) %s of the batch at step %d: failure predicted (score %s > %.4g); "
+            "sending the safe action (%s) until reset",
+            self.who, newly, self.steps_taken - 1, [round(float(scores[i]), 3) for i in newly], threshold,
+            safe_kind,
+        )  # fmt: skip
+
+
+class SafariJudge:
+    """The scores, levels and verdicts of one SAFARI policy (its heads and its calibration, read live from it,
+    so that `.to(device)` and loading a checkpoint need nothing more)."""
+
+    def __init__(self, owner):
+        self._owner = owner  # the SafariPolicy: model heads, config, calibration and normalization buffers
+
+    @property
+    def config(self):
+        return self._owner.config
+
+    # Scores.
+
+    @torch.no_grad()
+    def u(self, state: Tensor, horizon: int | None = None, cpu: bool = False) -> Tensor:
+        """u(s_t) of SAFARI states (..., state_dim) -> (...,). `cpu=True` on a CPU tensor: the same equations in
+        numpy (at batch 1 a fraction of the torch pass, equal up to float32 rounding: scripts/bench_guard.py)."""
+        m = self._owner.model
+        horizon = self.config.imagination_horizon if horizon is None else horizon
+        if cpu and state.device.type == "cpu":
+            return imagined_uncertainty_cpu(m.policy, m.dynamics, m.dae, state, horizon).to(state.device)
+        return imagined_uncertainty(m.policy, m.dynamics, m.dae, state, horizon)
+
+    @torch.no_grad()
+    def u_now(self, state: Tensor) -> Tensor:
+        """e(s_t): the denoising error of the state alone, (...,)."""
+        return torch.nan_to_num(denoising_error(self._owner.model.dae, state), nan=float("inf"))
+
+    @torch.no_grad()
+    def intent(self, state: Tensor, chunk: Tensor) -> Tensor:
+        """u along an actor's own predicted chunk (B, H, A) in raw units, its first T actions imagined through the
+        judge's dynamics from s_t (B, state_dim), (B,). With the BC head's own actions it is u(s_t)."""
+        actions = self._owner.normalized_action(chunk[:, : self.config.imagination_horizon])
+        return intent_uncertainty(self._owner.model.dynamics, self._owner.model.dae, state, actions)
+
+    @torch.no_grad()
+    def knn(self, state: Tensor, reference_states: Tensor) -> Tensor:
+        """The distance from s_t (B, state_dim) to the nearest of the judge's training states (N, state_dim)."""
+        return torch.nan_to_num(nearest_distance(state, reference_states), nan=float("inf"))
+
+    @property
+    def has_ensemble(self) -> bool:
+        return len(self._owner.model.dynamics.peers) > 0
+
+    @torch.no_grad()
+    def ensemble(self, state: Tensor, action: Tensor) -> Tensor:
+        """The dynamics ensemble's disagreement (sum over state dims of the members' variance) on the actor's raw
+        action (B, A) at s_t, (B,); NaN (the score is absent) for a judge of one dynamics network."""
+        if not self.has_ensemble:
+            return torch.full(state.shape[:-1], float("nan"))
+        _, spread = self._owner.model.dynamics.step_with_disagreement(
+            state, self._owner.normalized_action(action)
+        )
+        return torch.nan_to_num(spread, nan=float("inf"))
+
+    def score(
+        self,
+        name: str,
+        state: Tensor,
+        *,
+        action: Tensor | None = None,
+        chunk: Tensor | None = None,
+        reference_states: Tensor | None = None,
+    ) -> Tensor:
+        """One named score of `SCORES` at s_t, (B,). `action` / `chunk` (raw) are the actor's: `ensemble` needs the
+        action, `intent` the chunk (None: the judge's own BC head acts, and intent is u); `knn` needs the
+        reference states."""
+        if name == "u":
+            return self.u(state)
+        if name == "u_now":
+            return self.u_now(state)
+        if name == "intent":
+            return self.u(state) if chunk is None else self.intent(state, chunk)
+        if name == "knn":
+            if reference_states is None:
+                raise ValueError("the knn score needs the judge's training states (reference_states=...)")
+            return self.knn(state, reference_states)
+        if name == "ensemble":
+            if action is None:
+                raise ValueError("the ensemble score needs the actor's action (action=...)")
+            return self.ensemble(state, action)
+        raise ValueError(f"unknown score {name!r}; the judge's scores: {SCORES}")
+
+    def scores(self, state: Tensor, **inputs) -> dict[str, Tensor]:
+        """Every score of `SCORES` at s_t (knn only with reference_states, ensemble only with action)."""
+        names = [
+            n
+            for n in SCORES
+            if (n != "knn" or inputs.get("reference_states") is not None)
+            and (n != "ensemble" or inputs.get("action") is not None)
+        ]
+        return {n: self.score(n, state, **inputs) for n in names}
+
+    # Levels.
+
+    @property
+    def is_calibrated(self) -> bool:
+        o = self._owner
+        return bool(torch.isfinite(o.err_train)) and bool(torch.isfinite(o.heldout_u_quantiles).all())
+
+    def require_calibration(self, what: str) -> None:
+        if not self.is_calibrated:
+            raise RuntimeError(
+                f"SAFARI cannot {what}: the policy is not calibrated (err_train and held-out u are unset). "
+                "Run `safari-calibrate --policy_path=...` (or lerobot_safari.training.calibrate_policy) "
+                "after training."
+            )
+
+    def reference(self) -> Tensor:
+        """The u that the factor levels are multiples of: err_train or a held-out quantile (threshold_reference),
+        a 0-d tensor."""
+        self.require_calibration("set a level")
+        o = self._owner
+        return reference_level(self.config, o.err_train, o.heldout_u_quantiles)
+
+    @property
+    def query_level(self) -> float:
+        """u above which the robot asks for an expert demonstration: u_thr x reference."""
+        self.require_calibration("gate on uncertainty")
+        return float(level(self.config.u_thr, self.reference()))
+
+    @property
+    def has_conformal_stop(self) -> bool:
+        return not bool(torch.isnan(self._owner.conformal_stop_u))
+
+    @property
+    def failure_rule(self) -> str:
+        """The rule in use: "conformal" or "factor" (failure_rule="auto" picks conformal when calibrated so)."""
+        rule = self.config.failure_rule
+        if rule == "auto":
+            return "conformal" if self.has_conformal_stop else "factor"
+        if rule == "conformal" and not self.has_conformal_stop:
+            raise RuntimeError(
+                "failure_rule='conformal' needs a stop threshold from validation rollouts: run `safari-calibrate "
+                "--policy_path=... --env.type=<task> --validation_episodes=50` (or set failure_rule='factor')"
+            )
+        return rule
+
+    def stop_level(self, rule: str | None = None) -> float:
+        """u above which a failure is predicted: the conformal level, or failure_factor x reference. `rule`: one
+        of "conformal", "factor" (None: the config's failure_rule)."""
+        self.require_calibration("predict failures")
+        rule = self.failure_rule if rule is None else rule
+        if rule == "conformal":
+            if not self.has_conformal_stop:
+                raise RuntimeError("no conformal stop level: calibrate with validation rollouts first")
+            return float(self._owner.conformal_stop_u)
+        return float(level(self.config.failure_factor, self.reference()))
+
+    def needs_expert(self, uncertainty: Tensor) -> Tensor:
+        """The query: u > the query level, elementwise (bool)."""
+        return uncertainty > self.query_level
+
+    def predicts_failure(self, uncertainty: Tensor) -> Tensor:
+        """The stop's test: u > the stop level, elementwise (bool)."""
+        return uncertainty > self.stop_level()

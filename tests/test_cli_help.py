@@ -1,0 +1,109 @@
+"""Every console script answers `--help`, and every hint the package gives a user names flags its command takes."""
+
+import ast
+import os
+import re
+import subprocess
+import sys
+import tomllib
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+BIN = Path(sys.executable).parent
+SCRIPTS = sorted(tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]["scripts"])
+# `safari-x --flag=...` or `safari-x --a.b ...` inside a string of the package (messages, docstrings, help)
+HINT = re.compile(r"\b(safari-[a-z-]+)((?:[ \t]+(?:\\\n\s*)?--[A-Za-z_.]+(?:=\S*)?)+)")
+
+
+def package_strings() -> list[tuple[str, str]]:
+    """(file, text) of every string literal in the package, f-strings' literal parts included."""
+    out = []
+    for path in sorted((ROOT / "lerobot_safari").rglob("*.py")):
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.Constant) and isinstance(node.value, str):
+                out.append((str(path.relative_to(ROOT)), node.value))
+    return out
+
+
+# A choice group's fields appear in --help once its type is chosen: the type a hint stands for when it names none.
+GROUP_TYPES = {"env": "safari_fetch_pick_place", "robot": "so101_follower", "teleop": "so101_leader"}
+
+
+def hints() -> list[tuple[str, str, tuple[str, ...], list[str]]]:
+    """(where, command, selection, flags) of every hint a package string gives: the flags it tells a user to pass
+    and the selection they live under (its --config_path and choice types, as the user's --help would show)."""
+    found = []
+    for where, text in package_strings():
+        for command, flag_text in HINT.findall(text):
+            flags = re.findall(r"--([A-Za-z_.]+)(?:=(\S*))?", flag_text)
+            chosen = {
+                name: value.strip("`'\".,;)")
+                for name, value in flags
+                if (name == "config_path" or name.endswith(".type"))
+                and re.fullmatch(r"[\w./-]+", value.strip("`'\".,;)"))
+            }
+            for name, _ in flags:
+                group = name.split(".")[0]
+                if "." in name and group in GROUP_TYPES:
+                    value = chosen.get(f"{group}.type", "")
+                    chosen[f"{group}.type"] = (
+                        value if re.fullmatch(r"[a-z0-9_]+", value) else GROUP_TYPES[group]
+                    )
+            selection = tuple(sorted(f"--{k}={v}" for k, v in chosen.items()))
+            found.append((where, command, selection, [name for name, _ in flags]))
+    return found
+
+
+def run_helps(selections: set[tuple[str, tuple[str, ...]]]) -> dict[tuple[str, tuple[str, ...]], str]:
+    """`<command> <selection> --help` for each selection, side by side: its stdout (its stderr when it fails)."""
+    env = {**os.environ, "HF_HUB_OFFLINE": "1"}
+    procs = {
+        key: subprocess.Popen(
+            [str(BIN / key[0]), *key[1], "--help"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+            env=env, cwd=ROOT,
+        )
+        for key in sorted(selections)
+    }  # fmt: skip
+    out = {}
+    for key, proc in procs.items():
+        stdout, stderr = proc.communicate()
+        out[key] = stdout if proc.returncode == 0 else f"FAILED ({proc.returncode}): {stderr[-1000:]}"
+    return out
+
+
+@pytest.fixture(scope="module")
+def helps() -> dict[tuple[str, tuple[str, ...]], str]:
+    """The --help of every console script, and of every selection a hint of the package runs under."""
+    found = {(command, selection) for _, command, selection, _ in hints() if command in SCRIPTS}
+    return run_helps({(s, ()) for s in SCRIPTS} | found)
+
+
+def test_every_console_script_answers_help(helps):
+    assert len(SCRIPTS) >= 6
+    for script in SCRIPTS:
+        assert "usage:" in helps[(script, ())], f"{script} --help: {helps[(script, ())][-2000:]}"
+
+
+def test_the_hint_finder_reads_a_hint_as_a_user_would(monkeypatch):
+    text = "run `safari-calibrate --policy_path=... --env.perturb_steps=10` first, or safari-guard \\\n    --judge.path=J"
+    monkeypatch.setattr(sys.modules[__name__], "package_strings", lambda: [("x.py", text)])
+    assert [(c, s, f) for _, c, s, f in hints()] == [
+        ("safari-calibrate", ("--env.type=safari_fetch_pick_place",), ["policy_path", "env.perturb_steps"]),
+        ("safari-guard", (), ["judge.path"]),
+    ]
+
+
+def test_every_hint_names_a_flag_its_command_accepts(helps):
+    found = hints()
+    assert len(found) > 10  # the package does give hints: the finder finds them
+    unknown = sorted(
+        {
+            (where, command, flag)
+            for where, command, selection, flags in found
+            for flag in flags
+            if command not in SCRIPTS or not re.search(rf"--{re.escape(flag)}\b", helps[(command, selection)])
+        }
+    )
+    assert unknown == []
