@@ -40,11 +40,11 @@ class SafariGuardConfig(PreTrainedConfig):
     # the actor's own predicted action chunk imagined through the judge's dynamics; one more chunk prediction
     # per step). The evidence for each: docs/results/judge/.
     score: str = "u"
-    # The robot's dims of a flat observation.state (safari-guard --flat_state=true), or None. Set, the guard reads
+    # The robot's dims of the flat layout's observation.state (safari-guard --obs_layout=flat), or None. Set, the guard reads
     # the task's whole state as one `observation.state` (the only state LeRobot 0.6.1's lerobot-rollout hands a
     # policy) and hands the actor and the judge their split layout: `observation.state` = the dims marked true,
     # `observation.environment_state` = the others, in order.
-    flat_state: list[bool] | None = None
+    flat_robot_dims: list[bool] | None = None
     # What safari-guard measured (validation rollouts): successes, the conformal level, false stops.
     calibration: dict = field(default_factory=dict)
     # Identity: the actor and the judge normalize with their own processors inside the guard.
@@ -61,10 +61,10 @@ class SafariGuardConfig(PreTrainedConfig):
         super().__post_init__()
         if self.safe_action not in SAFE_ACTIONS:
             raise ValueError(f"safe_action must be one of {SAFE_ACTIONS}, got {self.safe_action!r}")
-        if self.flat_state is not None and (all(self.flat_state) or not any(self.flat_state)):
+        if self.flat_robot_dims is not None and (all(self.flat_robot_dims) or not any(self.flat_robot_dims)):
             raise ValueError(
-                "flat_state marks the robot's dims of the flat observation.state: it needs both robot dims (true) "
-                f"and environment dims (false), got {self.flat_state}"
+                "flat_robot_dims marks the robot's dims of the flat observation.state: it needs both robot dims (true) "
+                f"and environment dims (false), got {self.flat_robot_dims}"
             )
         if self.score not in GUARD_SCORES:
             raise ValueError(f"score must be one of {GUARD_SCORES}, got {self.score!r}")

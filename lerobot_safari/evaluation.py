@@ -4,12 +4,14 @@ lerobot-eval reports success; this loop also records u(s_t) at every step and th
 policy predicted a failure, and can stop an episode there (the paper's safety stop).
 """
 
+from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 
 import numpy as np
 import torch
 from lerobot.envs.configs import EnvConfig
 from lerobot.envs.utils import preprocess_observation
+from lerobot.utils.constants import OBS_IMAGE
 from tqdm import trange
 
 from lerobot_safari.calibration import conformal_threshold
@@ -36,6 +38,51 @@ class EpisodeResult:
         return out
 
 
+@dataclass
+class Outcome:
+    """How one lock-step episode ended: solved (`info["is_success"]` at its last step) and steps taken."""
+
+    success: bool = False
+    length: int = 0
+
+
+def lockstep_rollouts(
+    envs: list,
+    seeds: list[int],
+    act: Callable[[dict, int, np.ndarray], tuple[np.ndarray, np.ndarray | None]],
+    progress: bool = False,
+) -> list[Outcome]:
+    """The one rollout loop of the batched runs (evaluation, calibration, the studies): one episode per seed, all
+    envs in lock-step, observations mapped as lerobot-eval maps them.
+
+    `act(batch, step, running)` gets LeRobot's observation batch of every env (`preprocess_observation`:
+    agent_pos -> observation.state, pixels -> observation.image, ...), the step and which episodes still run
+    (B,) bool, and returns the raw actions (B, A) and, optionally, (B,) bool: the episodes to end now, before
+    acting (a stop). Each running env then steps; an episode ends when it terminates or truncates.
+    """
+    observations = [env.reset(seed=seed)[0] for env, seed in zip(envs, seeds, strict=True)]
+    outcomes = [Outcome() for _ in seeds]
+    running = np.ones(len(seeds), dtype=bool)
+    max_steps = envs[0].get_wrapper_attr("_max_episode_steps")  # what lerobot-eval reads
+    for step in trange(max_steps, desc="evaluating", leave=False, disable=not progress):
+        raw = {k: np.stack([obs[k] for obs in observations]) for k in observations[0]}  # (B, ...)
+        action, halted = act(preprocess_observation(raw), step, running.copy())
+        if not np.isfinite(action[running]).all():
+            raise FloatingPointError("the actor produced a non-finite action; refusing to send it")
+        for i in np.flatnonzero(running):
+            if halted is not None and halted[i]:
+                running[i] = False
+                continue
+            observations[i], _, terminated, truncated, info = envs[i].step(action[i])
+            outcomes[i].length = step + 1
+            outcomes[i].success = bool(info["is_success"])
+            if terminated or truncated:
+                running[i] = False
+        if not running.any():
+            break
+    return outcomes
+
+
 @torch.no_grad()
 def rollout_policy(
     policy: SafariPolicy,
@@ -50,7 +97,8 @@ def rollout_policy(
     live=None,
     beta: float | None = None,
 ) -> list[EpisodeResult]:
-    """Run one episode per seed, all envs in lock-step and the policy batched over them.
+    """Run one episode per seed of a SAFARI policy or a guard (`lockstep_rollouts`), recording u every step and
+    the first step a failure was predicted.
 
     Args:
         stop_on_failure: end an episode (as a failure) at the first step where a failure is predicted.
@@ -65,52 +113,43 @@ def rollout_policy(
     acting = {"stop": stop_on_failure} if beta is None else {"stop": stop_on_failure, "beta": beta}
     if stop_on_failure:
         policy.require_calibration("stop on predicted failures")
-    envs = [make_safari_env(env_cfg) for _ in seeds]
-    if env_wrapper is not None:
-        envs = [env_wrapper(env) for env in envs]
-    observations = [env.reset(seed=seed)[0] for env, seed in zip(envs, seeds, strict=True)]
     results = [
         EpisodeResult(seed, False, 0, None, False, states=[] if record_states else None) for seed in seeds
     ]
-    active = np.ones(len(seeds), dtype=bool)
-    max_steps = envs[0].get_wrapper_attr("_max_episode_steps")  # what lerobot-eval reads
+
+    def act(observation: dict, step: int, running: np.ndarray):
+        batch = preprocessor(observation)
+        action = postprocessor(policy.select_action(batch, **acting)).numpy()  # (B, A)
+        uncertainty = policy.last_uncertainty.cpu().numpy()  # (B,)
+        states = policy.policy_state(batch).cpu().numpy() if record_states else None  # (B, state_dim)
+        failed = policy.failure_predicted.cpu().numpy() if policy.is_calibrated else np.zeros_like(running)
+        for i in np.flatnonzero(running):
+            result = results[i]
+            result.uncertainty.append(float(uncertainty[i]))
+            if live is not None:
+                log_live(live, policy, i, seeds[i], step, float(uncertainty[i]), observation, i)
+            if record_states:
+                result.states.append(states[i].tolist())
+            if failed[i] and result.failure_step is None:
+                result.failure_step = step
+                if live is not None:
+                    live.log_event(
+                        step, "failure predicted" + (": stop (safe action)" if stop_on_failure else "")
+                    )
+            result.stopped = bool(stop_on_failure and failed[i])
+        return action, (failed.astype(bool) if stop_on_failure else None)
+
+    envs = [make_safari_env(env_cfg) for _ in seeds]
+    if env_wrapper is not None:
+        envs = [env_wrapper(env) for env in envs]
     policy.reset()
     try:
-        for step in trange(max_steps, desc="evaluating", leave=False, disable=not progress):
-            # LeRobot's own observation mapping (agent_pos -> observation.state, pixels -> observation.image,
-            # environment_state -> ...), so every task and feature set is fed as lerobot-eval feeds it.
-            raw = {k: np.stack([obs[k] for obs in observations]) for k in observations[0]}  # (B, ...)
-            batch = preprocessor(preprocess_observation(raw))
-            action = postprocessor(policy.select_action(batch, **acting)).numpy()  # (B, A)
-            uncertainty = policy.last_uncertainty.cpu().numpy()  # (B,)
-            states = policy.policy_state(batch).cpu().numpy() if record_states else None  # (B, state_dim)
-            failed = policy.failure_predicted.cpu().numpy() if policy.is_calibrated else np.zeros_like(active)
-            for i in np.flatnonzero(active):
-                result = results[i]
-                result.uncertainty.append(float(uncertainty[i]))
-                if live is not None:
-                    log_live(live, policy, i, seeds[i], step, float(uncertainty[i]), observations[i])
-                if record_states:
-                    result.states.append(states[i].tolist())
-                if failed[i] and result.failure_step is None:
-                    result.failure_step = step
-                    if live is not None:
-                        live.log_event(
-                            step, "failure predicted" + (": stop (safe action)" if stop_on_failure else "")
-                        )
-                if stop_on_failure and failed[i]:
-                    result.stopped, active[i] = True, False
-                    continue
-                observations[i], _, terminated, truncated, info = envs[i].step(action[i])
-                result.length = step + 1
-                result.success = bool(info["is_success"])
-                if terminated or truncated:
-                    active[i] = False
-            if not active.any():
-                break
+        outcomes = lockstep_rollouts(envs, seeds, act, progress)
     finally:
         for env in envs:
             env.close()
+    for result, outcome in zip(results, outcomes, strict=True):
+        result.success, result.length = outcome.success, outcome.length
     return results
 
 
@@ -131,12 +170,15 @@ def validation_stop_threshold(results: list[EpisodeResult], alpha: float) -> tup
 
 
 def log_live(
-    live, policy: SafariPolicy, index: int, seed: int, step: int, u: float, observation: dict
+    live, policy: SafariPolicy, index: int, seed: int, step: int, u: float, observation: dict, row: int
 ) -> None:
+    """One step of episode `index` in the live view: its camera frame (row `row` of the LeRobot-mapped batch),
+    u and the levels."""
     live.episode, live.seed = index, seed
     query = policy.query_threshold if policy.is_calibrated else None
     failure = policy.failure_threshold if policy.is_calibrated else None
-    images = {"pixels": observation["pixels"]} if "pixels" in observation else {}
+    frame = observation.get(OBS_IMAGE)
+    images = {"pixels": frame[row].cpu().numpy()} if frame is not None else {}
     live.log_step(step, u, query, failure, images)
 
 

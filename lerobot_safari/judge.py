@@ -66,6 +66,13 @@ def nearest_distance(states: Tensor, reference: Tensor, chunk: int = 4096) -> Te
     ).min(dim=1).values  # fmt: skip
 
 
+def ensemble_disagreement(members: list, batch: dict) -> Tensor:
+    """The ensemble gate's score: the variance of separately trained SAFARI members' normalized BC actions on a
+    preprocessed batch, averaged over action dims, (B,)."""
+    actions = torch.stack([m.model.policy(m.policy_state(batch)) for m in members])  # (M, B, A)
+    return actions.var(dim=0, unbiased=False).mean(dim=-1)  # (B,)
+
+
 class StickyStop:
     """Which episodes of a batch have predicted a failure since `reset()` (sticky), and the step each first did.
 

@@ -51,14 +51,14 @@ def load_part(folder: Path):
     return policy, pre, post
 
 
-def check_flat_state(config: SafariGuardConfig, parts: list) -> None:
-    """A flat-state guard reads one `observation.state` of len(flat_state) dims, and each part (the actor, the
+def check_flat_layout(config: SafariGuardConfig, parts: list) -> None:
+    """A flat-layout guard reads one `observation.state` of len(flat_robot_dims) dims, and each part (the actor, the
     judge) reads the split layout: the marked dims as its `observation.state`, the others as its environment."""
-    dims = len(config.flat_state)
-    robot, world = sum(config.flat_state), dims - sum(config.flat_state)
+    dims = len(config.flat_robot_dims)
+    robot, world = sum(config.flat_robot_dims), dims - sum(config.flat_robot_dims)
     if OBS_ENV_STATE in config.input_features or config.input_features[OBS_STATE].shape != (dims,):
         raise ValueError(
-            f"a flat_state guard reads one '{OBS_STATE}' of {dims} dims and no '{OBS_ENV_STATE}', got "
+            f"a flat-layout guard reads one '{OBS_STATE}' of {dims} dims and no '{OBS_ENV_STATE}', got "
             f"{ {k: tuple(v.shape) for k, v in config.input_features.items()} }"
         )
     for part in parts:
@@ -67,7 +67,7 @@ def check_flat_state(config: SafariGuardConfig, parts: list) -> None:
         }
         if shapes != {OBS_STATE: (robot,), OBS_ENV_STATE: (world,)}:
             raise ValueError(
-                f"flat_state splits '{OBS_STATE}' into {robot} robot dims and {world} environment dims, but the "
+                f"the flat layout splits '{OBS_STATE}' into {robot} robot dims and {world} environment dims, but the "
                 f"{part.type} part reads {shapes}: train it on the split layout of the same task "
                 "(--env.obs_layout=split)"
             )
@@ -107,12 +107,14 @@ class SafariGuardPolicy(PreTrainedPolicy):
         if not isinstance(self.judge, SafariPolicy):
             raise TypeError(f"the judge must be a SAFARI policy, got {type(self.judge).__name__}")
         self.judge.require_calibration("judge another policy")  # the guard stops; the judge only scores
-        self._robot_dims = None if config.flat_state is None else torch.tensor(config.flat_state)
+        self._robot_dims = None if config.flat_robot_dims is None else torch.tensor(config.flat_robot_dims)
         if self._robot_dims is not None:
-            check_flat_state(config, [self.actor.config, self.judge.config])
+            check_flat_layout(config, [self.actor.config, self.judge.config])
         a = config.output_features[ACTION].shape[0]
         robot = (
-            config.input_features[OBS_STATE].shape[0] if config.flat_state is None else sum(config.flat_state)
+            config.input_features[OBS_STATE].shape[0]
+            if config.flat_robot_dims is None
+            else sum(config.flat_robot_dims)
         )
         check_hold(config.safe_action, a, robot, OBS_STATE)
         self.stop = StickyStop(f"SAFARI guard ({config.actor_type or 'LeRobot'} actor)")
@@ -196,13 +198,13 @@ class SafariGuardPolicy(PreTrainedPolicy):
 
     def parts_batch(self, batch: dict[str, Tensor]) -> dict[str, Tensor]:
         """The observation batch as the actor and the judge read it: a flat state split into the robot's and the
-        environment's dims (`config.flat_state`), else (no flat_state, or a batch already split) as it came."""
+        environment's dims (`config.flat_robot_dims`), else (no flat layout, or a batch already split) as it came."""
         if self._robot_dims is None or OBS_ENV_STATE in batch:
             return batch
         state, robot = batch[OBS_STATE], self._robot_dims.to(batch[OBS_STATE].device)
         if state.shape[-1] != len(robot):
             raise ValueError(
-                f"a flat_state guard reads the whole state as '{OBS_STATE}' ({len(robot)} dims, or the split "
+                f"a flat-layout guard reads the whole state as '{OBS_STATE}' ({len(robot)} dims, or the split "
                 f"layout with '{OBS_ENV_STATE}'), got '{OBS_STATE}' of shape {tuple(state.shape)}"
             )
         return {**batch, OBS_STATE: state[..., robot], OBS_ENV_STATE: state[..., ~robot]}

@@ -17,3 +17,43 @@ def silence_dataset_progress() -> None:
     hf_tqdm.HF_DATASETS_DISABLE_PROGRESS_BARS = True
     datasets.disable_progress_bars()
     warnings.filterwarnings("ignore", message="Cannot enable progress bars")
+
+
+# Set in the worker processes of a study's pool (`worker_pool`): their progress bars and progress lines stay off,
+# so that the command shows one bar per job, its own.
+WORKER_ENV = {"TQDM_DISABLE": "1", "SAFARI_WORKER": "1"}
+
+
+def say(message: str) -> None:
+    """A progress line for the user, written above any progress bar; silent in a study's worker process."""
+    import os
+
+    from tqdm import tqdm
+
+    if os.environ.get("SAFARI_WORKER") != "1":
+        tqdm.write(message)
+
+
+def worker_pool(workers: int):
+    """A pool of `workers` spawned processes whose progress bars and lines are off (tqdm reads TQDM_DISABLE when
+    a process imports it: the workers start with it set, this process keeps its own bars)."""
+    import os
+    from concurrent.futures import ProcessPoolExecutor
+    from multiprocessing import get_context
+
+    import tqdm  # noqa: F401  (imported here first, so this process's bars stay on)
+
+    saved = {k: os.environ.get(k) for k in WORKER_ENV}
+    os.environ.update(WORKER_ENV)
+    try:
+        pool = ProcessPoolExecutor(workers, mp_context=get_context("spawn"))
+        # spawn the workers now, with the environment set (they start lazily on the first submit otherwise)
+        for future in [pool.submit(os.getpid) for _ in range(workers)]:
+            future.result()
+    finally:
+        for k, v in saved.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
+    return pool

@@ -485,7 +485,7 @@ def test_ensemble_disagreement_is_zero_for_identical_members_only(trained):
 
     import torch
 
-    from lerobot_safari.record.loop import ensemble_disagreement
+    from lerobot_safari.judge import ensemble_disagreement
 
     policy = trained["policy"]
     batch = {OBS_STATE: trained["train_states"][:8]}
@@ -568,13 +568,13 @@ def test_safari_record_active_end_to_end_survives_sigkill_and_resumes(tmp_path):
     assert summary["expert_frames"] == int(intervention.sum())  # every hand-over frame, before the kill too
     assert sorted((out / "checkpoints").glob("*.tmp")) == []  # a checkpoint killed mid-write was redone
 
-    # Start from a trained, calibrated policy (--policy.path) with a CLI override of its config.
+    # Start from a trained, calibrated policy (--judge.path, as in safari-guard) with a CLI override of its config.
     from lerobot_safari import SafariPolicy
 
     model = sorted((out / "checkpoints").glob("demos_*"))[-1] / "pretrained_model"
     threshold = SafariPolicy.from_pretrained(model).query_threshold  # u_thr 1.5 x held-out q90
     run(
-        "safari-record", *args, f"--policy.path={model}", "--policy.u_thr=0.75", "--active.retrain_every=0",
+        "safari-record", *args, f"--judge.path={model}", "--judge.u_thr=0.75", "--active.retrain_every=0",
         "--dataset.num_episodes=1", f"--active.output_dir={tmp_path / 'from_path'}", "--active.max_tries=5",
         cwd=tmp_path,
     )  # fmt: skip

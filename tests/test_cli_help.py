@@ -95,6 +95,32 @@ def test_the_hint_finder_reads_a_hint_as_a_user_would(monkeypatch):
     ]
 
 
+def path_flags(script: str) -> set[str]:
+    """The `--<field>.path` flags LeRobot's parser takes for a command (its config's `__get_path_fields__`)."""
+    import importlib
+    import inspect
+
+    entry = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]["scripts"][script]
+    module = importlib.import_module(entry.split(":")[0])
+    fields = set()
+    for _, cls in inspect.getmembers(module, inspect.isclass):
+        if cls.__module__ == module.__name__ and hasattr(cls, "__get_path_fields__"):
+            fields |= set(cls.__get_path_fields__())
+    return {f"{name}.path" for name in fields}
+
+
+def accepted_flags(help_text: str) -> set[str]:
+    """The flags a --help lists as options (its usage and its option lines), not words of its help texts."""
+    return set(re.findall(r"\[--([\w.]+)", help_text)) | set(re.findall(r"(?m)^  --([\w.]+)", help_text))
+
+
+def test_accepted_flags_are_the_options_not_the_help_texts():
+    text = (
+        "usage: x [-h] [--a.b str]\n\noptions:\n  --c int     see --d.e and\n                        --f.g\n"
+    )
+    assert accepted_flags(text) == {"a.b", "c"}
+
+
 def test_every_hint_names_a_flag_its_command_accepts(helps):
     found = hints()
     assert len(found) > 10  # the package does give hints: the finder finds them
@@ -103,7 +129,8 @@ def test_every_hint_names_a_flag_its_command_accepts(helps):
             (where, command, flag)
             for where, command, selection, flags in found
             for flag in flags
-            if command not in SCRIPTS or not re.search(rf"--{re.escape(flag)}\b", helps[(command, selection)])
+            if command not in SCRIPTS
+            or flag not in accepted_flags(helps[(command, selection)]) | path_flags(command)
         }
     )
     assert unknown == []

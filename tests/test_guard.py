@@ -115,7 +115,7 @@ def test_the_guard_folder_loads_and_acts_as_its_actor_until_the_judge_stops_it(g
 
 
 @pytest.mark.slow
-def test_a_flat_state_guard_runs_its_split_layout_act_in_unpatched_lerobot_rollout(guarded):
+def test_a_flat_layout_guard_runs_its_split_layout_act_in_unpatched_lerobot_rollout(guarded):
     from lerobot.envs.utils import preprocess_observation
     from lerobot.policies.factory import make_pre_post_processors
 
@@ -126,7 +126,7 @@ def test_a_flat_state_guard_runs_its_split_layout_act_in_unpatched_lerobot_rollo
     tmp, flat = guarded["tmp"], guarded["tmp"] / "guarded_flat"
     run(
         "safari-guard", f"--actor.path={guarded['actor']}", f"--judge.path={guarded['judge']}",
-        f"--output_dir={flat}", "--env.type=safari_fetch_pick_place", "--flat_state=true", cwd=tmp,
+        f"--output_dir={flat}", "--env.type=safari_fetch_pick_place", "--obs_layout=flat", cwd=tmp,
     )  # fmt: skip
     features = json.loads((flat / "config.json").read_text())["input_features"]
     assert list(features) == ["observation.state"] and features["observation.state"]["shape"] == [28]
@@ -166,12 +166,12 @@ def test_a_flat_state_guard_runs_its_split_layout_act_in_unpatched_lerobot_rollo
 
 
 @pytest.mark.slow
-def test_a_flat_state_guard_names_a_part_not_trained_on_the_split_layout(guarded):
+def test_a_flat_layout_guard_names_a_part_not_trained_on_the_split_layout(guarded):
     from lerobot_safari.cli.guard import build_guard, flat_layout
     from lerobot_safari.envs.configs import SafariFetchStackEnv
 
     _, robot, feature = flat_layout(SafariFetchPickPlaceEnv())
-    guard, _, _ = build_guard(guarded["actor"], guarded["judge"], flat_state=(robot, feature))
+    guard, _, _ = build_guard(guarded["actor"], guarded["judge"], flat=(robot, feature))
     with pytest.raises(ValueError, match="reads the whole state as 'observation.state' \\(28 dims"):
         guard.parts_batch({"observation.state": torch.zeros(1, 27)})
     flat = {"observation.state": torch.randn(2, 28)}  # a batch already split passes as it is
@@ -180,7 +180,7 @@ def test_a_flat_state_guard_names_a_part_not_trained_on_the_split_layout(guarded
     torch.testing.assert_close(guard.judge_uncertainty(split), guard.judge_uncertainty(flat))
     _, robot, feature = flat_layout(SafariFetchStackEnv())  # the stack's dims: not this ACT's
     with pytest.raises(ValueError, match="train it on the split layout of the same task"):
-        build_guard(guarded["actor"], guarded["judge"], flat_state=(robot, feature))
+        build_guard(guarded["actor"], guarded["judge"], flat=(robot, feature))
 
 
 @pytest.mark.slow
@@ -235,7 +235,7 @@ def test_robot_gated_dagger_with_act_acting_and_safari_judging(guarded):
     run(
         "safari-record", "--mode=active", "--env.type=safari_fetch_pick_place", "--env.obs_layout=split",
         "--env.perturb_steps=10", "--dataset.repo_id=local/guard_demos", f"--dataset.root={root}",
-        f"--actor.path={guarded['actor']}", f"--policy.path={guarded['judge']}", "--policy.u_thr=0.5",
+        f"--actor.path={guarded['actor']}", f"--judge.path={guarded['judge']}", "--judge.u_thr=0.5",
         "--active.retrain_every=0", "--dataset.num_episodes=1", "--active.max_tries=3",
         f"--active.output_dir={out}", cwd=guarded["tmp"],
     )  # fmt: skip

@@ -10,6 +10,7 @@ there, as after a real plain install (scipy excepted: metaworld requires it, so 
 import json
 import os
 import re
+import shutil
 import subprocess
 import sys
 from importlib.metadata import PackageNotFoundError, distribution
@@ -76,9 +77,12 @@ def test_the_closure_of_a_plain_install_lacks_the_harness_extra():
 @pytest.fixture(scope="module")
 def fresh_venv(tmp_path_factory) -> Path:
     tmp = tmp_path_factory.mktemp("plain")
-    wheels = tmp / "wheels"
+    source, wheels = tmp / "source", tmp / "wheels"  # a copy: building writes build/ next to the sources
+    shutil.copytree(
+        ROOT, source, ignore=shutil.ignore_patterns(".venv", ".git", "build", "docs", "outputs", "*.egg-info")
+    )
     subprocess.run(
-        [sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation", "-q", "-w", str(wheels), str(ROOT)],
+        [sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation", "-q", "-w", str(wheels), str(source)],
         check=True, capture_output=True,
     )  # fmt: skip
     venv = tmp / "venv"

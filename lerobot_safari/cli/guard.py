@@ -6,7 +6,7 @@ safari-guard --actor.path=outputs/train/act/checkpoints/last/pretrained_model \\
     --validation_episodes=50 --false_stop_rate=0.1
 lerobot-eval --policy.path=outputs/guarded --env.type=safari_fetch_pick_place --env.obs_layout=split ...
 
---flat_state=true (with --env.type) writes a guard that reads the task's whole state as one observation.state, the
+--obs_layout=flat (with --env.type) writes a guard that reads the task's whole state as one observation.state, the
 only state LeRobot 0.6.1's `lerobot-rollout` hands a policy, and splits it for an actor and a judge trained on the
 split layout: `lerobot-rollout --robot.type=safari_sim --policy.path=outputs/guarded` then deploys an ACT
 (which needs observation.environment_state) on a state task. Its validation rollouts run in the flat layout.
@@ -47,8 +47,10 @@ class SafariGuardCliConfig:
     stop_on_failure: bool = True
     # "u" (u along the judge's BC head) or "intent" (u along the actor's own predicted chunk): SafariGuardConfig.
     score: str = "u"
-    # Read one flat observation.state and split it for split-layout parts (SafariGuardConfig.flat_state).
-    flat_state: bool = False
+    # The observation layout the guard reads (the env types' --env.obs_layout): "flat" reads the task's whole state
+    # as one observation.state and splits it for parts trained on the split layout (SafariGuardConfig
+    # .flat_robot_dims); None: the layout its parts read.
+    obs_layout: str | None = None
     env: EnvConfig | None = None
     validation_episodes: int = 0
     false_stop_rate: float = 0.1
@@ -64,8 +66,10 @@ class SafariGuardCliConfig:
             raise ValueError("--output_dir is required: the folder the guarded policy is written to")
         if self.validation_episodes and self.env is None:
             raise ValueError("--validation_episodes needs --env.type=... (the task to run the actor in)")
-        if self.flat_state and self.env is None:
-            raise ValueError("--flat_state=true needs --env.type=... (the task whose state dims it splits)")
+        if self.obs_layout not in (None, "flat", "split"):
+            raise ValueError(f"--obs_layout must be 'flat' or 'split' (or unset), got {self.obs_layout!r}")
+        if self.obs_layout == "flat" and self.env is None:
+            raise ValueError("--obs_layout=flat needs --env.type=... (the task whose state dims it splits)")
         if not 0 < self.false_stop_rate < 1:
             raise ValueError(f"--false_stop_rate must be in (0, 1), got {self.false_stop_rate}")
         if self.push_to_hub and not self.repo_id:
@@ -78,7 +82,7 @@ def flat_layout(env_cfg: EnvConfig) -> tuple[EnvConfig, list[bool], PolicyFeatur
 
     names = env_cfg.feature_names.get("agent_pos")
     if names is None:
-        raise ValueError(f"--flat_state=true needs a state task with named state dims, got {env_cfg.type}")
+        raise ValueError(f"--obs_layout=flat needs a state task with named state dims, got {env_cfg.type}")
     flat = dataclasses.replace(env_cfg, obs_layout="flat")
     return flat, proprio_mask(names).tolist(), PolicyFeature(type=FeatureType.STATE, shape=(len(names),))
 
@@ -89,10 +93,10 @@ def build_guard(
     safe_action: str = "zero",
     stop_on_failure: bool = True,
     score: str = "u",
-    flat_state: tuple[list[bool], PolicyFeature] | None = None,
+    flat: tuple[list[bool], PolicyFeature] | None = None,
 ):
-    """The guarded policy of an actor folder and a judge folder, with its own processors; `flat_state` (robot
-    dims, whole-state feature) makes it read one flat observation.state (SafariGuardConfig.flat_state)."""
+    """The guarded policy of an actor folder and a judge folder, with its own processors; `flat` (robot dims,
+    whole-state feature) makes it read the flat layout: one observation.state (SafariGuardConfig.flat_robot_dims)."""
     from lerobot_safari.processor_safari_guard import make_safari_guard_pre_post_processors
 
     actor = load_part(resolve_folder(actor_path))
@@ -104,12 +108,12 @@ def build_guard(
             "dataset (the same features, e.g. --env.obs_layout=split for both)"
         )
     inputs = dict(actor[0].config.input_features)
-    if flat_state is not None:
+    if flat is not None:
         inputs = {k: v for k, v in inputs.items() if k not in (OBS_STATE, OBS_ENV_STATE)}
-        inputs = {OBS_STATE: flat_state[1], **inputs}
+        inputs = {OBS_STATE: flat[1], **inputs}
     config = SafariGuardConfig(
         device="cpu", actor_type=actor[0].config.type, safe_action=safe_action, stop_on_failure=stop_on_failure, score=score,
-        flat_state=None if flat_state is None else flat_state[0],
+        flat_robot_dims=None if flat is None else flat[0],
         input_features=inputs, output_features=dict(actor[0].config.output_features),
     )  # fmt: skip
     guard = SafariGuardPolicy(config, actor=actor, judge=judge).eval()
@@ -163,10 +167,10 @@ def guard_card(guard: SafariGuardPolicy, actor_path: str, judge_path: str) -> st
         + (f"{guard.config.query_threshold:.4g} (the judge's rule over every frame of the successful validation "
            "rollouts)" if guard.config.query_threshold is not None else "the stop threshold"),
     ]  # fmt: skip
-    if guard.config.flat_state is not None:
-        robot = sum(guard.config.flat_state)
+    if guard.config.flat_robot_dims is not None:
+        robot = sum(guard.config.flat_robot_dims)
         lines.append(
-            f"- reads one flat `observation.state` ({len(guard.config.flat_state)} dims, the state `lerobot-rollout` "
+            f"- reads one flat `observation.state` ({len(guard.config.flat_robot_dims)} dims, the state `lerobot-rollout` "
             f"hands a policy) and gives the actor and the judge its {robot} robot dims as `observation.state`, the "
             "others as `observation.environment_state`"
         )
@@ -181,7 +185,7 @@ def guard_card(guard: SafariGuardPolicy, actor_path: str, judge_path: str) -> st
 
 def guard(cfg: SafariGuardCliConfig) -> Path:
     env_cfg, flat = cfg.env, None
-    if cfg.flat_state:
+    if cfg.obs_layout == "flat":
         env_cfg, robot_dims, feature = flat_layout(cfg.env)
         flat = robot_dims, feature
     policy, pre, post = build_guard(

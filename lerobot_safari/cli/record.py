@@ -12,19 +12,19 @@ asked for by the robot (active learning).
     #   --active.gate=zero|random|ensemble|oracle   the controls; --active.retrain_every=1 (the paper)
     #   --active.solved_reference=0   the paper's reference alone (default: the held-out demos' u pooled with
     #                                 the u of episodes the robot solved without asking)
-    #   --policy.path=...    start from a trained, calibrated SAFARI policy
+    #   --judge.path=...     start from a trained, calibrated SAFARI policy (the judge; it acts too
+    #                        unless --actor.path names another policy)
     #   --resume=true        continue an interrupted active phase (seeds, counts, latest checkpoint)
 
     # Active, on a real robot with a human expert (any LeRobot robot/teleoperator pair):
     safari-record --mode=active --robot.type=so101_follower --robot.port=/dev/ttyACM0 \\
-        --teleop.type=so101_leader --teleop.port=/dev/ttyACM1 --policy.path=... \\
+        --teleop.type=so101_leader --teleop.port=/dev/ttyACM1 --judge.path=... \\
         --dataset.repo_id=me/so101_demos --dataset.root=DIR --dataset.num_episodes=10
 
 Every finished episode is durable on disk as soon as it is saved; an interruption loses only the episode
 in progress, and `--resume=true` continues with the next unused seed.
 """
 
-import dataclasses
 import json
 import logging
 from dataclasses import dataclass, field
@@ -42,7 +42,13 @@ from lerobot_safari.envs.experts import make_expert
 from lerobot_safari.envs.factory import make_safari_env
 from lerobot_safari.hub import dataset_description, push_dataset, write_dataset_card
 from lerobot_safari.live_view import make_live_view
-from lerobot_safari.record.active import ActiveConfig, ActiveSession, load_bundle_from_policy_path, run_active
+from lerobot_safari.record.active import (
+    ActiveConfig,
+    ActiveSession,
+    load_bundle_from_policy_path,
+    open_demos,
+    run_active,
+)
 from lerobot_safari.record.loop import (
     RECORD_MODES,
     Devices,
@@ -109,7 +115,7 @@ class GuardPath:
     # A safari-guard folder or Hub id (active mode): its actor acts, its judge judges, and its query threshold
     # (safari-guard's: the judge's rule over every frame of this actor's successful validation rollouts; a
     # folder without one: its conformal stop threshold) is the query threshold. In place of --actor.path and
-    # --policy.path.
+    # --judge.path.
     path: str | None = None
 
 
@@ -131,16 +137,20 @@ class SafariRecordConfig:
     resume: bool = False
     # Active learning: the gate, retraining, held-out calibration episodes.
     active: ActiveConfig = field(default_factory=ActiveConfig)
-    # Active learning: the SAFARI config to train (--policy.type=safari --policy.beta=...), or a trained and
-    # calibrated SAFARI policy to start from (--policy.path=...). Default: SafariConfig's defaults.
+    # Active learning: the SAFARI config to train (--policy.type=safari --policy.beta=...). Default:
+    # SafariConfig's defaults.
     policy: PreTrainedConfig | None = None
+    # Active learning: a trained and calibrated SAFARI policy to start from (--judge.path=..., its config
+    # overridable as --judge.u_thr=...): it judges, and acts unless --actor.path names another policy (as in
+    # safari-guard --actor.path=A --judge.path=J).
+    judge: PreTrainedConfig | None = None
     # Real hardware (active mode): any LeRobot robot and teleoperator, e.g. --robot.type=so101_follower
     # --teleop.type=so101_leader. Without them the sim of --env.type is the robot and its scripted expert
     # the teleoperator.
     robot: RobotConfig | None = None
     teleop: TeleoperatorConfig | None = None
     # Active mode: any pretrained LeRobot policy (ACT, diffusion, ...; a folder or Hub id) acts, run as LeRobot
-    # runs it, while SAFARI (--policy.*) judges every step and the expert takes over when the gate fires.
+    # runs it, while SAFARI (--judge.path, or a fresh --policy.*) judges every step and the expert takes over when the gate fires.
     # Default: SAFARI's own BC head (or --active.actor=hybrid) acts.
     actor: ActorPath = field(default_factory=lambda: ActorPath())
     guard: GuardPath = field(default_factory=lambda: GuardPath())
@@ -155,14 +165,24 @@ class SafariRecordConfig:
     display_save_path: Path | None = None
 
     def __post_init__(self):
-        policy_path = parser.get_path_arg("policy")
-        if policy_path:
-            cli_overrides = parser.get_cli_overrides("policy") or []
-            self.policy = PreTrainedConfig.from_pretrained(policy_path, cli_overrides=cli_overrides)
-            self.policy.pretrained_path = Path(policy_path)
-        if self.policy is not None and not isinstance(self.policy, SafariConfig):
+        if parser.get_path_arg("policy"):
             raise ValueError(
-                f"--policy must be a SAFARI policy (type 'safari'), got type {self.policy.type!r}"
+                "--policy.path is --judge.path in safari-record (as in safari-guard): the trained SAFARI policy "
+                "that judges, and acts unless --actor.path is given; --policy.* configures a fresh SAFARI"
+            )
+        judge_path = parser.get_path_arg("judge")
+        if judge_path:
+            cli_overrides = parser.get_cli_overrides("judge") or []
+            self.judge = PreTrainedConfig.from_pretrained(judge_path, cli_overrides=cli_overrides)
+            self.judge.pretrained_path = Path(judge_path)
+        for name, config in (("policy", self.policy), ("judge", self.judge)):
+            if config is not None and not isinstance(config, SafariConfig):
+                raise ValueError(
+                    f"--{name} must be a SAFARI policy (type 'safari'), got type {config.type!r}"
+                )
+        if self.policy is not None and self.judge is not None:
+            raise ValueError(
+                "--judge.path brings its own config: drop --policy.* (override as --judge.<field>)"
             )
         if self.mode not in MODES:
             raise ValueError(f"mode must be one of {MODES}, got {self.mode!r}")
@@ -180,7 +200,7 @@ class SafariRecordConfig:
 
     @classmethod
     def __get_path_fields__(cls) -> list[str]:
-        return ["policy"]
+        return ["policy", "judge"]
 
 
 def record(cfg: SafariRecordConfig) -> Path:
@@ -236,52 +256,23 @@ def record_active(cfg: SafariRecordConfig) -> Path:
     output_dir = Path(cfg.active.output_dir) if cfg.active.output_dir else root.parent / f"{root.name}_active"
     if cfg.guard.path:
         use_guard(cfg)
-    config = cfg.policy if cfg.policy is not None else SafariConfig(device="cpu")
+    config = cfg.judge or cfg.policy or SafariConfig(device="cpu")
     pretrained = (
         load_bundle_from_policy_path(config.pretrained_path, config) if config.pretrained_path else None
     )
     hardware = cfg.robot is not None
     if hardware:
-        from lerobot_safari.record.hardware import HardwareEpisodes, connect_devices
-        from lerobot_safari.record.loop import RobotFrames
-
-        if not root.exists():
-            raise FileNotFoundError(f"{root} does not exist: record initial demos with lerobot-record first")
-        if cfg.active.recovery_steps:
-            raise ValueError(
-                "--active.recovery_steps extends a sim's episode for the expert; on hardware the operator's "
-                "takeover lasts until the episode key or --episode_time_s: leave it at 0"
-            )
-        robot, teleop = connect_devices(cfg.robot, cfg.teleop)
-        frames = RobotFrames(robot, use_videos=cfg.dataset.video)
-        episodes = HardwareEpisodes(cfg.fps, cfg.episode_time_s, cfg.reset_time_s, cfg.play_sounds)
+        robot, teleop, episodes, frames, fps = hardware_devices(cfg, root)
         task = cfg.dataset.single_task or "SAFARI active demonstrations"
-        fps = cfg.fps
     else:
         from lerobot_safari.record.sim_devices import make_sim_devices
 
         robot, teleop, episodes = make_sim_devices(cfg.env, recovery_steps=cfg.active.recovery_steps)
-        frames = SimFrames(cfg.env, cfg.dataset.video)
+        frames, fps = SimFrames(cfg.env, cfg.dataset.video), None
         task = cfg.dataset.single_task or make_task_description(cfg.env)
-        fps = None
     try:
-        # Initial passive demos (nominal starts; the active episodes start as --env says) when DIR is new.
-        # Their number is recorded first, so that a run killed while recording them completes them on resume.
-        marker = output_dir / "initial_demos.json"
-        if not root.exists():
-            output_dir.mkdir(parents=True, exist_ok=True)
-            marker.write_text(json.dumps({"initial_demos": cfg.active.initial_demos}))
-        demos = DurableRecorder.open(
-            cfg.dataset.repo_id, root, cfg.env, cfg.dataset.video, features=frames.features
-        )
-        missing = (
-            json.loads(marker.read_text())["initial_demos"] - demos.num_episodes if marker.exists() else 0
-        )
-        if missing > 0 and not (output_dir / "active_state.json").exists():
-            nominal = dataclasses.replace(cfg.env, perturb_steps=0)
-            used = demos.recorded_seeds()
-            seeds = range(max([cfg.seed - 1, *used]) + 1, TEST_SEED_START)
-            record_expert_episodes(nominal, demos, make_expert(cfg.env.type), missing, seeds, task)
+        demos = open_demos(cfg.dataset.repo_id, root, cfg.env, cfg.dataset.video, frames.features, output_dir,
+                           cfg.active.initial_demos, cfg.seed, task)  # fmt: skip
         live = make_live_view(cfg.display_data, cfg.display_save_path, "safari_record_active")
         session = ActiveSession(
             config=config,
@@ -308,16 +299,7 @@ def record_active(cfg: SafariRecordConfig) -> Path:
         teleop.disconnect()
         if hasattr(episodes, "close"):
             episodes.close()
-    report = {
-        "demos_added": summary.demos_added,
-        "active_episodes": summary.tries,
-        "no_query_episodes": summary.no_query,
-        "failed_takeovers": summary.failed_takeovers,
-        "expert_frames": summary.expert_frames,
-        "labeled_frames": summary.labeled_frames,
-        "timings_s": summary.timings,
-        "query_steps": [e.query_step for e in summary.episodes if e.query_step is not None],
-    }
+    report = summary.report()
     (output_dir / "summary.json").write_text(json.dumps(report, indent=2))
     print(
         f"Active ({cfg.active.gate}): {summary.demos_added} robot-requested demos added to {root} "
@@ -346,15 +328,33 @@ def record_active(cfg: SafariRecordConfig) -> Path:
     return root
 
 
+def hardware_devices(cfg: SafariRecordConfig, root: Path):
+    """(robot, teleoperator, episode control, frame layout, fps) of a real robot and a human expert."""
+    from lerobot_safari.record.hardware import HardwareEpisodes, connect_devices
+    from lerobot_safari.record.loop import RobotFrames
+
+    if not root.exists():
+        raise FileNotFoundError(f"{root} does not exist: record initial demos with lerobot-record first")
+    if cfg.active.recovery_steps:
+        raise ValueError(
+            "--active.recovery_steps extends a sim's episode for the expert; on hardware the operator's "
+            "takeover lasts until the episode key or --episode_time_s: leave it at 0"
+        )
+    robot, teleop = connect_devices(cfg.robot, cfg.teleop)
+    frames = RobotFrames(robot, use_videos=cfg.dataset.video)
+    episodes = HardwareEpisodes(cfg.fps, cfg.episode_time_s, cfg.reset_time_s, cfg.play_sounds)
+    return robot, teleop, episodes, frames, cfg.fps
+
+
 def use_guard(cfg: SafariRecordConfig) -> None:
-    """--guard.path: the guard's actor (--actor.path), its judge (--policy.path) and its query threshold (else
+    """--guard.path: the guard's actor (--actor.path), its judge (--judge.path) and its query threshold (else
     its stop threshold) as --active.query_threshold, unless given."""
     from lerobot.configs import PreTrainedConfig
 
     from lerobot_safari.modeling_safari_guard import guard_parts, resolve_folder
 
-    if cfg.actor.path or (cfg.policy is not None and cfg.policy.pretrained_path):
-        raise ValueError("--guard.path brings its own actor and judge: drop --actor.path and --policy.path")
+    if cfg.actor.path or cfg.judge is not None:
+        raise ValueError("--guard.path brings its own actor and judge: drop --actor.path and --judge.path")
     folder = resolve_folder(cfg.guard.path)
     guard = PreTrainedConfig.from_pretrained(folder)
     if guard.type != "safari_guard":
@@ -364,12 +364,12 @@ def use_guard(cfg: SafariRecordConfig) -> None:
     if guard.score != "u":
         raise ValueError(
             f"--guard.path={cfg.guard.path} stops on score {guard.score!r}; the active loop asks on u: write the "
-            "guard with --score=u, or pass --actor.path and --policy.path"
+            "guard with --score=u, or pass --actor.path and --judge.path"
         )
     actor, judge = guard_parts(folder, guard)
     cfg.actor.path = str(actor)
-    cfg.policy = PreTrainedConfig.from_pretrained(judge)
-    cfg.policy.pretrained_path = judge
+    cfg.judge = PreTrainedConfig.from_pretrained(judge)
+    cfg.judge.pretrained_path = judge
     level = guard.query_threshold if guard.query_threshold is not None else guard.stop_threshold
     if cfg.active.query_threshold is None and level is not None:
         cfg.active.query_threshold = float(level)

@@ -8,10 +8,11 @@ processes here). Every seed writes its own result file, so a study resumes per s
 
 import logging
 from collections.abc import Callable, Iterator
-from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures import as_completed
 from dataclasses import dataclass
-from multiprocessing import get_context
 from pathlib import Path
+
+from lerobot_safari.quiet import worker_pool
 
 LAUNCHERS = ("local", "submitit")
 
@@ -85,7 +86,7 @@ def run_seeds(
         for k in seeds:
             yield k, lambda k=k: job(k)
     else:
-        with ProcessPoolExecutor(workers, mp_context=get_context("spawn")) as pool:
+        with worker_pool(workers) as pool:
             futures = {pool.submit(job, k): k for k in seeds}
             for future in as_completed(futures):
                 yield futures[future], future.result

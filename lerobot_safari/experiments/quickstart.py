@@ -10,9 +10,8 @@ import logging
 import shutil
 import sys
 import time
-from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures import as_completed
 from dataclasses import dataclass, field
-from multiprocessing import get_context
 from pathlib import Path
 
 import numpy as np
@@ -26,6 +25,7 @@ from lerobot_safari.evaluation import EpisodeResult, failure_prediction_scores, 
 from lerobot_safari.experiments.plots import plot_uncertainty_by_outcome
 from lerobot_safari.experiments.stats import auroc, defined_mean, mean_and_se, paired_summary
 from lerobot_safari.experiments.workers import cpu_kernels, init_worker
+from lerobot_safari.quiet import worker_pool
 from lerobot_safari.record.loop import record_expert_episodes, record_features
 from lerobot_safari.training import (
     calibrate_policy,
@@ -204,7 +204,7 @@ def run_all_seeds(cfg: QuickstartConfig, made_by: str) -> tuple[list[dict], dict
     if cfg.workers == 1:
         seeds = [seed_result(cfg, k) for k in tqdm(range(cfg.n_seeds), desc="seeds", unit="seed")]
     else:
-        with ProcessPoolExecutor(cfg.workers, mp_context=get_context("spawn")) as pool:
+        with worker_pool(cfg.workers) as pool:
             jobs = (  # the longest first
                 [pool.submit(_active_seed_in_worker, experiment, k, made_by) for k in range(cfg.n_seeds)]
                 if experiment is not None

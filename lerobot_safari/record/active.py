@@ -26,7 +26,6 @@ import dataclasses
 import json
 import logging
 import math
-import os
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -38,7 +37,18 @@ from tqdm import tqdm
 from lerobot_safari.calibration import level, solved_reference_level
 from lerobot_safari.configuration_safari import SafariConfig
 from lerobot_safari.envs.configs import TEST_SEEDS
-from lerobot_safari.normalization import INSTANCE_SCALE_DIMS
+from lerobot_safari.quiet import say
+from lerobot_safari.record.active_config import ACTORS, DEMO_FROM, PREFIXES, ActiveConfig  # noqa: F401
+from lerobot_safari.record.active_state import (  # noqa: F401  (re-exported: the active phase's API in one place)
+    STATE_FILE,
+    ActiveEpisodeLog,
+    ActiveSummary,
+    count_rollouts,
+    format_log,
+    read_state,
+    resumed_summary,
+    write_state,
+)
 from lerobot_safari.record.bundle import (  # noqa: F401  (re-exported: the active phase's API in one place)
     SafariBundle,
     checkpoint_dir,
@@ -52,7 +62,6 @@ from lerobot_safari.record.bundle import (  # noqa: F401  (re-exported: the acti
 from lerobot_safari.record.durable import DurableRecorder
 from lerobot_safari.record.features import EPISODE_SEED, INTERVENTION, UNCERTAINTY, rollout_features
 from lerobot_safari.record.gates import (
-    GATES,
     EnsembleGate,
     Gate,
     NeverGate,
@@ -63,214 +72,10 @@ from lerobot_safari.record.gates import (
 )
 from lerobot_safari.record.loop import Devices, EpisodeRecord, run_episode, sim_devices, write_episode
 from lerobot_safari.record.roles import BCHeadActor, make_roles  # noqa: F401  (BCHeadActor: re-exported)
+
+# The policy's own reference episodes (active.step_reference_episodes) start at seed + REFERENCE_SEED_OFFSET: far
+# from the demo, active and test starts of every experiment seed.
 from lerobot_safari.seeds import REFERENCE_SEED_OFFSET
-
-STATE_FILE = "active_state.json"
-ACTORS = ("bc", "hybrid")
-DEMO_FROM = ("query", "start")
-PREFIXES = ("drop", "relabel")
-# The policy's own reference episodes (active.step_reference_episodes) start at seed + this: far from the demo,
-# active and test starts of every experiment seed.
-
-
-@dataclass
-class ActiveConfig:
-    # When the expert takes over: uncertainty (SAFARI), zero (ask at step 0: the ZERO control), random
-    # (Random On-Policy), ensemble (policy-ensemble disagreement), oracle (sim only: |a_policy - a_expert|).
-    gate: str = "uncertainty"
-    # Uncertainty gate: no query in the first `grace_steps` policy steps.
-    grace_steps: int = 0
-    # Uncertainty gate: if set (r > 1), also require u(s_t) > r * u(s_0), so that an unfamiliar start alone
-    # does not trigger a query but a drifting policy does.
-    start_relative: float | None = None
-    # Uncertainty gate: a fixed query threshold in place of the judge's calibrated one (None: the judge's, from
-    # its held-out demos), e.g. the conformal threshold over the acting policy's own successful validation
-    # rollouts that `safari-guard --validation_episodes` prints: a foreign actor's starts may lie farther from
-    # the demos than the held-out ones, and then the judge's threshold asks at step 0 of every episode.
-    query_threshold: float | None = None
-    # Uncertainty gate: judge u against the u typical at that point of an episode (0 = off, the paper): at policy
-    # step t the threshold is max(the judge's threshold, u_thr x the held-out demos' heldout_quantile of u over
-    # their steps t - w .. t + w), so that a phase where u is high in every episode (nut-peg's grasp, where the
-    # imagined nut turns) does not ask by itself. The held-out demos' per-step u is kept with each checkpoint.
-    step_reference_window: int = 0
-    # Where that per-step u comes from: 0 = the held-out demos; n > 0 = n episodes of the acting SAFARI policy
-    # itself (as it acts in the phase: BC head or hybrid) in the sim from the phase's kind of start, after each
-    # training, and the u per step of those it solves (a band from successful rollouts, as FAIL-Detect's), so
-    # that the policy's own grasp, which expert demos do not show, sets the level there. Sim only; with no
-    # solved episode the held-out demos' reference is used.
-    step_reference_episodes: int = 0
-    # Uncertainty gate: after every active episode that failed without asking, the query threshold x this for
-    # the rest of the phase (1 = off, the paper): a stall remedy (docs/results/fig5a/miss_decay_0.75/).
-    miss_decay: float = 1.0
-    # Uncertainty gate: once the acting checkpoint has solved this many episodes of the phase without asking,
-    # their policy frames join the gate's reference: it asks above u_thr x the heldout_quantile of u over them
-    # (pooled with the held-out demos' frames, below), where one held-out demo's u alone may lie far above the
-    # u of the robot's own successes (a new goal higher than every training goal) and the policy then fails
-    # without ever asking (docs/calibration.md). 0 = off: the held-out demos alone (the paper). None (the
-    # default): 1 for the uncertainty gate, 0 where another gate acts or active.query_threshold or
-    # active.step_reference_window sets the threshold.
-    solved_reference: int | None = None
-    # With solved_reference: pool those episodes' frames with the held-out demos' frames (one sample of frames
-    # known to be fine), so that a few solved episodes move the threshold a little and many move it far; false:
-    # replace the held-out reference by them (worse at gamma 0.9 on Fig. 5A's tuning seeds).
-    solved_reference_pool: bool = True
-    # Oracle gate: take over when the policy's action differs from the expert's by more than this (inf-norm,
-    # action units).
-    oracle_epsilon: float = 0.5
-    # Ensemble gate: number of SAFARI policies (BC heads) trained with different seeds.
-    ensemble_size: int = 5
-    # Who acts before the takeover: SAFARI's BC head ("bc") or its hybrid action, eq. (1) ("hybrid").
-    actor: str = "bc"
-    # What a query adds to the demos: "query" (the paper) the expert's takeover from the state where the robot
-    # asked; "start" a full expert demo of the same task instance from its start (the episode stops at the
-    # query; sim only: the env resets to the episode's seed). The robot still chooses which instances to ask.
-    demo_from: str = "query"
-    # The budgeted gate (0 = off, the paper): the policy acts n instances to their end while u is scored, then
-    # the expert demonstrates, from its start, the one with the highest mean u (needs demo_from="start": sim
-    # only). Mean u ranked failures best on nut-peg tuning seeds (docs/results/table1_tune/std_floor0.5_nut_peg/).
-    pool: int = 0
-    # With demo_from="query", the policy's frames before the query: "drop" (the paper: the demo is the
-    # expert's takeover alone) or "relabel" (DAgger: they join the demo with the expert's action at each of
-    # those states as the label, so the demo covers the whole episode, drift included; sim only: the scripted
-    # expert labels states it does not control). The dynamics head then learns those transitions with the
-    # label in place of the executed action.
-    prefix: str = "drop"
-    # Retrain after every this many new demos (1 = the paper); 0 = never retrain (keep the first policy).
-    retrain_every: int = 1
-    # The gate's scale from few demos: before its first episode the robot looks at this many task instances
-    # (their initial states: each instance reset, nobody acts; on hardware the operator sets up each scene),
-    # and a state dim is scaled at least by its spread over them (`normalization.instance_floored_stats`), so
-    # that another goal or object position reads as about one std, not 10^15, with 1-4 training demos.
-    # 0 = off (the training stds alone, floored by the feature median: `state_std_floor`).
-    scale_instances: int = 0
-    # Which dims that spread floors: "barely_varied" (those the training demos left nearly constant) or "all".
-    scale_dims: str = "barely_varied"
-    # Training of each SAFARI policy (gradient steps, minibatch size).
-    train_steps: int = 5000
-    batch_size: int = 64
-    # The last `n_heldout` of the initial demos are never trained on: they calibrate the thresholds.
-    n_heldout: int = 2
-    # When --dataset.root does not exist yet: record this many passive demos first.
-    initial_demos: int = 10
-    # Stop after this many active episodes even if fewer demos were collected (0: 20 x the requested demos).
-    max_tries: int = 0
-    # Sim: after a takeover the expert may act this many steps past the task's horizon (0 = the paper: the
-    # episode ends at the horizon, and a late takeover fails for want of time, its frames spent, no demo).
-    recovery_steps: int = 0
-    # Stop once the expert has controlled this many frames (failed takeovers included), whatever the demo
-    # count: a budget of the person's time, equal across gates when they are compared (0 = off).
-    expert_frames: int = 0
-    # Checkpoints, full active episodes and the active-phase state. Default: <dataset.root>_active.
-    output_dir: Path | None = None
-
-    def __post_init__(self):
-        if self.solved_reference is None:
-            other = (
-                self.gate != "uncertainty" or self.query_threshold is not None or self.step_reference_window
-            )
-            self.solved_reference = 0 if other else 1
-        if self.gate not in GATES:
-            raise ValueError(f"active.gate must be one of {GATES}, got {self.gate!r}")
-        if self.actor not in ACTORS:
-            raise ValueError(f"active.actor must be one of {ACTORS}, got {self.actor!r}")
-        if self.demo_from not in DEMO_FROM:
-            raise ValueError(f"active.demo_from must be one of {DEMO_FROM}, got {self.demo_from!r}")
-        if self.prefix not in PREFIXES:
-            raise ValueError(f"active.prefix must be one of {PREFIXES}, got {self.prefix!r}")
-        if self.prefix == "relabel" and self.demo_from != "query":
-            raise ValueError(
-                f"active.prefix='relabel' keeps the frames before a takeover; with active.demo_from="
-                f"{self.demo_from!r} there is no takeover: use active.demo_from='query'"
-            )
-        if self.pool and (self.demo_from != "start" or self.gate != "uncertainty"):
-            raise ValueError(
-                f"active.pool={self.pool} (the budgeted gate) ranks whole policy episodes by u and asks for the "
-                "most uncertain instance from its start: it needs active.gate='uncertainty' and "
-                f"active.demo_from='start', got active.gate={self.gate!r}, active.demo_from={self.demo_from!r}"
-            )
-        for name in (
-            "grace_steps", "retrain_every", "n_heldout", "initial_demos", "max_tries", "pool", "scale_instances",
-            "expert_frames", "step_reference_window", "step_reference_episodes", "recovery_steps",
-            "solved_reference",
-        ):  # fmt: skip
-            if getattr(self, name) < 0:
-                raise ValueError(f"active.{name} must be >= 0, got {getattr(self, name)}")
-        for name in ("train_steps", "batch_size", "ensemble_size", "n_heldout"):
-            if getattr(self, name) < 1:
-                raise ValueError(f"active.{name} must be >= 1, got {getattr(self, name)}")
-        if not 0 < self.miss_decay <= 1:
-            raise ValueError(f"active.miss_decay must be in (0, 1] (1 = off), got {self.miss_decay}")
-        if self.scale_dims not in INSTANCE_SCALE_DIMS:
-            raise ValueError(
-                f"active.scale_dims must be one of {INSTANCE_SCALE_DIMS}, got {self.scale_dims!r}"
-            )
-        if self.scale_instances == 1:
-            raise ValueError(
-                "active.scale_instances must be 0 (off) or >= 2 (a spread needs two instances), got 1"
-            )
-        if self.oracle_epsilon <= 0:
-            raise ValueError(f"active.oracle_epsilon must be > 0, got {self.oracle_epsilon}")
-        if self.query_threshold is not None and not (
-            math.isfinite(self.query_threshold) and self.query_threshold > 0
-        ):
-            raise ValueError(
-                f"active.query_threshold must be a finite number > 0, got {self.query_threshold}"
-            )
-        if self.step_reference_episodes and not self.step_reference_window:
-            raise ValueError(
-                f"active.step_reference_episodes={self.step_reference_episodes} rolls the policy out for a "
-                "per-step reference, which active.step_reference_window=0 turns off: set a window (e.g. 5)"
-            )
-        if self.solved_reference and (self.query_threshold is not None or self.step_reference_window):
-            raise ValueError(
-                f"active.solved_reference={self.solved_reference} sets the threshold from the policy's own solved "
-                "episodes; active.query_threshold / active.step_reference_window set it otherwise: choose one"
-            )
-        if self.query_threshold is not None and self.step_reference_window:
-            raise ValueError(
-                "active.query_threshold fixes the threshold; active.step_reference_window sets one per step from "
-                "the judge's held-out demos: choose one"
-            )
-        if self.query_threshold is not None and self.retrain_every != 0:
-            raise ValueError(
-                "active.query_threshold is a u level of one judge; retraining it (active.retrain_every="
-                f"{self.retrain_every}) changes u's scale under it: pass active.retrain_every=0"
-            )
-        if self.start_relative is not None and self.start_relative <= 0:
-            raise ValueError(f"active.start_relative must be > 0, got {self.start_relative}")
-
-
-@dataclass
-class ActiveEpisodeLog:
-    """One active episode, as logged and stored in `episodes.jsonl`."""
-
-    try_index: int
-    seed: int
-    length: int
-    success: bool
-    query_step: int | None
-    query_u: float | None
-    threshold: float | None
-    expert_frames: int
-    demo_saved: bool
-    policy_demos: int  # demo episodes the acting policy was trained on (incl. held-out)
-    seconds: float
-    labeled_frames: int = 0  # policy frames relabelled by the expert into the demo (active.prefix="relabel")
-    mean_u: float | None = None  # mean u over the policy's frames (None: no policy frame or no judge)
-    pool_of: int = 0  # budgeted gate: this demo is of the most uncertain of the last `pool_of` episodes
-    solved_u: list[float] | None = None  # solved without a query: u of every frame (active.solved_reference)
-
-
-@dataclass
-class ActiveSummary:
-    demos_added: int = 0
-    tries: int = 0
-    no_query: int = 0
-    failed_takeovers: int = 0
-    expert_frames: int = 0
-    labeled_frames: int = 0
-    timings: dict = field(default_factory=lambda: {"train_s": 0.0, "episodes_s": 0.0})
-    episodes: list[ActiveEpisodeLog] = field(default_factory=list)
 
 
 def threshold_scale(active: ActiveConfig, episodes: list["ActiveEpisodeLog"]) -> float:
@@ -363,57 +168,6 @@ class ActiveSession:
     # The sim's env (None on hardware): where the policy's own reference episodes run
     # (active.step_reference_episodes).
     env_cfg: object | None = None
-
-
-def read_state(output_dir: Path) -> dict | None:
-    path = output_dir / STATE_FILE
-    return json.loads(path.read_text()) if path.exists() else None
-
-
-def write_state(output_dir: Path, state: dict) -> None:
-    output_dir.mkdir(parents=True, exist_ok=True)
-    tmp = output_dir / (STATE_FILE + ".tmp")
-    tmp.write_text(json.dumps(state, indent=2))
-    os.replace(tmp, output_dir / STATE_FILE)
-
-
-def count_rollouts(rollouts: DurableRecorder) -> tuple[int, int, int]:
-    """(episodes, episodes without any expert frame, hand-over frames) in the full-episode dataset. With
-    demo_from="start" the expert's frames are in the demos instead; `resumed_summary` counts them from the log."""
-    if rollouts.num_episodes == 0:
-        return 0, 0, 0
-    from lerobot.datasets import LeRobotDataset
-
-    data = LeRobotDataset(rollouts.repo_id, root=rollouts.root).hf_dataset.with_format("numpy")
-    episodes = np.asarray(data["episode_index"])
-    intervened = np.asarray(data[INTERVENTION]).reshape(-1).astype(bool)
-    no_query = sum(not intervened[episodes == e].any() for e in np.unique(episodes))
-    return rollouts.num_episodes, int(no_query), int(intervened.sum())
-
-
-def resumed_summary(rollouts: DurableRecorder, log_path: Path, state: dict) -> ActiveSummary:
-    """The summary of the episodes already committed (none for a fresh phase). The full-episode dataset says
-    how many tries were committed; their log lines (written right after each commit) restore the rest: query
-    steps, failed takeovers, the expert's frames (demo_from="start" included) and the time spent."""
-    summary = ActiveSummary(timings=dict(state.get("timings", ActiveSummary().timings)))
-    summary.tries, summary.no_query, summary.expert_frames = count_rollouts(rollouts)
-    lines = log_path.read_text().splitlines() if log_path.exists() else []
-    summary.episodes = [ActiveEpisodeLog(**json.loads(line)) for line in lines if line.strip()][
-        : summary.tries
-    ]
-    summary.failed_takeovers = sum(e.query_step is not None and not e.demo_saved for e in summary.episodes)
-    summary.labeled_frames = sum(e.labeled_frames for e in summary.episodes)
-    if len(summary.episodes) == summary.tries:
-        summary.expert_frames = sum(e.expert_frames for e in summary.episodes)
-    else:
-        logging.warning(
-            "%s logs %d of the %d committed episodes (a crash between a commit and its log line): the "
-            "missing ones' query steps and failed takeovers are not counted",
-            log_path,
-            len(summary.episodes),
-            summary.tries,
-        )
-    return summary
 
 
 def run_active(session: ActiveSession) -> ActiveSummary:
@@ -570,7 +324,7 @@ def run_active(session: ActiveSession) -> ActiveSummary:
                 state["timings"] = summary.timings
                 write_state(out, state)
                 bar.update(int(log.demo_saved))
-                tqdm.write(format_log(log, summary, target))
+                say(format_log(log, summary, target))
     finally:
         rollouts.close()
     if summary.demos_added < target and not spent(active, summary):
@@ -626,7 +380,7 @@ def most_uncertain(screened: list[ActiveEpisodeLog]) -> ActiveEpisodeLog:
 
 
 def acting_bundle(s: ActiveSession, n_demos: int, n_initial: int, heldout: list[int]) -> SafariBundle:
-    """The policy trained on the first `n_demos` demo episodes: given (--policy.path) for the initial ones,
+    """The policy trained on the first `n_demos` demo episodes: given (--judge.path) for the initial ones,
     loaded from its checkpoint if it exists (resume), else trained, calibrated and checkpointed."""
     if n_demos == n_initial and s.pretrained is not None:
         ensure_step_reference(s, s.pretrained, heldout)  # a given judge: its held-out demos are these
@@ -644,7 +398,7 @@ def acting_bundle(s: ActiveSession, n_demos: int, n_initial: int, heldout: list[
     )  # fmt: skip
     ensure_step_reference(s, bundle, heldout)
     save_bundle(bundle, folder)
-    tqdm.write(
+    say(
         f"trained SAFARI on {len(train_eps)} demos (+{len(heldout)} held out): query threshold "
         f"{bundle.policy.query_threshold:.4g}, checkpoint {folder}"
     )
@@ -669,7 +423,7 @@ def ensure_step_reference(s: ActiveSession, bundle: SafariBundle, heldout: list[
     if reference is None:
         if episodes:
             source = "policy: none solved"
-            tqdm.write(
+            say(
                 f"the policy solved none of its {episodes} reference episodes: the held-out demos' u per step"
             )
         reference = step_reference(bundle, s.repo_id, s.demos.root, heldout, window)
@@ -751,26 +505,34 @@ def commit_active_episode(
     )
 
 
-def format_log(log: ActiveEpisodeLog, summary: ActiveSummary, target: int) -> str:
-    head = f"[{summary.demos_added}/{target} demos, try {log.try_index}] seed {log.seed}: "
-    if log.query_step is None:
-        outcome = "solved" if log.success else "failed"
-        score = f", mean u {log.mean_u:.4g}" if log.mean_u is not None else ""
-        return head + f"no query ({log.length} policy steps, {outcome}{score}; no demo spent)"
-    details = []
-    if log.query_u is not None:
-        details.append(f"u {log.query_u:.4g}")
-    if log.threshold is not None:
-        details.append(f"gate threshold {log.threshold:.4g}")
-    why = f" ({', '.join(details)})" if details else ""
-    what = "demo saved" if log.demo_saved else "expert did not finish: no demo"
-    if log.pool_of:
-        score = f" (mean u {log.query_u:.4g})" if log.query_u is not None else ""
-        return head + (
-            f"asked for this instance from its start, the least certain of the last {log.pool_of} episodes"
-            f"{score}; expert {log.expert_frames} frames, {what}"
-        )
-    return head + f"asked at step {log.query_step}{why}; expert {log.expert_frames} frames, {what}"
+def open_demos(
+    repo_id: str,
+    root: Path,
+    env_cfg,
+    video: bool,
+    features: dict,
+    output_dir: Path,
+    initial_demos: int,
+    seed: int,
+    task: str,
+) -> DurableRecorder:
+    """The demos dataset the active phase appends to. When `root` is new, `initial_demos` passive expert demos
+    from nominal starts (the active episodes start as `env_cfg` says) first; their number is written down
+    before they are recorded, so that a run killed while recording them completes them on resume."""
+    from lerobot_safari.envs.experts import make_expert
+    from lerobot_safari.record.loop import record_expert_episodes
+
+    marker = output_dir / "initial_demos.json"
+    if not root.exists():
+        output_dir.mkdir(parents=True, exist_ok=True)
+        marker.write_text(json.dumps({"initial_demos": initial_demos}))
+    demos = DurableRecorder.open(repo_id, root, env_cfg, video, features=features)
+    missing = json.loads(marker.read_text())["initial_demos"] - demos.num_episodes if marker.exists() else 0
+    if missing > 0 and not (output_dir / STATE_FILE).exists():
+        nominal = dataclasses.replace(env_cfg, perturb_steps=0)
+        seeds = range(max([seed - 1, *demos.recorded_seeds()]) + 1, TEST_SEEDS.start)
+        record_expert_episodes(nominal, demos, make_expert(env_cfg.type), missing, seeds, task)
+    return demos
 
 
 def run_sim_active(

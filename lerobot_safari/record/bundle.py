@@ -15,8 +15,8 @@ import torch
 
 from lerobot_safari.calibration import level
 from lerobot_safari.configuration_safari import SafariConfig
+from lerobot_safari.judge import ensemble_disagreement
 from lerobot_safari.modeling_safari import SafariPolicy
-from lerobot_safari.record.roles import ensemble_disagreement
 from lerobot_safari.training import load_frames, train_and_calibrate
 
 

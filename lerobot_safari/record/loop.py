@@ -36,7 +36,7 @@ from lerobot_safari.record.features import (  # noqa: F401  (re-exported: the re
     rollout_features,
 )
 from lerobot_safari.record.gates import Gate, StepContext, ZeroGate
-from lerobot_safari.record.roles import Actor, BCHeadActor, Judge, ensemble_disagreement  # noqa: F401
+from lerobot_safari.record.roles import Actor, BCHeadActor, Judge  # noqa: F401
 from lerobot_safari.record.sim_devices import action_dict, action_vector, make_sim_devices
 
 Expert = Callable[[np.ndarray], np.ndarray]

@@ -11,7 +11,9 @@ from dataclasses import dataclass, field
 import numpy as np
 import torch
 
+from lerobot_safari.judge import ensemble_disagreement
 from lerobot_safari.modeling_safari import SAFARI_STATE
+from lerobot_safari.modeling_safari_guard import actor_intent
 from lerobot_safari.record.features import policy_batch
 
 
@@ -91,6 +93,15 @@ class Actor(Role):
         self.inputs.uncertainty = self.policy.last_uncertainty
         return self.postprocessor(action).numpy()[0]  # (A,)
 
+    @torch.no_grad()
+    def act_batch(self, batch: dict, state: torch.Tensor | None) -> tuple[torch.Tensor, torch.Tensor | None]:
+        """Batched, as lerobot-eval runs a policy over envs in lock-step (`evaluation.lockstep_rollouts`): the raw
+        action (B, A) of the LeRobot-mapped observation batch, and its predicted chunk (B, H, A) raw, its intent,
+        taken without touching its random stream. `state`: the judge's s_t (unused by this actor)."""
+        normalized = self.preprocessor(dict(batch))
+        action = self.postprocessor(self.policy.select_action(normalized))  # (B, A)
+        return action, self.postprocessor(actor_intent(self.policy, normalized))  # (B, H, A)
+
 
 class BCHeadActor(Actor):
     """SAFARI's behaviour-cloning head f(s) alone (no planning)."""
@@ -99,6 +110,11 @@ class BCHeadActor(Actor):
     def action(self, frame: dict) -> np.ndarray:
         normalized = self.policy.model.policy(self.inputs.state(frame))  # (1, A)
         return self.postprocessor(normalized).numpy()[0]
+
+    @torch.no_grad()
+    def act_batch(self, batch: dict, state: torch.Tensor) -> tuple[torch.Tensor, None]:
+        """f(s_t) of the judge's states (B, state_dim), raw; no intent: it is what u imagines already."""
+        return self.postprocessor(self.policy.model.policy(state)), None
 
 
 @dataclass
@@ -112,7 +128,7 @@ class Judge(Role):
     def uncertainty(self, frame: dict) -> float:
         state = self.inputs.state(frame)
         if self.inputs.uncertainty is None:
-            self.inputs.uncertainty = self.policy.imagined_uncertainty(state)
+            self.inputs.uncertainty = self.policy.judge.u(state)
         return float(self.inputs.uncertainty[0])
 
     @torch.no_grad()
@@ -120,12 +136,6 @@ class Judge(Role):
         if not self.ensemble:
             raise ValueError("the ensemble gate needs a judge with a policy ensemble")
         return float(ensemble_disagreement(self.ensemble, self.inputs.batch(frame))[0])
-
-
-def ensemble_disagreement(members: list, batch: dict) -> torch.Tensor:
-    """Variance of the members' normalized BC actions, averaged over action dims, (B,)."""
-    actions = torch.stack([m.model.policy(m.policy_state(batch)) for m in members])  # (M, B, A)
-    return actions.var(dim=0, unbiased=False).mean(dim=-1)  # (B,)
 
 
 def make_roles(bundle, actor: str = "bc", foreign: tuple | None = None) -> tuple[Actor, Judge]:

@@ -38,13 +38,14 @@ from lerobot_safari.calibration import frames_threshold, traces_step_reference
 from lerobot_safari.envs.configs import TEST_SEED_START
 from lerobot_safari.experiments.judge.actor import train_lerobot_policy
 from lerobot_safari.experiments.judge.config import VALIDATION_SEED_START, ActorStudyConfig
-from lerobot_safari.experiments.judge.rollout import LeRobotActor, scored_rollouts
+from lerobot_safari.experiments.judge.rollout import scored_rollouts
 from lerobot_safari.experiments.launch import run_seeds
 from lerobot_safari.experiments.made_by import made_by
 from lerobot_safari.experiments.seeds import seed_policy
 from lerobot_safari.experiments.stats import paired_summary, t_interval
 from lerobot_safari.experiments.workers import cpu_kernels, init_worker
 from lerobot_safari.hub import write_policy_folder
+from lerobot_safari.record.roles import Actor
 from lerobot_safari.training import load_frames
 
 REPO_ID = "local/safari_dagger"
@@ -138,7 +139,7 @@ def actor_success(folder: Path, env_cfg: EnvConfig, seeds: list[int]) -> list[bo
 
     if not seeds:
         return []
-    actor = LeRobotActor(*load_part(folder))
+    actor = Actor(*load_part(folder))
     return [r["success"] for r in scored_rollouts(actor, None, None, None, env_cfg, seeds)]
 
 
@@ -186,7 +187,7 @@ def validation_threshold(cfg: DaggerStudyConfig, k: int, work: Path) -> dict:
     if "frames_threshold" in stored and ("solved_u" in stored or cfg.gate_threshold != "validation_steps"):
         return stored
     judge, judge_pre, _ = load_part(work / "judge")
-    actor = LeRobotActor(*load_part(work / "actor"))
+    actor = Actor(*load_part(work / "actor"))
     base = json.loads((work / "base.json").read_text())
     frames = load_frames(REPO_ID, work / "initial", base["train_episodes"], judge.config, judge_pre)
     train_states = judge.policy_state(frames).detach()

@@ -12,42 +12,12 @@ import dataclasses
 import numpy as np
 import torch
 from lerobot.envs.configs import EnvConfig
-from lerobot.envs.utils import preprocess_observation
 
 from lerobot_safari.envs.experts import make_expert
 from lerobot_safari.envs.factory import make_safari_env
+from lerobot_safari.evaluation import lockstep_rollouts
 from lerobot_safari.experiments.judge.scores import SCORES, judge_scores
 from lerobot_safari.modeling_safari import SafariPolicy
-from lerobot_safari.modeling_safari_guard import actor_intent
-
-
-class LeRobotActor:
-    """Any LeRobot policy with its processors: its action, and its predicted chunk (its intent), raw units."""
-
-    def __init__(self, policy, preprocessor, postprocessor):
-        self.policy, self.pre, self.post = policy, preprocessor, postprocessor
-
-    def reset(self) -> None:
-        self.policy.reset()
-
-    def act(self, batch: dict, state: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor | None]:
-        normalized = self.pre(dict(batch))
-        action = self.post(self.policy.select_action(normalized))  # (B, A)
-        intent = self.post(actor_intent(self.policy, normalized))  # (B, H, A), its random stream untouched
-        return action, intent
-
-
-class BCHeadActor:
-    """The judge's own BC head acting (the reference row): its intent is what u_bc imagines already."""
-
-    def __init__(self, judge: SafariPolicy, postprocessor):
-        self.judge, self.post = judge, postprocessor
-
-    def reset(self) -> None:
-        self.judge.reset()
-
-    def act(self, batch: dict, state: torch.Tensor) -> tuple[torch.Tensor, None]:
-        return self.post(self.judge.model.policy(state)), None
 
 
 @torch.no_grad()
@@ -60,48 +30,40 @@ def scored_rollouts(
     seeds: list[int],
     envs: list | None = None,
 ) -> list[dict]:
-    """One episode per seed: success, length, the executed raw actions and every score of every step (none
-    without a judge: the actor alone). `envs`: envs of `env_cfg` to reuse (at least one per seed; the caller
-    closes them), else made here."""
+    """One episode per seed (`evaluation.lockstep_rollouts`): success, length, the executed raw actions and every
+    score of every step (none without a judge: the actor alone). `actor`: a `record.roles` actor (`act_batch`);
+    `envs`: envs of `env_cfg` to reuse (at least one per seed; the caller closes them), else made here."""
     own = envs is None
     envs = [make_safari_env(env_cfg) for _ in seeds] if own else envs[: len(seeds)]
-    observations = [env.reset(seed=seed)[0] for env, seed in zip(envs, seeds, strict=True)]
     results = [
         {"seed": s, "success": False, "length": 0, "actions": [], "scores": {k: [] for k in SCORES}}
         for s in seeds
     ]
-    active = np.ones(len(seeds), dtype=bool)
+
+    def act(batch: dict, step: int, running):
+        state, scores = None, {}
+        if judge is not None:
+            state = judge.current_state(judge_pre({k: batch[k] for k in judge.config.input_features}))
+        action, intent = actor.act_batch(batch, state)
+        if judge is not None:
+            scores = {
+                k: v.numpy() for k, v in judge_scores(judge, state, action, intent, train_states).items()
+            }
+        action = action.numpy()
+        for i in running.nonzero()[0]:
+            for k in scores:
+                results[i]["scores"][k].append(float(scores[k][i]))
+            results[i]["actions"].append(action[i].copy())
+        return action, None
+
     actor.reset()
     try:
-        for _ in range(envs[0].get_wrapper_attr("_max_episode_steps")):
-            raw = {k: np.stack([obs[k] for obs in observations]) for k in observations[0]}
-            batch = preprocess_observation(raw)
-            state, scores = None, {}
-            if judge is not None:
-                state = judge.current_state(judge_pre({k: batch[k] for k in judge.config.input_features}))
-            action, intent = actor.act(batch, state)
-            if judge is not None:
-                scores = {
-                    k: v.numpy() for k, v in judge_scores(judge, state, action, intent, train_states).items()
-                }
-            action = action.numpy()
-            if not np.isfinite(action).all():
-                raise FloatingPointError("the actor produced a non-finite action")
-            for i in np.flatnonzero(active):
-                result = results[i]
-                for k in scores:
-                    result["scores"][k].append(float(scores[k][i]))
-                result["actions"].append(action[i].copy())
-                observations[i], _, terminated, truncated, info = envs[i].step(action[i])
-                result["length"] += 1
-                result["success"] = bool(info["is_success"])
-                if terminated or truncated:
-                    active[i] = False
-            if not active.any():
-                break
+        outcomes = lockstep_rollouts(envs, seeds, act)
     finally:
         for env in envs if own else []:
             env.close()
+    for result, outcome in zip(results, outcomes, strict=True):
+        result["success"], result["length"] = outcome.success, outcome.length
     return results
 
 

@@ -18,8 +18,6 @@ from lerobot_safari.experiments.judge.actor import train_lerobot_policy
 from lerobot_safari.experiments.judge.config import VALIDATION_SEED_START, JudgeStudyConfig
 from lerobot_safari.experiments.judge.report import analyze_seed, tuning_summary, write_report
 from lerobot_safari.experiments.judge.rollout import (
-    BCHeadActor,
-    LeRobotActor,
     expert_recovers,
     point_of_no_return,
     replay_env,
@@ -32,6 +30,7 @@ from lerobot_safari.experiments.made_by import made_by
 from lerobot_safari.experiments.seeds import seed_policy
 from lerobot_safari.experiments.workers import cpu_kernels, init_worker
 from lerobot_safari.hub import write_policy_folder
+from lerobot_safari.record.roles import Actor, BCHeadActor
 from lerobot_safari.training import load_frames
 
 REPO_ID = "local/safari_judge"
@@ -117,9 +116,9 @@ def simulate_seed(cfg: JudgeStudyConfig, k: int) -> dict[str, np.ndarray]:
             cfg.actor_batch_size, seed=k, output_dir=root / "actor",
         )  # fmt: skip
         out["actor_loss"] = np.array(losses, dtype=np.float32)
-        actors["actor"] = LeRobotActor(*load_part(folder))
+        actors["actor"] = Actor(*load_part(folder))
     if "bc" in cfg.actors:
-        actors["bc"] = BCHeadActor(judge, trained.postprocessor)
+        actors["bc"] = BCHeadActor(judge, trained.preprocessor, trained.postprocessor)
     t_actor = time.time() - start - t_judge
     test_starts, validation_starts = starts(cfg, k)
     envs = [
