@@ -40,43 +40,68 @@ class EpisodeResult:
 
 @dataclass
 class Outcome:
-    """How one lock-step episode ended: solved (`info["is_success"]` at its last step) and steps taken."""
+    """How one episode of a rollout ended: solved (at its last step) and steps taken."""
 
     success: bool = False
     length: int = 0
 
 
-def lockstep_rollouts(
-    envs: list,
-    seeds: list[int],
-    act: Callable[[dict, int, np.ndarray], tuple[np.ndarray, np.ndarray | None]],
-    progress: bool = False,
-) -> list[Outcome]:
-    """The one rollout loop of the batched runs (evaluation, calibration, the studies): one episode per seed, all
-    envs in lock-step, observations mapped as lerobot-eval maps them.
+class GymEpisode:
+    """A gym env as a rollout's episode: `reset(seed)` -> observation, `step(action)` -> (observation, over,
+    solved), success read as lerobot-eval reads it (`info["is_success"]`)."""
 
-    `act(batch, step, running)` gets LeRobot's observation batch of every env (`preprocess_observation`:
-    agent_pos -> observation.state, pixels -> observation.image, ...), the step and which episodes still run
-    (B,) bool, and returns the raw actions (B, A) and, optionally, (B,) bool: the episodes to end now, before
-    acting (a stop). Each running env then steps; an episode ends when it terminates or truncates.
+    def __init__(self, env):
+        self.env = env
+        self.max_steps = env.get_wrapper_attr("_max_episode_steps")  # what lerobot-eval reads
+
+    def reset(self, seed: int) -> dict:
+        return self.env.reset(seed=seed)[0]
+
+    def step(self, action: np.ndarray) -> tuple[dict, bool, bool]:
+        observation, _, terminated, truncated, info = self.env.step(action)
+        return observation, bool(terminated or truncated), bool(info["is_success"])
+
+
+def lerobot_batch(observations: list[dict]) -> dict:
+    """Raw gym observations of lock-step envs as LeRobot's batch (`preprocess_observation`: agent_pos ->
+    observation.state, pixels -> observation.image, ...), as lerobot-eval feeds a policy."""
+    return preprocess_observation({k: np.stack([obs[k] for obs in observations]) for k in observations[0]})
+
+
+def lockstep_rollouts(
+    episodes: list,
+    seeds: list[int],
+    act: Callable[[list, int, np.ndarray], tuple[np.ndarray, np.ndarray | None]],
+    progress: bool = False,
+    max_steps: int | None = None,
+) -> list[Outcome]:
+    """The one rollout loop: evaluation, calibration, recording and the studies run their episodes through it.
+
+    One episode per seed, all in lock-step. `episodes`: `GymEpisode`s (a batch of sims) or one
+    `record.loop.DevicesEpisode` (a LeRobot Robot and Teleoperator, sim or hardware). Each step
+    `act(observations, step, running)` gets every episode's current observation, the step and which episodes
+    still run (B,) bool, and returns the actions (B, A) to send and, optionally, (B,) bool: the episodes to end
+    now, before acting (a stop, a hand-over that ends the episode). Each running episode then steps; it ends
+    when it reports itself over, or after `max_steps` (default: the first episode's `max_steps`).
     """
-    observations = [env.reset(seed=seed)[0] for env, seed in zip(envs, seeds, strict=True)]
+    observations = [episode.reset(seed) for episode, seed in zip(episodes, seeds, strict=True)]
     outcomes = [Outcome() for _ in seeds]
     running = np.ones(len(seeds), dtype=bool)
-    max_steps = envs[0].get_wrapper_attr("_max_episode_steps")  # what lerobot-eval reads
+    max_steps = episodes[0].max_steps if max_steps is None else max_steps
     for step in trange(max_steps, desc="evaluating", leave=False, disable=not progress):
-        raw = {k: np.stack([obs[k] for obs in observations]) for k in observations[0]}  # (B, ...)
-        action, halted = act(preprocess_observation(raw), step, running.copy())
-        if not np.isfinite(action[running]).all():
-            raise FloatingPointError("the actor produced a non-finite action; refusing to send it")
+        action, halted = act(observations, step, running.copy())
         for i in np.flatnonzero(running):
             if halted is not None and halted[i]:
                 running[i] = False
                 continue
-            observations[i], _, terminated, truncated, info = envs[i].step(action[i])
+            if not np.all(np.isfinite(action[i])):
+                raise FloatingPointError(
+                    f"refusing to send a non-finite action {action[i]} (step {step}, seed {seeds[i]})"
+                )
+            observation, over, outcomes[i].success = episodes[i].step(action[i])
+            observations[i] = observation if observation is not None else observations[i]
             outcomes[i].length = step + 1
-            outcomes[i].success = bool(info["is_success"])
-            if terminated or truncated:
+            if over:
                 running[i] = False
         if not running.any():
             break
@@ -117,7 +142,8 @@ def rollout_policy(
         EpisodeResult(seed, False, 0, None, False, states=[] if record_states else None) for seed in seeds
     ]
 
-    def act(observation: dict, step: int, running: np.ndarray):
+    def act(observations: list[dict], step: int, running: np.ndarray):
+        observation = lerobot_batch(observations)
         batch = preprocessor(observation)
         action = postprocessor(policy.select_action(batch, **acting)).numpy()  # (B, A)
         uncertainty = policy.last_uncertainty.cpu().numpy()  # (B,)
@@ -144,7 +170,7 @@ def rollout_policy(
         envs = [env_wrapper(env) for env in envs]
     policy.reset()
     try:
-        outcomes = lockstep_rollouts(envs, seeds, act, progress)
+        outcomes = lockstep_rollouts([GymEpisode(env) for env in envs], seeds, act, progress)
     finally:
         for env in envs:
             env.close()

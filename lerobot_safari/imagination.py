@@ -7,6 +7,13 @@ from torch import Tensor
 from lerobot_safari.networks import SafariDenoisingAutoencoder, SafariDynamicsNet, SafariPolicyNet, numpy_mlp
 
 
+def fail_safe(score: Tensor) -> Tensor:
+    """A score with NaN and +inf as inf: a state so far out that the networks overflow is maximally unfamiliar.
+    NaN would silently pass every threshold test (NaN > thr is False); inf fails safe (it queries the expert and
+    predicts failure). (torch.nan_to_num alone would turn +inf into the largest float.)"""
+    return torch.nan_to_num(score, nan=float("inf"), posinf=float("inf"))
+
+
 def denoising_error(dae: SafariDenoisingAutoencoder, state: Tensor) -> Tensor:
     """e(s) = sum_i (s_i - g(s)_i)^2, the denoising autoencoder's error on a (normalized) state.
 
@@ -59,9 +66,7 @@ def imagined_uncertainty(
     """
     states = imagine_policy_rollout(policy, dynamics, state, horizon)  # (T + 1, ..., state_dim)
     u = denoising_error(dae, states).mean(dim=0)  # (...,)
-    # A state so far out that the networks overflow is maximally unfamiliar: NaN would silently pass every
-    # threshold test (NaN > thr is False), inf fails safe (it queries the expert and predicts failure).
-    return torch.nan_to_num(u, nan=float("inf"))
+    return fail_safe(u)
 
 
 def imagined_uncertainty_cpu(
@@ -87,7 +92,7 @@ def imagined_uncertainty_cpu(
         code = np.maximum(dae.encoder.numpy_forward(x), 0.0)
         u = np.square(x - dae.decoder.numpy_forward(code)).sum(axis=-1).mean(axis=0)
     u = torch.from_numpy(u.reshape(shape[:-1]))
-    return torch.nan_to_num(u, nan=float("inf"))  # as imagined_uncertainty: an overflow fails safe
+    return fail_safe(u)  # as imagined_uncertainty: an overflow fails safe
 
 
 def imagine_action_sequence(dynamics: SafariDynamicsNet, state: Tensor, actions: Tensor) -> Tensor:
@@ -114,4 +119,4 @@ def intent_uncertainty(
     actions (`imagine_action_sequence`), (B,). With the BC head's own actions it is u(s_t). inf, not NaN, on
     overflow."""
     u = denoising_error(dae, imagine_action_sequence(dynamics, state, actions)).mean(dim=0)
-    return torch.nan_to_num(u, nan=float("inf"))
+    return fail_safe(u)

@@ -24,6 +24,7 @@ from torch import Tensor
 from lerobot_safari.calibration import level, reference_level
 from lerobot_safari.imagination import (
     denoising_error,
+    fail_safe,
     imagined_uncertainty,
     imagined_uncertainty_cpu,
     intent_uncertainty,
@@ -145,7 +146,7 @@ class SafariJudge:
     @torch.no_grad()
     def u_now(self, state: Tensor) -> Tensor:
         """e(s_t): the denoising error of the state alone, (...,)."""
-        return torch.nan_to_num(denoising_error(self._owner.model.dae, state), nan=float("inf"))
+        return fail_safe(denoising_error(self._owner.model.dae, state))
 
     @torch.no_grad()
     def intent(self, state: Tensor, chunk: Tensor) -> Tensor:
@@ -157,7 +158,7 @@ class SafariJudge:
     @torch.no_grad()
     def knn(self, state: Tensor, reference_states: Tensor) -> Tensor:
         """The distance from s_t (B, state_dim) to the nearest of the judge's training states (N, state_dim)."""
-        return torch.nan_to_num(nearest_distance(state, reference_states), nan=float("inf"))
+        return fail_safe(nearest_distance(state, reference_states))
 
     @property
     def has_ensemble(self) -> bool:
@@ -172,7 +173,7 @@ class SafariJudge:
         _, spread = self._owner.model.dynamics.step_with_disagreement(
             state, self._owner.normalized_action(action)
         )
-        return torch.nan_to_num(spread, nan=float("inf"))
+        return fail_safe(spread)
 
     def score(
         self,

@@ -14,7 +14,7 @@ import torch
 from torch import Tensor
 
 from lerobot_safari.configuration_safari import SafariConfig
-from lerobot_safari.imagination import denoising_error, imagined_uncertainty
+from lerobot_safari.imagination import denoising_error, fail_safe, imagined_uncertainty
 from lerobot_safari.networks import SafariDenoisingAutoencoder, SafariDynamicsNet, SafariPolicyNet
 
 
@@ -183,7 +183,7 @@ def plan_familiar_actions(
         if it == 0 and plan_gives_uncertainty(config):
             # u(s_t) = mean of e over s_t and the zero residual's H planned states (eq. of `imagined_uncertainty`).
             u = (denoising_error(dae, state) + errors[1].sum(dim=-1)) / (config.plan_horizon + 1)  # (B,)
-            uncertainty = torch.nan_to_num(u, nan=float("inf"))
+            uncertainty = fail_safe(u)
         cost = torch.nan_to_num(cost, nan=float("inf"))
         # Select: keep the best sequence seen so far for each batch element.
         it_cost, it_idx = cost.min(dim=0)  # (B,)

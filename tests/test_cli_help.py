@@ -1,6 +1,7 @@
 """Every console script answers `--help`, and every hint the package gives a user names flags its command takes."""
 
 import ast
+import json
 import os
 import re
 import subprocess
@@ -73,11 +74,41 @@ def run_helps(selections: set[tuple[str, tuple[str, ...]]]) -> dict[tuple[str, t
     return out
 
 
+# The hinted selections' --help, all in one interpreter (each console script's entry point, as installed): one
+# LeRobot import instead of one per selection.
+IN_PROCESS_HELPS = """
+import contextlib, importlib, io, json, sys, tomllib
+scripts = tomllib.load(open("pyproject.toml", "rb"))["project"]["scripts"]
+out = {}
+for command, selection in json.loads(sys.argv[1]):
+    module, function = scripts[command].split(":")
+    sys.argv = [command, *selection, "--help"]
+    stdout, stderr = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(stdout), contextlib.redirect_stderr(stderr):
+        try:
+            getattr(importlib.import_module(module), function)()
+        except SystemExit:
+            pass
+    out[json.dumps([command, selection])] = stdout.getvalue() or "FAILED: " + stderr.getvalue()[-1000:]
+print(json.dumps(out))
+"""
+
+
 @pytest.fixture(scope="module")
 def helps() -> dict[tuple[str, tuple[str, ...]], str]:
-    """The --help of every console script, and of every selection a hint of the package runs under."""
-    found = {(command, selection) for _, command, selection, _ in hints() if command in SCRIPTS}
-    return run_helps({(s, ()) for s in SCRIPTS} | found)
+    """The --help of every console script (each its own process, as a user runs it), and of every selection a
+    hint of the package runs under (one process)."""
+    found = sorted({(c, s) for _, c, s, _ in hints() if c in SCRIPTS and s})
+    env = {**os.environ, "HF_HUB_OFFLINE": "1"}
+    selected = subprocess.Popen(
+        [sys.executable, "-c", IN_PROCESS_HELPS, json.dumps(found)], stdout=subprocess.PIPE, text=True, env=env,
+        cwd=ROOT,
+    )  # fmt: skip
+    out = run_helps({(s, ()) for s in SCRIPTS})
+    for key, text in json.loads(selected.communicate()[0].strip().splitlines()[-1]).items():
+        command, selection = json.loads(key)
+        out[(command, tuple(selection))] = text
+    return out
 
 
 def test_every_console_script_answers_help(helps):

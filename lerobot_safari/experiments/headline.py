@@ -398,11 +398,10 @@ def quickstart_markdown(root: Path = RESULTS) -> str:
     ]
     active = run.get("active_round", {}).get("al_vs", {})
     lines = [
-        f"Stored run ([{link_text(path)}]({repo_path(path)}), {run['wall_s']:.0f} s on 2 cores;",
-        f"{len(seeds)} seeds × {run['config']['n_test']} own test starts). A rerun here gives these numbers (seeded;"
-        " CPU kernels pinned to AVX2",
-        "so that other x86-64 CPUs compute the same, unverified off this machine); other seeds would land anywhere",
-        "in the 95% t-CIs, which 3 seeds leave wide.",
+        f"Stored run (`{repo_path(path)}`, {run['wall_s']:.0f} s on 2 cores; {len(seeds)} seeds × "
+        f"{run['config']['n_test']} own test starts): a rerun",
+        "here gives these numbers (seeded; CPU kernels pinned to AVX2 so that other x86-64 CPUs compute the same,",
+        "unverified off this machine); other seeds would land anywhere in the 95% t-CIs, which 3 seeds leave wide.",
         "",
         "| comparison | difference in points (95% t-CI) | wins / ties / losses |",
         "|---|---|---|",

@@ -1,6 +1,7 @@
 """The record loop: who acts at each step — the policy, or the expert — and what is saved.
 
-One episode (`run_episode`) on a LeRobot `Robot` with a LeRobot `Teleoperator` as the expert:
+One episode (`run_episode`) on a LeRobot `Robot` with a LeRobot `Teleoperator` as the expert, stepped by the one
+rollout loop (`evaluation.lockstep_rollouts`, its episode a `DevicesEpisode`):
 
     observe -> u(s_t) from the judge -> [policy acting] the actor's action; ask the gate whether the expert
     takes over now -> [expert acting] the teleoperator's action -> send the action -> until the episode ends
@@ -23,6 +24,7 @@ from lerobot.utils.constants import ACTION
 from tqdm import tqdm
 
 from lerobot_safari.envs.configs import TEST_SEEDS
+from lerobot_safari.evaluation import lockstep_rollouts
 from lerobot_safari.record.durable import DurableRecorder, recover_dataset  # noqa: F401  (the recording API)
 from lerobot_safari.record.features import (  # noqa: F401  (re-exported: the recording API in one place)
     EPISODE_SEED,
@@ -106,6 +108,41 @@ def sim_devices(
     return Devices(robot, teleop, episodes, SimFrames(env_cfg), task, live=live)
 
 
+class DevicesEpisode:
+    """A LeRobot Robot (a sim or hardware) and its episode control as an episode of `lockstep_rollouts`: its
+    observations are dataset frames (`frames.frame`), an action goes out as the robot's action dict, paced at
+    `fps`, and the episode is over when its control says so (a takeover may run `recovery_steps` past the
+    horizon)."""
+
+    def __init__(self, devices: "Devices"):
+        self.devices = devices
+        self.expert_acting = False
+        self._started = 0.0
+
+    @property
+    def max_steps(self) -> int:
+        episodes = self.devices.episodes
+        return episodes.max_steps() + getattr(episodes, "recovery_steps", 0)
+
+    def observe(self) -> dict:
+        self._started = time.perf_counter()
+        return self.devices.frames.frame(self.devices.robot.get_observation())
+
+    def reset(self, seed: int) -> dict:
+        self.devices.episodes.start(seed)
+        self.expert_acting = False
+        return self.observe()
+
+    def step(self, action: np.ndarray) -> tuple[dict | None, bool, bool]:
+        d = self.devices
+        d.robot.send_action(action_dict(action, d.frames.action_names))
+        if d.episodes.over(self.expert_acting):
+            return None, True, d.episodes.succeeded()
+        if d.fps is not None:
+            time.sleep(max(0.0, 1.0 / d.fps - (time.perf_counter() - self._started)))
+        return self.observe(), False, False
+
+
 def run_episode(
     devices: Devices,
     gate: Gate,
@@ -130,13 +167,17 @@ def run_episode(
             as `EXPERT_LABEL`, for `EpisodeRecord.relabeled_demo`); needs an expert that can label states it
             does not control (the sims' scripted experts).
     """
-    robot, teleop, episodes, frames = devices.robot, devices.teleop, devices.episodes, devices.frames
-    task, fps, live = devices.task, devices.fps, devices.live
+    teleop, episodes, frames, task, live = (
+        devices.teleop,
+        devices.episodes,
+        devices.frames,
+        devices.task,
+        devices.live,
+    )
     if actor is None and not isinstance(gate, ZeroGate):
         raise ValueError(f"the {gate.name!r} gate lets a policy act first: pass an actor")
     if gate.needs_judge and judge is None:
         raise ValueError(f"the {gate.name!r} gate needs a judge (a calibrated SAFARI policy)")
-    episodes.start(seed)
     max_steps = episodes.max_steps()
     gate.reset(np.random.default_rng([seed, 1]), max_steps)
     noise_rng = np.random.default_rng(seed)
@@ -164,12 +205,13 @@ def run_episode(
         frame["task"] = task
         record.frames.append(frame)
 
-    # after a takeover the expert may act past the horizon (the sims' recovery_steps; 0 elsewhere)
-    for step in range(max_steps + getattr(episodes, "recovery_steps", 0)):
+    episode = DevicesEpisode(devices)
+
+    def act(observations: list[dict], step: int, running: np.ndarray):
+        """One step of the record loop: the actor, the judge's u, the gate; the expert once it has taken over."""
+        frame = observations[0]
         if step >= max_steps and record.query is None:
-            break  # the policy alone ran to the task's horizon
-        started = time.perf_counter()
-        frame = frames.frame(robot.get_observation())
+            return None, np.array([True])  # the policy alone ran to the task's horizon
         # The actor first: a judge sharing its policy reuses the frame's state (and the hybrid action's u).
         policy_action = actor.action(frame) if actor is not None and record.query is None else None
         u = judge.uncertainty(frame) if judge is not None else float("nan")
@@ -181,6 +223,7 @@ def run_episode(
                 ctx.disagreement = judge.disagreement(frame)
             if gate(ctx):
                 record.query = Query(step, u, gate.threshold)
+                episode.expert_acting = True
                 if on_query is not None:
                     on_query(record.query)
                 if live is not None:
@@ -190,7 +233,7 @@ def run_episode(
                     )
                 if stop_at_query:  # the hand-over frame: the state where it asked, the action it proposed
                     store(frame, np.asarray(policy_action, dtype=np.float32), u)
-                    break
+                    return None, np.array([True])
         if record.query is not None:
             label = expert_action()
             executed = label
@@ -213,11 +256,10 @@ def run_episode(
                 {k: frame[k] for k in cameras},
                 record.query is not None,
             )
-        robot.send_action(action_dict(executed, frames.action_names))
-        if episodes.over(record.query is not None):
-            break
-        if fps is not None:
-            time.sleep(max(0.0, 1.0 / fps - (time.perf_counter() - started)))
+        return np.asarray(executed)[None], None
+
+    # after a takeover the expert may act past the horizon (the sims' recovery_steps; 0 elsewhere)
+    lockstep_rollouts([episode], [seed], act, max_steps=episode.max_steps)
     record.success = episodes.succeeded()
     if live is not None:
         live.log_event(record.length - 1, "solved" if record.success else "not solved")

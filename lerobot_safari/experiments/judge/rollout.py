@@ -15,7 +15,7 @@ from lerobot.envs.configs import EnvConfig
 
 from lerobot_safari.envs.experts import make_expert
 from lerobot_safari.envs.factory import make_safari_env
-from lerobot_safari.evaluation import lockstep_rollouts
+from lerobot_safari.evaluation import GymEpisode, lerobot_batch, lockstep_rollouts
 from lerobot_safari.experiments.judge.scores import SCORES, judge_scores
 from lerobot_safari.modeling_safari import SafariPolicy
 
@@ -40,7 +40,8 @@ def scored_rollouts(
         for s in seeds
     ]
 
-    def act(batch: dict, step: int, running):
+    def act(observations: list[dict], step: int, running):
+        batch = lerobot_batch(observations)
         state, scores = None, {}
         if judge is not None:
             state = judge.current_state(judge_pre({k: batch[k] for k in judge.config.input_features}))
@@ -58,7 +59,7 @@ def scored_rollouts(
 
     actor.reset()
     try:
-        outcomes = lockstep_rollouts(envs, seeds, act)
+        outcomes = lockstep_rollouts([GymEpisode(env) for env in envs], seeds, act)
     finally:
         for env in envs if own else []:
             env.close()
