@@ -57,25 +57,8 @@ def hints() -> list[tuple[str, str, tuple[str, ...], list[str]]]:
     return found
 
 
-def run_helps(selections: set[tuple[str, tuple[str, ...]]]) -> dict[tuple[str, tuple[str, ...]], str]:
-    """`<command> <selection> --help` for each selection, side by side: its stdout (its stderr when it fails)."""
-    env = {**os.environ, "HF_HUB_OFFLINE": "1"}
-    procs = {
-        key: subprocess.Popen(
-            [str(BIN / key[0]), *key[1], "--help"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-            env=env, cwd=ROOT,
-        )
-        for key in sorted(selections)
-    }  # fmt: skip
-    out = {}
-    for key, proc in procs.items():
-        stdout, stderr = proc.communicate()
-        out[key] = stdout if proc.returncode == 0 else f"FAILED ({proc.returncode}): {stderr[-1000:]}"
-    return out
-
-
-# The hinted selections' --help, all in one interpreter (each console script's entry point, as installed): one
-# LeRobot import instead of one per selection.
+# Each (command, selection)'s --help through the command's entry point, all in one interpreter: one LeRobot import
+# instead of one per command.
 IN_PROCESS_HELPS = """
 import contextlib, importlib, io, json, sys, tomllib
 scripts = tomllib.load(open("pyproject.toml", "rb"))["project"]["scripts"]
@@ -96,16 +79,17 @@ print(json.dumps(out))
 
 @pytest.fixture(scope="module")
 def helps() -> dict[tuple[str, tuple[str, ...]], str]:
-    """The --help of every console script (each its own process, as a user runs it), and of every selection a
-    hint of the package runs under (one process)."""
-    found = sorted({(c, s) for _, c, s, _ in hints() if c in SCRIPTS and s})
+    """The --help of every console script and of every selection a hint of the package runs under, each through
+    the script's entry point as installed (`[project.scripts]`), all in one interpreter."""
+    found = sorted({(c, s) for _, c, s, _ in hints() if c in SCRIPTS} | {(s, ()) for s in SCRIPTS})
     env = {**os.environ, "HF_HUB_OFFLINE": "1"}
-    selected = subprocess.Popen(
-        [sys.executable, "-c", IN_PROCESS_HELPS, json.dumps(found)], stdout=subprocess.PIPE, text=True, env=env,
+    proc = subprocess.run(
+        [sys.executable, "-c", IN_PROCESS_HELPS, json.dumps(found)], capture_output=True, text=True, env=env,
         cwd=ROOT,
     )  # fmt: skip
-    out = run_helps({(s, ()) for s in SCRIPTS})
-    for key, text in json.loads(selected.communicate()[0].strip().splitlines()[-1]).items():
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    out = {}
+    for key, text in json.loads(proc.stdout.strip().splitlines()[-1]).items():
         command, selection = json.loads(key)
         out[(command, tuple(selection))] = text
     return out
