@@ -17,6 +17,7 @@ from tqdm import trange
 from lerobot_safari.calibration import conformal_threshold
 from lerobot_safari.envs.factory import make_safari_env
 from lerobot_safari.modeling_safari import SafariPolicy
+from lerobot_safari.quiet import in_worker
 
 
 @dataclass
@@ -88,7 +89,7 @@ def lockstep_rollouts(
     outcomes = [Outcome() for _ in seeds]
     running = np.ones(len(seeds), dtype=bool)
     max_steps = episodes[0].max_steps if max_steps is None else max_steps
-    for step in trange(max_steps, desc="evaluating", leave=False, disable=not progress):
+    for step in trange(max_steps, desc="evaluating", leave=False, disable=not progress or in_worker()):
         action, halted = act(observations, step, running.copy())
         for i in np.flatnonzero(running):
             if halted is not None and halted[i]:

@@ -20,17 +20,22 @@ def silence_dataset_progress() -> None:
 
 
 # Set in the worker processes of a study's pool (`worker_pool`): their progress bars and progress lines stay off,
-# so that the command shows one bar per job, its own.
+# so that the command shows one bar per job, its own (a bar given `disable=` explicitly asks `in_worker()`).
 WORKER_ENV = {"TQDM_DISABLE": "1", "SAFARI_WORKER": "1"}
+
+
+def in_worker() -> bool:
+    """Whether this process is a worker of a study's pool (`worker_pool`): its bars and lines stay off."""
+    import os
+
+    return os.environ.get("SAFARI_WORKER") == "1"
 
 
 def say(message: str) -> None:
     """A progress line for the user, written above any progress bar; silent in a study's worker process."""
-    import os
-
     from tqdm import tqdm
 
-    if os.environ.get("SAFARI_WORKER") != "1":
+    if not in_worker():
         tqdm.write(message)
 
 

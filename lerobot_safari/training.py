@@ -28,6 +28,7 @@ from lerobot_safari.configuration_safari import SafariConfig
 from lerobot_safari.modeling_safari import OBS_STATE_IS_PAD, SAFARI_STATE, SafariPolicy
 from lerobot_safari.normalization import instance_floored_stats
 from lerobot_safari.processor_safari import make_safari_pre_post_processors
+from lerobot_safari.quiet import in_worker
 
 
 def policy_features_from_meta(meta: LeRobotDatasetMetadata) -> tuple[dict, dict]:
@@ -145,7 +146,10 @@ def stack_items(dataset: LeRobotDataset, keys: list[str], image_size: int | None
         return item
 
     items = [
-        read(i) for i in trange(len(dataset), desc="reading frames", leave=False, disable=len(dataset) < 5000)
+        read(i)
+        for i in trange(
+            len(dataset), desc="reading frames", leave=False, disable=len(dataset) < 5000 or in_worker()
+        )
     ]
     return {key: torch.stack([item[key] for item in items]) for key in keys}
 
@@ -236,7 +240,7 @@ def train_policy(
     optimizer = optimizer_cfg.build(policy.get_optim_params())
     policy.train()
     history = []
-    for _ in trange(steps, desc="training", leave=False, disable=not progress):
+    for _ in trange(steps, desc="training", leave=False, disable=not progress or in_worker()):
         idx = torch.randint(len(data), (batch_size,), generator=generator)
         loss, info = policy.forward(data.batch(idx))
         optimizer.zero_grad()

@@ -13,6 +13,8 @@ from safetensors.torch import load_file, save_file
 from torch import Tensor, nn
 from tqdm import trange
 
+from lerobot_safari.quiet import in_worker
+
 ENCODER_WEIGHTS = "vision_encoder.safetensors"
 ENCODER_CONFIG = "vision_encoder.json"
 
@@ -95,7 +97,9 @@ def train_conv_autoencoder(
     model = SafariConvAutoencoder(frames.shape[-1], latent_dim)
     optimizer = torch.optim.Adam(model.parameters(), lr=lr)
     losses = []
-    for _ in trange(steps, desc="training the vision autoencoder", leave=False, disable=not progress):
+    for _ in trange(
+        steps, desc="training the vision autoencoder", leave=False, disable=not progress or in_worker()
+    ):
         batch = frames[torch.randint(len(frames), (batch_size,), generator=generator)]
         loss = nn.functional.mse_loss(model(batch), batch)
         optimizer.zero_grad()

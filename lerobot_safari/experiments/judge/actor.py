@@ -15,6 +15,7 @@ from lerobot.policies.factory import make_policy, make_pre_post_processors
 from lerobot.utils.constants import ACTION
 from tqdm import trange
 
+from lerobot_safari.quiet import in_worker
 from lerobot_safari.training import episodes_stats, stack_items
 
 
@@ -79,7 +80,7 @@ def train_lerobot_policy(
     n = next(iter(items.values())).shape[0]
     policy.train()
     losses = []
-    for _ in trange(steps, desc=f"training {policy_type}", leave=False, disable=not progress):
+    for _ in trange(steps, desc=f"training {policy_type}", leave=False, disable=not progress or in_worker()):
         idx = torch.randint(n, (batch_size,), generator=generator)
         batch = preprocessor({k: v[idx] for k, v in items.items()})
         loss, _ = policy.forward(batch)
