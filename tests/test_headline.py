@@ -27,7 +27,9 @@ def test_the_readme_headline_and_the_results_index_are_what_the_stored_results_g
 
 def test_the_readme_is_a_front_door_of_at_most_250_lines_of_at_most_120_characters():
     lines = (REPO / "README.md").read_text().splitlines()
-    assert len(lines) <= 250 and [line for line in lines if len(line.encode()) > 120] == []  # bytes, as a pager counts
+    assert (
+        len(lines) <= 250 and [line for line in lines if len(line.encode()) > 120] == []
+    )  # bytes, as a pager counts
 
 
 def test_the_headline_is_grouped_by_the_question_each_result_answers():
