@@ -15,7 +15,7 @@ from lerobot.utils.constants import OBS_IMAGE
 from tqdm import trange
 
 from lerobot_safari.calibration import conformal_threshold
-from lerobot_safari.envs.factory import make_safari_env
+from lerobot_safari.envs.factory import check_observation, env_success, make_env
 from lerobot_safari.modeling_safari import SafariPolicy
 from lerobot_safari.quiet import in_worker
 
@@ -49,18 +49,22 @@ class Outcome:
 
 class GymEpisode:
     """A gym env as a rollout's episode: `reset(seed)` -> observation, `step(action)` -> (observation, over,
-    solved), success read as lerobot-eval reads it (`info["is_success"]`)."""
+    solved), success read as lerobot-eval reads it (`info["is_success"]`, `envs.factory.env_success`), each
+    observation checked against the env config's features (`envs.factory.check_observation`)."""
 
-    def __init__(self, env):
-        self.env = env
+    def __init__(self, env, env_cfg: EnvConfig):
+        self.env, self.env_cfg = env, env_cfg
         self.max_steps = env.get_wrapper_attr("_max_episode_steps")  # what lerobot-eval reads
 
     def reset(self, seed: int) -> dict:
-        return self.env.reset(seed=seed)[0]
+        observation, info = self.env.reset(seed=seed)
+        env_success(self.env_cfg.type, info)
+        return check_observation(self.env_cfg, observation)
 
     def step(self, action: np.ndarray) -> tuple[dict, bool, bool]:
         observation, _, terminated, truncated, info = self.env.step(action)
-        return observation, bool(terminated or truncated), bool(info["is_success"])
+        check_observation(self.env_cfg, observation)
+        return observation, bool(terminated or truncated), env_success(self.env_cfg.type, info)
 
 
 def lerobot_batch(observations: list[dict]) -> dict:
@@ -166,12 +170,12 @@ def rollout_policy(
             result.stopped = bool(stop_on_failure and failed[i])
         return action, (failed.astype(bool) if stop_on_failure else None)
 
-    envs = [make_safari_env(env_cfg) for _ in seeds]
+    envs = [make_env(env_cfg) for _ in seeds]
     if env_wrapper is not None:
         envs = [env_wrapper(env) for env in envs]
     policy.reset()
     try:
-        outcomes = lockstep_rollouts([GymEpisode(env) for env in envs], seeds, act, progress)
+        outcomes = lockstep_rollouts([GymEpisode(env, env_cfg) for env in envs], seeds, act, progress)
     finally:
         for env in envs:
             env.close()

@@ -16,6 +16,7 @@ from torch import Tensor
 from lerobot_safari.configuration_safari_guard import SafariGuardConfig
 from lerobot_safari.judge import StickyStop, check_hold, safe_action
 from lerobot_safari.modeling_safari import SafariPolicy
+from lerobot_safari.viewer import log_verdict
 
 
 def resolve_folder(name_or_path, **hub_kwargs) -> Path:
@@ -241,6 +242,7 @@ class SafariGuardPolicy(PreTrainedPolicy):
         uncertainty = self.judge_uncertainty(batch, action)  # (B,)
         self.last_uncertainty = uncertainty
         newly = self.stop.update(uncertainty > self.failure_threshold)
+        log_verdict(uncertainty, self.query_threshold, self.failure_threshold, self.stop.flags)  # LeRobot's viewer
         if newly and stop:
             self.stop.warn(newly, uncertainty, self.failure_threshold, self.config.safe_action)
         if stop and self.stop.any:

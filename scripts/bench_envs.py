@@ -10,7 +10,7 @@ import numpy as np
 
 from lerobot_safari.envs import ENV_CONFIGS
 from lerobot_safari.envs.experts import make_expert
-from lerobot_safari.envs.factory import make_safari_env
+from lerobot_safari.envs.factory import make_env
 
 
 def main() -> None:
@@ -21,7 +21,7 @@ def main() -> None:
     print("(renders/s: the 32x32 camera for the vision task, 128x128 video frames otherwise)")
     for cls in ENV_CONFIGS:
         cfg = cls()
-        env, expert = make_safari_env(cfg), make_expert(cfg.type)
+        env, expert = make_env(cfg), make_expert(cfg.type)
         successes, lengths, steps, start = [], [], 0, time.perf_counter()
         for seed in range(args.seeds):
             _, info = env.reset(seed=seed)
@@ -35,7 +35,7 @@ def main() -> None:
         steps_per_s = steps / (time.perf_counter() - start)
         env.close()
         # Render speed: the 32x32 camera observation for the vision task, else the frames lerobot-eval writes.
-        env = make_safari_env(cfg, render=True)
+        env = make_env(cfg, render=True)
         env.reset(seed=0)
         render = getattr(env.unwrapped, "camera_frame", env.render)
         start = time.perf_counter()

@@ -13,7 +13,7 @@ import numpy as np
 import torch
 
 from lerobot_safari.envs.configs import SafariSawyerPushVisionEnv
-from lerobot_safari.envs.factory import make_safari_env
+from lerobot_safari.envs.factory import make_env
 from lerobot_safari.processor_safari import resize_frames
 from lerobot_safari.vision import SafariConvAutoencoder
 
@@ -33,7 +33,7 @@ def main() -> None:
     parser.add_argument("--output", type=Path, default=Path("docs/results/speed/vision.json"))
     args = parser.parse_args()
     torch.set_num_threads(1)
-    env = make_safari_env(SafariSawyerPushVisionEnv())
+    env = make_env(SafariSawyerPushVisionEnv())
     env.reset(seed=0)
     rng = np.random.default_rng(0)
     step_ms = median_ms(lambda: env.step(rng.uniform(-1, 1, 4).astype(np.float32)), args.steps)

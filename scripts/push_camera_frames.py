@@ -11,7 +11,7 @@ import numpy as np
 
 from lerobot_safari.envs.configs import SafariSawyerPushVisionEnv
 from lerobot_safari.envs.experts import make_expert
-from lerobot_safari.envs.factory import make_safari_env
+from lerobot_safari.envs.factory import make_env
 
 
 def main() -> None:
@@ -20,7 +20,7 @@ def main() -> None:
     parser.add_argument("--scale", type=int, default=4)
     args = parser.parse_args()
     cfg = SafariSawyerPushVisionEnv()
-    env, expert = make_safari_env(cfg), make_expert(cfg.type)
+    env, expert = make_env(cfg), make_expert(cfg.type)
     rows = []
     for seed in range(4):
         obs, _ = env.reset(seed=seed)

@@ -15,7 +15,7 @@ from lerobot.utils.constants import ACTION, OBS_STATE
 
 from lerobot_safari.envs.configs import SafariFetchPickPlaceEnv
 from lerobot_safari.envs.experts import make_expert
-from lerobot_safari.envs.factory import make_safari_env
+from lerobot_safari.envs.factory import make_env
 from lerobot_safari.record.active import STATE_FILE, ActiveConfig, BCHeadActor, SafariBundle, run_sim_active
 from lerobot_safari.record.durable import EPISODE_SEED, DurableRecorder, committed_episodes
 from lerobot_safari.record.gates import RandomGate
@@ -45,7 +45,7 @@ def test_expert_takes_over_from_the_state_the_policy_left(trained):
         assert all(np.isfinite(f[UNCERTAINTY][0]) and f[EPISODE_SEED][0] == seed for f in record.frames)
         # Replaying the executed actions from the seed reproduces every stored state: the expert continued
         # from where the policy was, with no reset at the takeover.
-        env = make_safari_env(env_cfg)
+        env = make_env(env_cfg)
         obs, _ = env.reset(seed=seed)
         for t in range(len(actions) - 1):
             np.testing.assert_allclose(obs["agent_pos"], states[t], atol=1e-5)

@@ -6,7 +6,7 @@ from gymnasium.utils.env_checker import check_env
 from lerobot_safari.envs import ENV_CONFIGS
 from lerobot_safari.envs.configs import TEST_SEEDS, SafariFetchPickPlaceEnv, SafariSawyerPushVisionEnv
 from lerobot_safari.envs.experts import make_expert
-from lerobot_safari.envs.factory import make_safari_env
+from lerobot_safari.envs.factory import make_env
 
 ENVS = [cls() for cls in ENV_CONFIGS]
 IDS = [cfg.type for cfg in ENVS]
@@ -40,7 +40,7 @@ def rollout(env, seed: int, steps: int = 15):
 
 @pytest.mark.parametrize("env_cfg", ENVS, ids=IDS)
 def test_same_seed_same_episode_and_seeds_randomize(env_cfg):
-    env = make_safari_env(env_cfg)
+    env = make_env(env_cfg)
     a, b, c = rollout(env, 3), rollout(env, 3), rollout(env, 4)
     np.testing.assert_array_equal(a, b)
     assert not np.allclose(env.unwrapped.expert_state(), 0)
@@ -54,7 +54,7 @@ def test_same_seed_same_episode_and_seeds_randomize(env_cfg):
 
 @pytest.mark.parametrize("env_cls", ENV_CONFIGS, ids=IDS)
 def test_perturbed_start_moves_the_gripper_reproducibly(env_cls):
-    nominal, perturbed = make_safari_env(env_cls()), make_safari_env(env_cls(perturb_steps=10))
+    nominal, perturbed = make_env(env_cls()), make_env(env_cls(perturb_steps=10))
     nominal.reset(seed=5)
     s0 = nominal.unwrapped.expert_state()
     perturbed.reset(seed=5)
@@ -68,7 +68,7 @@ def test_perturbed_start_moves_the_gripper_reproducibly(env_cls):
 
 @pytest.mark.parametrize("env_cls", ENV_CONFIGS, ids=IDS)
 def test_fixed_episode_length_and_success_info(env_cls):
-    env = make_safari_env(env_cls(episode_length=7))
+    env = make_env(env_cls(episode_length=7))
     env.reset(seed=0)
     steps, truncated = 0, False
     while not truncated:
@@ -81,7 +81,7 @@ def test_fixed_episode_length_and_success_info(env_cls):
 
 @pytest.mark.parametrize("env_cfg", ENVS, ids=IDS)
 def test_bad_action_is_a_clear_error(env_cfg):
-    env = make_safari_env(env_cfg)
+    env = make_env(env_cfg)
     env.reset(seed=0)
     with pytest.raises(ValueError, match="action"):
         env.step(np.array([np.nan, 0, 0, 0], np.float32))
@@ -90,7 +90,7 @@ def test_bad_action_is_a_clear_error(env_cfg):
 
 @pytest.mark.parametrize("env_cfg", ENVS, ids=IDS)
 def test_expert_success_over_100_seeds(env_cfg):
-    env, expert = make_safari_env(env_cfg), make_expert(env_cfg.type)
+    env, expert = make_env(env_cfg), make_expert(env_cfg.type)
     successes = []
     for seed in range(100):
         _, info = env.reset(seed=seed)
@@ -109,7 +109,7 @@ def test_push_camera_sees_puck_and_goal_correctly_oriented():
 
     from lerobot_safari.envs.metaworld import PUSH_CAMERA
 
-    env = make_safari_env(SafariSawyerPushVisionEnv())
+    env = make_env(SafariSawyerPushVisionEnv())
     inner = env.unwrapped._env
     model, data = inner.model, inner.data
     camera = model.camera(PUSH_CAMERA).id
@@ -149,7 +149,7 @@ def test_episode_length_above_the_class_default_is_honoured(env_cls):
     # gym.make's own `max_episode_steps` only adds a TimeLimit wrapper; the length must reach the env itself,
     # in our factory and in LeRobot's `create_envs` (what lerobot-eval builds and reads `_max_episode_steps` of).
     cfg = env_cls(episode_length=env_cls().episode_length + 20)
-    env = make_safari_env(cfg)
+    env = make_env(cfg)
     env.reset(seed=0)
     steps, done = 0, False
     while not done:
@@ -174,7 +174,7 @@ def test_every_state_and_action_dimension_has_a_name_that_fits_its_values(env_cf
     names = env_cfg.feature_names
     assert len(names["action"]) == 4 and len(set(names["agent_pos"])) == len(names["agent_pos"])
     assert len(names["agent_pos"]) == env_cfg.features["agent_pos"].shape[0]
-    env = make_safari_env(env_cfg)
+    env = make_env(env_cfg)
     obs, _ = env.reset(seed=3)
     rng, states = np.random.default_rng(3), [obs["agent_pos"]]
     for _ in range(6):
@@ -208,7 +208,7 @@ def test_split_layout_carries_the_flat_state_as_proprioception_and_world(env_cls
 
     flat_cfg, split_cfg = env_cls(perturb_steps=3), env_cls(perturb_steps=3, obs_layout="split")
     mask = proprio_mask(flat_cfg.feature_names["agent_pos"])
-    flat, split = make_safari_env(flat_cfg), make_safari_env(split_cfg)
+    flat, split = make_env(flat_cfg), make_env(split_cfg)
     a, _ = flat.reset(seed=7)
     b, _ = split.reset(seed=7)
     action = np.array([0.3, -0.2, 0.1, 1.0], np.float32)

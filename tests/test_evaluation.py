@@ -105,10 +105,10 @@ def test_stop_on_failure_holds_still_with_the_zero_action(trained):
     policy.config.beta, policy.config.stop_on_failure = 0.0, True
     policy.config.failure_factor = 1e-9  # every state "predicts failure": the stop engages at step 0
     env_cfg = SafariFetchPickPlaceEnv(perturb_steps=5)
-    from lerobot_safari.envs.factory import make_safari_env
+    from lerobot_safari.envs.factory import make_env
     from lerobot_safari.record.loop import Actor, SimFrames
 
-    env = make_safari_env(env_cfg)
+    env = make_env(env_cfg)
     obs, _ = env.reset(seed=TEST_SEED_START)
     actor, frames = Actor(policy, trained["pre"], trained["post"]), SimFrames(env_cfg)
     actor.reset()

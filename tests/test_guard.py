@@ -75,7 +75,7 @@ def test_the_guard_folder_loads_and_acts_as_its_actor_until_the_judge_stops_it(g
     from lerobot.envs.utils import preprocess_observation
     from lerobot.policies.factory import make_pre_post_processors
 
-    from lerobot_safari.envs.factory import make_safari_env
+    from lerobot_safari.envs.factory import make_env
     from lerobot_safari.modeling_safari_guard import SafariGuardPolicy, load_part
 
     folder = guarded["out"]
@@ -94,7 +94,7 @@ def test_the_guard_folder_loads_and_acts_as_its_actor_until_the_judge_stops_it(g
     guard = SafariGuardPolicy.from_pretrained(folder)
     pre, post = make_pre_post_processors(guard.config, pretrained_path=str(folder))
     actor, actor_pre, actor_post = load_part(guarded["actor"])
-    env = make_safari_env(SPLIT)
+    env = make_env(SPLIT)
     obs, _ = env.reset(seed=1000)
     batch = pre(preprocess_observation({k: v[None] for k, v in obs.items()}))
     guard.config.stop_threshold = float("inf")  # never stops: the actor's own action
@@ -119,7 +119,7 @@ def test_a_flat_layout_guard_runs_its_split_layout_act_in_unpatched_lerobot_roll
     from lerobot.envs.utils import preprocess_observation
     from lerobot.policies.factory import make_pre_post_processors
 
-    from lerobot_safari.envs.factory import make_safari_env
+    from lerobot_safari.envs.factory import make_env
     from lerobot_safari.modeling_safari_guard import SafariGuardPolicy
     from tests.test_rollout import rollout
 
@@ -140,8 +140,8 @@ def test_a_flat_layout_guard_runs_its_split_layout_act_in_unpatched_lerobot_roll
         guard.reset()
         guards[name] = guard, *make_pre_post_processors(guard.config, pretrained_path=str(folder))
     envs = {
-        "flat": make_safari_env(SafariFetchPickPlaceEnv(perturb_steps=10)),
-        "split": make_safari_env(SPLIT),
+        "flat": make_env(SafariFetchPickPlaceEnv(perturb_steps=10)),
+        "split": make_env(SPLIT),
     }
     obs = {name: env.reset(seed=1002)[0] for name, env in envs.items()}
     for _ in range(7):
@@ -188,13 +188,13 @@ def test_the_intent_score_imagines_the_actors_own_chunk_through_the_judge(guarde
     from lerobot.envs.utils import preprocess_observation
     from lerobot.policies.factory import make_pre_post_processors
 
-    from lerobot_safari.envs.factory import make_safari_env
+    from lerobot_safari.envs.factory import make_env
     from lerobot_safari.imagination import intent_uncertainty
     from lerobot_safari.modeling_safari_guard import SafariGuardPolicy
 
     guard = SafariGuardPolicy.from_pretrained(guarded["out"])
     pre, _ = make_pre_post_processors(guard.config, pretrained_path=str(guarded["out"]))
-    env = make_safari_env(SPLIT)
+    env = make_env(SPLIT)
     obs, _ = env.reset(seed=1001)
     env.close()
     batch = pre(preprocess_observation({k: v[None] for k, v in obs.items()}))
@@ -348,7 +348,7 @@ def test_judging_a_diffusion_policy_by_its_intent_leaves_its_sampling_untouched(
     from lerobot.envs.utils import preprocess_observation
     from lerobot.policies.factory import make_pre_post_processors
 
-    from lerobot_safari.envs.factory import make_safari_env
+    from lerobot_safari.envs.factory import make_env
     from lerobot_safari.modeling_safari_guard import SafariGuardPolicy, load_part
 
     folder = guarded_diffusion["out"]
@@ -358,7 +358,7 @@ def test_judging_a_diffusion_policy_by_its_intent_leaves_its_sampling_untouched(
     guard.config.stop_threshold = float("inf")  # never stops: every action is the actor's own
     guard.reset()
     actor.reset()
-    env = make_safari_env(SPLIT)
+    env = make_env(SPLIT)
     obs, _ = env.reset(seed=1002)
     batches, ours = [], []
     torch.manual_seed(0)

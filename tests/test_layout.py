@@ -8,7 +8,7 @@ PACKAGE = REPO / "lerobot_safari"
 # The policy itself (what runs unchanged on a real robot): never imports the sims, recording or experiments.
 POLICY_CORE = (
     "configuration_safari", "modeling_safari", "networks", "imagination", "planner", "calibration", "vision",
-    "checkpoint", "normalization", "inputs", "judge", "seeds", "kernels", "quiet",
+    "checkpoint", "normalization", "inputs", "judge", "seeds", "kernels", "quiet", "stats", "viewer",
 )  # fmt: skip
 # The repository's layers, bottom up: a module imports only from its own layer or the ones below it.
 LAYERS = (
@@ -17,7 +17,7 @@ LAYERS = (
         "configuration_safari_guard", "modeling_safari_guard", "processor_safari", "processor_safari_guard",
         "hub", "training")),
     ("envs", lambda s: s == "envs" or s.startswith("envs.")),
-    ("evaluation", lambda s: s in ("evaluation", "live_view")),
+    ("evaluation", lambda s: s in ("evaluation", "live_view", "replay")),
     ("record", lambda s: s == "record" or s.startswith("record.")),
     ("cli", lambda s: s == "cli" or (s.startswith("cli.") and s not in HARNESS_CLI)),
     ("experiments", lambda s: s == "experiments" or s.startswith("experiments.")),

@@ -22,7 +22,7 @@ from packaging.requirements import Requirement
 
 ROOT = Path(__file__).resolve().parents[1]
 DIST = "lerobot_policy_safari"
-HARNESS_ONLY = ("matplotlib", "submitit")  # the experiments extra less scipy, which metaworld requires
+HARNESS_ONLY = ("submitit",)  # the experiments extra
 
 
 def canonical(name: str) -> str:
@@ -119,7 +119,7 @@ def test_a_plain_install_imports_and_runs_the_users_commands(fresh_venv, tmp_pat
     probe = run_plain(
         fresh_venv, python, "-c",
         "import importlib.util, json, sys, lerobot_safari; from lerobot_safari import SafariPolicy, SafariGuardPolicy; "
-        "print(json.dumps({'extra': [n for n in ('matplotlib', 'submitit') if importlib.util.find_spec(n)], "
+        "print(json.dumps({'extra': [n for n in ('submitit',) if importlib.util.find_spec(n)], "
         "'file': lerobot_safari.__file__, 'harness': [m for m in sys.modules if 'experiments' in m]}))",
         cwd=tmp_path,
     )  # fmt: skip

@@ -5,7 +5,7 @@ from lerobot.utils.constants import ACTION, OBS_STATE
 
 from lerobot_safari.envs.configs import TEST_SEED_START, SafariFetchPickPlaceEnv
 from lerobot_safari.envs.experts import make_expert
-from lerobot_safari.envs.factory import make_safari_env
+from lerobot_safari.envs.factory import make_env
 from lerobot_safari.record.loop import EPISODE_SEED, DurableRecorder, record_expert_episodes
 from tests.conftest import REPO_ID
 
@@ -20,7 +20,7 @@ def test_recorded_dataset_loads_back_with_expert_actions(demo_root):
     frames = dataset.hf_dataset.with_format("numpy")
     ep = np.asarray(frames["episode_index"]) == 0
     states, actions = np.stack(frames[OBS_STATE])[ep], np.stack(frames[ACTION])[ep]
-    env = make_safari_env(SafariFetchPickPlaceEnv())
+    env = make_env(SafariFetchPickPlaceEnv())
     obs, _ = env.reset(seed=0)
     np.testing.assert_allclose(obs["agent_pos"], states[0], atol=1e-6)
     for t in range(len(actions) - 1):
@@ -55,7 +55,7 @@ def test_dart_executes_noisy_actions_and_stores_clean_expert_labels(tmp_path):
     # Labels are the clean expert action of each stored state (the expert is a function of the state).
     np.testing.assert_allclose(np.stack([expert(s) for s in states]), actions, atol=1e-6)
     # The executed actions were not the labels: replaying the labels from the same seed diverges.
-    env = make_safari_env(env_cfg)
+    env = make_env(env_cfg)
     obs, _ = env.reset(seed=int(np.asarray(frames[EPISODE_SEED]).ravel()[0]))
     ep0 = episodes == 0
     for action in actions[ep0][:5]:
@@ -81,7 +81,7 @@ def test_vision_dataset_stores_32x32_images(tmp_path):
     )
     assert item[OBS_STATE].shape == (6,)
     # The stored frame is the env's frame of that seed (lossless PNG).
-    env = make_safari_env(env_cfg)
+    env = make_env(env_cfg)
     obs, _ = env.reset(seed=7)
     np.testing.assert_array_equal((item[OBS_IMAGE].numpy().transpose(1, 2, 0) * 255).round(), obs["pixels"])
     env.close()

@@ -67,12 +67,16 @@ def run_with_clean_errors(prog: str, command: Callable[[], None]) -> None:
 def run_cli(prog: str, command: Callable[[], None], level: int = logging.INFO) -> None:
     """The `main()` of every SAFARI command: logging at `level` (LeRobot's torchcodec-fallback notice
     silenced), the datasets library's progress bars off (one "Map" bar per committed or loaded episode
-    otherwise), then `command` under `run_with_clean_errors`. (The studies' console scripts pin the CPU
+    otherwise), LeRobot's third-party plugins imported (`lerobot_env_*`, `lerobot_robot_*`, ...: a user's env type and
+    its expert), then `command` under `run_with_clean_errors`. (The studies' console scripts pin the CPU
     kernels before this module is imported: `lerobot_safari.cli.launch`.)"""
+    from lerobot.utils.import_utils import register_third_party_plugins
+
     from lerobot_safari import register
     from lerobot_safari.quiet import silence_dataset_progress
 
     register()  # every SAFARI type a command may parse or load
+    register_third_party_plugins()  # as LeRobot's commands do: every installed lerobot_env_* (and its expert), ...
     logging.basicConfig(level=level)
     logging.getLogger("lerobot.utils.import_utils").setLevel(logging.ERROR)
     silence_dataset_progress()

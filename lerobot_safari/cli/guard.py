@@ -13,8 +13,15 @@ split layout: `lerobot-rollout --robot.type=safari_sim --policy.path=outputs/gua
 
 With --env.type and --validation_episodes, the guarded actor runs that many validation episodes (starts 3000+,
 outside the test seeds) without a stop, and the stop threshold becomes the conformal level of u over its
-successful episodes (at most --false_stop_rate of them would have been stopped). Without them, the judge's
-own failure threshold stops. --push_to_hub=true --repo_id=<hf_user>/<name> uploads the folder it wrote.
+successful episodes (at most --false_stop_rate of them would have been stopped). No sim of your robot? Calibrate
+on the actor's own recorded episodes instead (lerobot-rollout, lerobot-record, safari-record, the dagger strategy):
+
+safari-guard --actor.path=A --judge.path=J --output_dir=outputs/guarded \
+    --episodes.repo_id=me/so101_runs --episodes.root=DIR [--episodes.success_key=next.success | \
+    --episodes.failed='[3,7]']     # default outcome: LeRobot's per-frame `intervention` column
+
+The judge replays the recorded frames in order (`lerobot_safari.replay`); an episode a person took over counts as
+not solved alone. Without either, the judge's own failure threshold stops. --push_to_hub=true --repo_id=<hf_user>/<name> uploads the folder it wrote.
 """
 
 import dataclasses
@@ -39,6 +46,30 @@ class PartPath:
 
 
 @dataclass
+class RecordedEpisodes:
+    # A LeRobotDataset of the actor's own episodes (Hub id or local name) and its folder.
+    repo_id: str | None = None
+    root: Path | None = None
+    # Outcomes: a per-frame success column, or the failed episodes (all others solved); default: the per-frame
+    # `intervention` column (a takeover = not solved alone).
+    success_key: str | None = None
+    failed: list[int] | None = None
+    intervention_key: str = "intervention"
+    # A subset of the dataset's episodes (default: all).
+    episodes: list[int] | None = None
+
+    def source(self):
+        from lerobot_safari.replay import OutcomeSource
+
+        return OutcomeSource(self.failed, self.success_key, self.intervention_key, self.episodes)
+
+    def load(self):
+        from lerobot.datasets import LeRobotDataset
+
+        return LeRobotDataset(self.repo_id, root=self.root)
+
+
+@dataclass
 class SafariGuardCliConfig:
     actor: PartPath = field(default_factory=PartPath)
     judge: PartPath = field(default_factory=PartPath)
@@ -53,6 +84,8 @@ class SafariGuardCliConfig:
     obs_layout: str | None = None
     env: EnvConfig | None = None
     validation_episodes: int = 0
+    # The actor's own recorded episodes to calibrate on, in place of --env.type (see the module docstring).
+    episodes: RecordedEpisodes = field(default_factory=lambda: RecordedEpisodes())
     false_stop_rate: float = 0.1
     push_to_hub: bool = False
     repo_id: str | None = None
@@ -66,6 +99,11 @@ class SafariGuardCliConfig:
             raise ValueError("--output_dir is required: the folder the guarded policy is written to")
         if self.validation_episodes and self.env is None:
             raise ValueError("--validation_episodes needs --env.type=... (the task to run the actor in)")
+        if self.episodes.repo_id and self.validation_episodes:
+            raise ValueError(
+                "calibrate either on recorded episodes (--episodes.repo_id) or on validation rollouts in a sim "
+                "(--env.type --validation_episodes), not both"
+            )
         if self.obs_layout not in (None, "flat", "split"):
             raise ValueError(f"--obs_layout must be 'flat' or 'split' (or unset), got {self.obs_layout!r}")
         if self.obs_layout == "flat" and self.env is None:
@@ -128,11 +166,40 @@ def calibrate_stop(
     the stop is the conformal level of u over its successes; the query the active loop asks at with this guard
     (`safari-record --guard.path`) is the judge's own rule over every frame of the successful rollouts (the
     robot-gated DAgger study's evidence: docs/guard.md)."""
-    from lerobot_safari.calibration import frames_threshold
-    from lerobot_safari.evaluation import validation_rollouts, validation_stop_threshold
+    from lerobot_safari.evaluation import validation_rollouts
 
     seeds = validation_seeds(episodes)
     results = validation_rollouts(guard, pre, post, env_cfg, seeds)
+    stop, query, measured = levels(guard, results, alpha)
+    return stop, query, {"env": env_cfg.type, "validation_seeds": [seeds[0], seeds[-1]], **measured}
+
+
+def calibrate_on_recorded(
+    guard, pre, recorded: RecordedEpisodes, alpha: float
+) -> tuple[float, float | None, dict]:
+    """`calibrate_stop` on the actor's recorded episodes (no sim): the judge replays them (`replay.replay`), and
+    the levels come from the same rule as from validation rollouts (`levels`)."""
+    from lerobot_safari.replay import recorded_outcomes, replay
+
+    dataset = recorded.load()
+    outcomes = recorded_outcomes(dataset, recorded.source())
+    if any(o.solved is None for o in outcomes):
+        raise ValueError(
+            f"--episodes.repo_id={recorded.repo_id}: no outcome for its episodes (no {recorded.intervention_key!r} "
+            "column): give --episodes.success_key=<per-frame success column> or --episodes.failed=[...]"
+        )
+    results = replay(guard, pre, dataset, outcomes)
+    stop, query, measured = levels(guard, results, alpha)
+    return stop, query, {"episodes": recorded.repo_id, "recorded_episodes": len(outcomes), **measured}
+
+
+def levels(guard, results, alpha: float) -> tuple[float, float | None, dict]:
+    """(stop level, query level, what was measured) from an actor's episodes run to their end with no stop: the
+    stop is the conformal level of u over the successes (`evaluation.validation_stop_threshold`), the query the
+    judge's own rule over every frame of the successes (`calibration.frames_threshold`)."""
+    from lerobot_safari.calibration import frames_threshold
+    from lerobot_safari.evaluation import validation_stop_threshold
+
     threshold, n_solved = validation_stop_threshold(results, alpha)
     failed = [max(r.uncertainty) for r in results if not r.success and r.uncertainty]
     judge = guard.judge.config
@@ -140,8 +207,7 @@ def calibrate_stop(
         [r.uncertainty for r in results if r.success], judge.u_thr, judge.heldout_quantile
     )
     measured = {
-        "env": env_cfg.type, "validation_seeds": [seeds[0], seeds[-1]], "validation_success": n_solved / episodes,
-        "false_stop_rate": alpha,
+        "validation_success": n_solved / len(results), "false_stop_rate": alpha,
         "validation_failures_over_threshold": sum(u > threshold for u in failed) / len(failed) if failed else None,
     }  # fmt: skip
     return threshold, (query if math.isfinite(query) else None), measured
@@ -176,8 +242,13 @@ def guard_card(guard: SafariGuardPolicy, actor_path: str, judge_path: str) -> st
         )
     if cal:
         lines += [
-            f"- calibration: {cal.get('validation_success', 0) * 100:.0f} % of {cal['validation_seeds']} validation "
-            f"starts on `{cal['env']}` solved; at most {100 * cal['false_stop_rate']:.0f} % of the successes stopped; "
+            f"- calibration: {cal.get('validation_success', 0) * 100:.0f} % of "
+            + (
+                f"{cal['validation_seeds']} validation starts on `{cal['env']}`"
+                if "env" in cal
+                else f"{cal['recorded_episodes']} recorded episodes of `{cal['episodes']}`"
+            )
+            + f" solved; at most {100 * cal['false_stop_rate']:.0f} % of the successes stopped; "
             f"validation failures over the threshold: {cal['validation_failures_over_threshold']}",
         ]
     return "\n".join(lines) + "\n"
@@ -194,6 +265,11 @@ def guard(cfg: SafariGuardCliConfig) -> Path:
     if cfg.validation_episodes:
         stop, query, policy.config.calibration = calibrate_stop(
             policy, pre, post, env_cfg, cfg.validation_episodes, cfg.false_stop_rate
+        )
+        policy.config.stop_threshold, policy.config.query_threshold = stop, query
+    elif cfg.episodes.repo_id:
+        stop, query, policy.config.calibration = calibrate_on_recorded(
+            policy, pre, cfg.episodes, cfg.false_stop_rate
         )
         policy.config.stop_threshold, policy.config.query_threshold = stop, query
     out = Path(cfg.output_dir)

@@ -9,7 +9,7 @@ import sys
 
 from lerobot_safari.kernels import pin_cpu_kernels
 
-HARNESS_EXTRA = ("matplotlib", "scipy", "submitit")
+HARNESS_EXTRA = ("submitit",)
 
 
 def require_harness(prog: str) -> None:

@@ -39,7 +39,7 @@ from lerobot_safari.cli.common import run_cli
 from lerobot_safari.configuration_safari import SafariConfig
 from lerobot_safari.envs.configs import TEST_SEED_START, SafariFetchPickPlaceEnv
 from lerobot_safari.envs.experts import make_expert
-from lerobot_safari.envs.factory import make_safari_env
+from lerobot_safari.envs.factory import make_env, task_description
 from lerobot_safari.hub import dataset_description, push_dataset, write_dataset_card
 from lerobot_safari.live_view import make_live_view
 from lerobot_safari.record.active import (
@@ -402,9 +402,9 @@ def load_actor(path: str, features: dict):
 
 
 def make_task_description(env_cfg: EnvConfig) -> str:
-    env = make_safari_env(env_cfg)
+    env = make_env(env_cfg)
     try:
-        return env.unwrapped.task_description
+        return task_description(env_cfg, env)
     finally:
         env.close()
 

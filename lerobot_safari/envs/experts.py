@@ -1,11 +1,20 @@
-"""Scripted experts: stateless phase controllers that read the phase off the current state.
+"""Experts for sims: the contract any env type's expert meets, its registry, and SAFARI's four scripted experts.
 
-Because the phase is recomputed from the state at every step, an expert can take over from any state a
-policy left behind (active learning) and can stand in wherever a human teleoperator would. Every expert is
-called as `expert(state) -> action` on what the env's `expert_state()` returns.
+The contract (`Expert`): `reset()` at each episode's start, `act(observation, env) -> action` at each step the
+expert acts, with the env's raw observation (what a person would see) and the unwrapped gym env (a scripted
+expert may read the sim's true state). The action must fit the env's action space. An env package registers
+its expert with `register_expert("<env type>", factory)` when it is imported, so an expert is found the way
+LeRobot finds the env: the package is a `lerobot_env_*` distribution (auto-imported) or named with
+`--env.discover_packages_path=...`. SAFARI's four experts register the same way, below.
+
+SAFARI's own experts are stateless phase controllers that read the phase off the current state: because the
+phase is recomputed at every step, an expert can take over from any state a policy left behind (active
+learning). They are also callable as `expert(state) -> action` on what the env's `expert_state()` returns.
 """
 
 import warnings
+from collections.abc import Callable
+from typing import Protocol
 
 import numpy as np
 
@@ -18,6 +27,24 @@ from lerobot_safari.envs.fetch import (
     STACK_CUBE1,
     STACK_FINGERS,
 )
+
+
+class Expert(Protocol):
+    """What SAFARI asks of any env type's expert (see the module docstring)."""
+
+    def reset(self) -> None: ...
+
+    def act(self, observation: dict, env) -> np.ndarray: ...
+
+
+class PrivilegedStateExpert:
+    """Base of SAFARI's scripted experts: `act` reads the sim's full state (`env.expert_state()`)."""
+
+    def reset(self) -> None:
+        """Stateless: nothing to clear."""
+
+    def act(self, observation: dict, env) -> np.ndarray:
+        return self(env.unwrapped.expert_state())
 
 
 class FetchCubeMover:
@@ -90,14 +117,11 @@ class FetchCubeMover:
         return action
 
 
-class FetchPickPlaceExpert:
+class FetchPickPlaceExpert(PrivilegedStateExpert):
     """Fetch pick-and-place: hover above the cube, descend, close, carry to the goal (100% over 200 seeds)."""
 
     def __init__(self):
         self.mover = FetchCubeMover()
-
-    def reset(self) -> None:
-        """Stateless: nothing to clear. Present for the teleoperator-like interface."""
 
     def __call__(self, state: np.ndarray) -> np.ndarray:
         """Expert action (4,) for one Fetch pick-and-place state (28,) = observation (25) + goal (3)."""
@@ -105,16 +129,13 @@ class FetchPickPlaceExpert:
         return self.mover.action(state[GRIP_POS], state[OBJECT_POS], state[-3:], state[FINGERS].sum())
 
 
-class FetchStackExpert:
+class FetchStackExpert(PrivilegedStateExpert):
     """Fetch 2-cube stack: cube 0 to the bottom target, then cube 1 onto it, lifting straight up after each
     release and carrying above the stack (else the lower cube is knocked away)."""
 
     def __init__(self, place_tol: float = 0.03):
         self.place_tol = place_tol
         self.mover = FetchCubeMover(carry_height=CUBE_SIZE + 0.02, release_tol=(0.015, 0.02))
-
-    def reset(self) -> None:
-        """Stateless: nothing to clear."""
 
     def __call__(self, state: np.ndarray) -> np.ndarray:
         """Expert action (4,) for one Fetch stack state (40,) = observation (34) + goal (6)."""
@@ -126,16 +147,13 @@ class FetchStackExpert:
         return self.mover.action(grip, cube1, top, width)
 
 
-class MetaWorldExpert:
+class MetaWorldExpert(PrivilegedStateExpert):
     """Meta-World's own scripted policy for a task, on the full 39-d state (`expert_state()`)."""
 
     def __init__(self, policy_name: str):
         from metaworld import policies
 
         self.policy = getattr(policies, policy_name)()
-
-    def reset(self) -> None:
-        """Meta-World's policies are stateless."""
 
     def __call__(self, state: np.ndarray) -> np.ndarray:
         with warnings.catch_warnings():  # "Constant(s) may be too high": the env clips to [-1, 1], as it says
@@ -144,16 +162,35 @@ class MetaWorldExpert:
         return np.asarray(action, dtype=np.float32)
 
 
-EXPERTS = {
-    "safari_fetch_pick_place": FetchPickPlaceExpert,
-    "safari_fetch_stack": FetchStackExpert,
-    "safari_sawyer_nut_peg": lambda: MetaWorldExpert("SawyerAssemblyV3Policy"),
-    "safari_sawyer_push_vision": lambda: MetaWorldExpert("SawyerPushV3Policy"),
-}
+EXPERTS: dict[str, Callable[[], Expert]] = {}
 
 
-def make_expert(env_type: str):
-    """The scripted expert of a SAFARI env type (`EnvConfig.type`)."""
+def register_expert(env_type: str, factory: Callable[[], Expert]) -> None:
+    """Make `factory()` the expert of `env_type` (an env package calls this when it is imported)."""
+    if not callable(factory):
+        raise ValueError(f"the expert of env type {env_type!r} must be a callable factory, got {factory!r}")
+    EXPERTS[env_type] = factory
+
+
+def make_expert(env_type: str) -> Expert:
+    """A fresh expert of an env type (`EnvConfig.type`), as its package registered it."""
     if env_type not in EXPERTS:
-        raise ValueError(f"No scripted expert for env type {env_type!r}; known: {sorted(EXPERTS)}")
-    return EXPERTS[env_type]()
+        raise ValueError(
+            f"no expert registered for env type {env_type!r} (known: {sorted(EXPERTS)}); an env package registers "
+            "one with lerobot_safari.envs.experts.register_expert(env_type, factory) when imported (a "
+            "lerobot_env_* distribution, or --env.discover_packages_path=...)"
+        )
+    expert = EXPERTS[env_type]()
+    for method in ("reset", "act"):
+        if not callable(getattr(expert, method, None)):
+            raise ValueError(
+                f"the expert of env type {env_type!r} ({type(expert).__name__}) has no {method}() method: an expert "
+                "has reset() and act(observation, env) -> action"
+            )
+    return expert
+
+
+register_expert("safari_fetch_pick_place", FetchPickPlaceExpert)
+register_expert("safari_fetch_stack", FetchStackExpert)
+register_expert("safari_sawyer_nut_peg", lambda: MetaWorldExpert("SawyerAssemblyV3Policy"))
+register_expert("safari_sawyer_push_vision", lambda: MetaWorldExpert("SawyerPushV3Policy"))

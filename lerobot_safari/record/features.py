@@ -12,8 +12,7 @@ from lerobot.envs.configs import EnvConfig
 from lerobot.utils.constants import ACTION, OBS_STR
 from lerobot.utils.feature_utils import build_dataset_frame, hw_to_dataset_features
 
-from lerobot_safari.envs.factory import dataset_features, observation_to_frame
-from lerobot_safari.record.sim_devices import SIM_ACTION_NAMES
+from lerobot_safari.envs.factory import action_names, dataset_features, observation_to_frame
 
 EPISODE_SEED = "episode_seed"  # per-frame int64: the env seed of the episode (not a policy input)
 INTERVENTION = "intervention"  # per-frame bool (1,): the expert acted (LeRobot's DAgger rollout column)
@@ -40,12 +39,12 @@ def rollout_features(demo_features: dict[str, dict]) -> dict[str, dict]:
 
 
 class SimFrames:
-    """Dataset frames of a SAFARI sim robot: the raw env keys renamed by the env config's `features_map`."""
+    """Dataset frames of a sim robot (any env type): the raw env keys renamed by the env config's `features_map`."""
 
     def __init__(self, env_cfg: EnvConfig, use_videos: bool = False):
         self.features = record_features(env_cfg, use_videos)
         self.env_cfg = env_cfg
-        self.action_names = SIM_ACTION_NAMES
+        self.action_names = action_names(env_cfg)
 
     def frame(self, observation: dict) -> dict[str, np.ndarray]:
         return observation_to_frame(self.env_cfg, observation)

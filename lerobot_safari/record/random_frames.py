@@ -5,7 +5,7 @@ from lerobot.envs.configs import EnvConfig
 from tqdm import tqdm
 
 from lerobot_safari.envs.configs import TEST_SEEDS
-from lerobot_safari.envs.factory import make_safari_env
+from lerobot_safari.envs.factory import make_env
 
 
 def collect_random_frames(
@@ -13,7 +13,7 @@ def collect_random_frames(
 ) -> np.ndarray:
     """Camera frames (num_frames, 3, S, S) float32 in [0, 1] from random interaction: temporally smoothed
     Gaussian actions from fresh starts (the data the paper's frozen vision autoencoder was trained on)."""
-    env = make_safari_env(env_cfg)
+    env = make_env(env_cfg)
     rng = np.random.default_rng(seed)
     frames: list[np.ndarray] = []
     try:

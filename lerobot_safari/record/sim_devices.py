@@ -1,4 +1,4 @@
-"""A LeRobot `Robot` over a SAFARI sim and a LeRobot `Teleoperator` over its scripted expert.
+"""A LeRobot `Robot` over a sim (any LeRobot env type) and a LeRobot `Teleoperator` over its scripted expert.
 
 The record loop talks to these two interfaces only (`get_observation` / `send_action`, `get_action`), so the
 same loop drives a real arm and a human teleoperator (`--robot.type=so101_follower --teleop.type=...`).
@@ -7,8 +7,8 @@ succeeded — lives in `SimEpisodes`, the sim's answer to "reset the scene" and 
 """
 
 import dataclasses
-from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 from lerobot.envs.configs import EnvConfig
@@ -16,25 +16,30 @@ from lerobot.robots import Robot, RobotConfig
 from lerobot.teleoperators import Teleoperator, TeleoperatorConfig
 
 from lerobot_safari.envs.configs import ACTION_NAMES, SafariFetchPickPlaceEnv
-from lerobot_safari.envs.factory import make_safari_env
+from lerobot_safari.envs.factory import action_names, check_observation, env_success, make_env
 
-# The 4-d action of every SAFARI sim, as named motor-like features (LeRobot's action-dict convention).
+if TYPE_CHECKING:
+    from lerobot_safari.envs.experts import Expert
+
+# The 4-d action of every SAFARI sim, as named motor-like features (LeRobot's action-dict convention); any other
+# env type's action is named by `envs.factory.action_names`.
 SIM_ACTION_NAMES = tuple(ACTION_NAMES)
 
 
 @dataclass(kw_only=True)
 class SafariSimRobotConfig(RobotConfig):
-    """A SAFARI sim as a LeRobot robot (built from --env.type; not a `--robot.type` choice, so that
+    """A sim of any LeRobot env type as a LeRobot robot (built from --env.type; not a `--robot.type` choice, so that
     `--robot.*` names real hardware only)."""
 
     env: EnvConfig = field(default_factory=SafariFetchPickPlaceEnv)
 
 
 class SafariSimRobot(Robot):
-    """A LeRobot `Robot` over a SAFARI gym env.
+    """A LeRobot `Robot` over the gym env of any LeRobot env type.
 
-    Observations are the env's raw observation dict (`agent_pos` (D,), `pixels` (S, S, 3) uint8 for the
-    camera task); actions are dicts over `SIM_ACTION_NAMES`. `reset(seed)` starts a new task instance;
+    Observations are the env's raw observation dict, checked against its EnvConfig's features (`agent_pos` (D,),
+    `pixels` (S, S, 3) uint8 for the camera task, ...); actions are dicts over the env's action names
+    (`envs.factory.action_names`). `reset(seed)` starts a new task instance;
     after each `send_action`, `done` and `success` tell whether the episode is over and solved.
     """
 
@@ -55,14 +60,14 @@ class SafariSimRobot(Robot):
 
     @property
     def action_features(self) -> dict:
-        return dict.fromkeys(SIM_ACTION_NAMES, float)
+        return dict.fromkeys(action_names(self.config.env), float)
 
     @property
     def is_connected(self) -> bool:
         return self.env is not None
 
     def connect(self, calibrate: bool = True) -> None:
-        self.env = make_safari_env(self.config.env)
+        self.env = make_env(self.config.env)
 
     @property
     def is_calibrated(self) -> bool:
@@ -77,8 +82,9 @@ class SafariSimRobot(Robot):
     def reset(self, seed: int) -> None:
         """A new task instance (the env's seeded reset, including its perturbed start)."""
         self._require_connected()
-        self._observation, info = self.env.reset(seed=seed)
-        self.done, self.success = False, bool(info["is_success"])
+        observation, info = self.env.reset(seed=seed)
+        self._observation = check_observation(self.config.env, observation)
+        self.done, self.success = False, env_success(self.config.env.type, info)
 
     def get_observation(self) -> dict[str, np.ndarray]:
         self._require_connected()
@@ -88,10 +94,11 @@ class SafariSimRobot(Robot):
 
     def send_action(self, action: dict[str, float]) -> dict[str, float]:
         self._require_connected()
-        self._observation, _, terminated, truncated, info = self.env.step(
-            action_vector(action, SIM_ACTION_NAMES)
+        observation, _, terminated, truncated, info = self.env.step(
+            action_vector(action, action_names(self.config.env))
         )
-        self.done, self.success = bool(terminated or truncated), bool(info["is_success"])
+        self._observation = check_observation(self.config.env, observation)
+        self.done, self.success = bool(terminated or truncated), env_success(self.config.env.type, info)
         return action
 
     def expert_state(self) -> np.ndarray:
@@ -111,17 +118,19 @@ class SafariSimRobot(Robot):
 
 @dataclass(kw_only=True)
 class ScriptedExpertTeleopConfig(TeleoperatorConfig):
-    """The scripted expert of a SAFARI env type, as a LeRobot teleoperator (built from --env.type)."""
+    """The registered expert of an env type (`envs.experts.register_expert`), as a LeRobot teleoperator (built from
+    --env.type)."""
 
     env_type: str = "safari_fetch_pick_place"
 
 
 class ScriptedExpertTeleop(Teleoperator):
-    """A LeRobot `Teleoperator` whose "operator" is a scripted expert reading the sim robot's state.
+    """A LeRobot `Teleoperator` whose "operator" is a scripted expert: each step it sees the sim robot's current
+    observation and env (`Expert.act`), and its action must fit the env's action space.
 
     Args:
-        robot: the `SafariSimRobot` whose state the expert reads (a human reads the scene instead).
-        expert: state -> action; default: the env type's scripted expert (`make_expert`).
+        robot: the `SafariSimRobot` whose scene the expert reads (a human reads the scene instead).
+        expert: an `envs.experts.Expert`; default: the env type's registered expert (`make_expert`).
     """
 
     config_class = ScriptedExpertTeleopConfig
@@ -131,7 +140,7 @@ class ScriptedExpertTeleop(Teleoperator):
         self,
         config: ScriptedExpertTeleopConfig,
         robot: SafariSimRobot,
-        expert: Callable[[np.ndarray], np.ndarray] | None = None,
+        expert: "Expert | None" = None,
     ):
         super().__init__(config)
         from lerobot_safari.envs.experts import make_expert
@@ -142,7 +151,7 @@ class ScriptedExpertTeleop(Teleoperator):
 
     @property
     def action_features(self) -> dict:
-        return dict.fromkeys(SIM_ACTION_NAMES, float)
+        return dict.fromkeys(action_names(self.robot.config.env), float)
 
     @property
     def feedback_features(self) -> dict:
@@ -170,8 +179,15 @@ class ScriptedExpertTeleop(Teleoperator):
         self.expert.reset()
 
     def get_action(self) -> dict[str, float]:
-        action = np.asarray(self.expert(self.robot.expert_state()), dtype=np.float32)
-        return action_dict(action, SIM_ACTION_NAMES)
+        env = self.robot.env
+        action = np.asarray(self.expert.act(self.robot.get_observation(), env.unwrapped), dtype=np.float32)
+        shape = env.action_space.shape
+        if action.shape != shape:
+            raise ValueError(
+                f"the expert of env type {self.robot.config.env.type!r} ({type(self.expert).__name__}) returned an action "
+                f"of shape {action.shape}; the env's action space is {shape}"
+            )
+        return action_dict(action, action_names(self.robot.config.env))
 
     def send_feedback(self, feedback: dict) -> None:
         """A scripted expert takes no feedback."""
@@ -209,13 +225,18 @@ class SimEpisodes:
 
 
 def make_sim_devices(
-    env_cfg: EnvConfig, expert: Callable[[np.ndarray], np.ndarray] | None = None, recovery_steps: int = 0
+    env_cfg: EnvConfig, expert: "Expert | None" = None, recovery_steps: int = 0
 ) -> tuple[SafariSimRobot, ScriptedExpertTeleop, SimEpisodes]:
     """A connected sim robot, its scripted-expert teleoperator and their episode control (`recovery_steps`:
     the expert's steps past the task's horizon after a takeover, `SimEpisodes`)."""
     if recovery_steps < 0:
         raise ValueError(f"recovery_steps must be >= 0, got {recovery_steps}")
     robot_env = env_cfg
+    if recovery_steps and not hasattr(env_cfg, "episode_length"):
+        raise ValueError(
+            f"recovery_steps extends an episode for the expert through the env config's episode_length; env type "
+            f"{env_cfg.type!r} has none: leave --active.recovery_steps at 0"
+        )
     if recovery_steps:
         robot_env = dataclasses.replace(env_cfg, episode_length=env_cfg.episode_length + recovery_steps)
     robot = SafariSimRobot(SafariSimRobotConfig(env=robot_env))

@@ -14,7 +14,7 @@ import torch
 from lerobot.envs.configs import EnvConfig
 
 from lerobot_safari.envs.experts import make_expert
-from lerobot_safari.envs.factory import make_safari_env
+from lerobot_safari.envs.factory import make_env
 from lerobot_safari.evaluation import GymEpisode, lerobot_batch, lockstep_rollouts
 from lerobot_safari.experiments.judge.scores import SCORES, judge_scores
 from lerobot_safari.modeling_safari import SafariPolicy
@@ -34,7 +34,7 @@ def scored_rollouts(
     score of every step (none without a judge: the actor alone). `actor`: a `record.roles` actor (`act_batch`);
     `envs`: envs of `env_cfg` to reuse (at least one per seed; the caller closes them), else made here."""
     own = envs is None
-    envs = [make_safari_env(env_cfg) for _ in seeds] if own else envs[: len(seeds)]
+    envs = [make_env(env_cfg) for _ in seeds] if own else envs[: len(seeds)]
     results = [
         {"seed": s, "success": False, "length": 0, "actions": [], "scores": {k: [] for k in SCORES}}
         for s in seeds
@@ -59,7 +59,7 @@ def scored_rollouts(
 
     actor.reset()
     try:
-        outcomes = lockstep_rollouts([GymEpisode(env) for env in envs], seeds, act)
+        outcomes = lockstep_rollouts([GymEpisode(env, env_cfg) for env in envs], seeds, act)
     finally:
         for env in envs if own else []:
             env.close()
@@ -70,14 +70,14 @@ def scored_rollouts(
 
 def expert_recovers(env, expert, seed: int, actions: list[np.ndarray], t: int, recovery_steps: int) -> bool:
     """Whether the expert, taking over after the first t actions of an episode, solves it in recovery_steps."""
-    env.reset(seed=seed)
+    observation, _ = env.reset(seed=seed)
     for action in actions[:t]:
-        _, _, terminated, _, info = env.step(action)
+        observation, _, terminated, _, info = env.step(action)
         if terminated:
             return bool(info["is_success"])
     expert.reset()
     for _ in range(recovery_steps):
-        _, _, terminated, truncated, info = env.step(expert(env.unwrapped.expert_state()))
+        observation, _, terminated, truncated, info = env.step(expert.act(observation, env.unwrapped))
         if info["is_success"]:
             return True
         if terminated or truncated:
@@ -108,4 +108,4 @@ def point_of_no_return(
 
 def replay_env(env_cfg: EnvConfig, episode_length: int):
     """An env of `env_cfg` whose episodes run `episode_length` steps (a replay plus the expert's recovery)."""
-    return make_safari_env(dataclasses.replace(env_cfg, episode_length=episode_length))
+    return make_env(dataclasses.replace(env_cfg, episode_length=episode_length))

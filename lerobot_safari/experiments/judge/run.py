@@ -13,7 +13,7 @@ from tqdm import tqdm
 
 from lerobot_safari.envs.configs import TEST_SEED_START
 from lerobot_safari.envs.experts import make_expert
-from lerobot_safari.envs.factory import make_safari_env
+from lerobot_safari.envs.factory import make_env
 from lerobot_safari.experiments.judge.actor import train_lerobot_policy
 from lerobot_safari.experiments.judge.config import VALIDATION_SEED_START, JudgeStudyConfig
 from lerobot_safari.experiments.judge.report import analyze_seed, tuning_summary, write_report
@@ -121,9 +121,7 @@ def simulate_seed(cfg: JudgeStudyConfig, k: int) -> dict[str, np.ndarray]:
         actors["bc"] = BCHeadActor(judge, trained.preprocessor, trained.postprocessor)
     t_actor = time.time() - start - t_judge
     test_starts, validation_starts = starts(cfg, k)
-    envs = [
-        make_safari_env(cfg.env) for _ in range(max(cfg.n_test, cfg.n_validation))
-    ]  # reused by every rollout
+    envs = [make_env(cfg.env) for _ in range(max(cfg.n_test, cfg.n_validation))]  # reused by every rollout
     replay = replay_env(cfg.env, cfg.env.episode_length + cfg.recovery_steps)
     try:
         for name, actor in actors.items():

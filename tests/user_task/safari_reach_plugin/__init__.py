@@ -3,7 +3,9 @@
 It stands for what a LeRobot user brings: an `EnvConfig` plugin (found with
 `--env.discover_packages_path=safari_reach_plugin`, the package on PYTHONPATH) whose observation has the robot
 state in `agent_pos` and the goal only in `environment_state` (LeRobot maps them to observation.state and
-observation.environment_state), and a scripted expert to record demonstrations with LeRobot's own writer.
+observation.environment_state), and a scripted expert, registered for SAFARI by the contract of
+`lerobot_safari.envs.experts` (`reset()`, `act(observation, env)`): safari-record, safari-guard and the studies
+find it when the package is imported, as they find the env type.
 """
 
 from dataclasses import dataclass, field
@@ -14,6 +16,8 @@ import numpy as np
 from lerobot.configs import FeatureType, PolicyFeature
 from lerobot.envs.configs import EnvConfig
 from lerobot.utils.constants import ACTION, OBS_ENV_STATE, OBS_STATE
+
+from lerobot_safari.envs.experts import register_expert
 
 XML = """
 <mujoco>
@@ -40,7 +44,14 @@ class ReachGoalEnv(gym.Env):
     task_description = "reach the goal"  # lerobot-eval reads it (and `task`) from the env
     task = task_description
 
-    def __init__(self, episode_length: int = 40, render_mode: str = "rgb_array"):
+    # `fault` breaks one thing on purpose (the bad-input tests): "observation_shape" returns a 3-d agent_pos,
+    # "no_success" reports no info["is_success"], "expert_action" makes the expert answer with 3 values.
+    FAULTS = ("", "observation_shape", "no_success", "expert_action")
+
+    def __init__(self, episode_length: int = 40, render_mode: str = "rgb_array", fault: str = ""):
+        if fault not in self.FAULTS:
+            raise ValueError(f"fault must be one of {self.FAULTS}, got {fault!r}")
+        self.fault = fault
         self.model = mujoco.MjModel.from_xml_string(XML)
         self.data = mujoco.MjData(self.model)
         self.episode_length, self.render_mode = episode_length, render_mode
@@ -56,10 +67,14 @@ class ReachGoalEnv(gym.Env):
         self.steps = 0
 
     def _obs(self) -> dict:
+        agent_pos = np.concatenate([self.data.qpos, self.data.qvel])
         return {
-            "agent_pos": np.concatenate([self.data.qpos, self.data.qvel]),
+            "agent_pos": agent_pos[:3] if self.fault == "observation_shape" else agent_pos,
             "environment_state": self.goal.copy(),
         }
+
+    def _info(self, success: bool) -> dict:
+        return {} if self.fault == "no_success" else {"is_success": success}
 
     def reset(self, seed=None, options=None):
         super().reset(seed=seed)
@@ -68,7 +83,7 @@ class ReachGoalEnv(gym.Env):
         self.goal = self.np_random.uniform(-0.2, 0.2, 2)
         mujoco.mj_forward(self.model, self.data)
         self.steps = 0
-        return self._obs(), {"is_success": False}
+        return self._obs(), self._info(False)
 
     def step(self, action):
         self.data.ctrl[:] = 0.5 * np.clip(action, -1, 1)
@@ -81,7 +96,7 @@ class ReachGoalEnv(gym.Env):
             float(success),
             success,
             self.steps >= self.episode_length,
-            {"is_success": success},
+            self._info(success),
         )
 
     def render(self):
@@ -94,7 +109,19 @@ def expert_action(observation: dict) -> np.ndarray:
     return np.clip(8.0 * error, -1, 1).astype(np.float32)
 
 
+class ReachExpert:
+    """The task's expert by SAFARI's contract: it reads only the observation (as a person watching would)."""
+
+    def reset(self) -> None:
+        """Stateless."""
+
+    def act(self, observation: dict, env) -> np.ndarray:
+        action = expert_action(observation)
+        return np.append(action, 0.0) if env.fault == "expert_action" else action
+
+
 gym.register(id="safari_reach_plugin/ReachGoal-v0", entry_point=ReachGoalEnv)
+register_expert("user_reach_goal", ReachExpert)
 
 
 @EnvConfig.register_subclass("user_reach_goal")
@@ -103,6 +130,7 @@ class ReachGoalEnvConfig(EnvConfig):
     task: str | None = "ReachGoal-v0"
     fps: int = 10
     episode_length: int = 40
+    fault: str = ""  # ReachGoalEnv.FAULTS
     features: dict[str, PolicyFeature] = field(
         default_factory=lambda: {
             ACTION: PolicyFeature(type=FeatureType.ACTION, shape=(2,)),
@@ -120,4 +148,4 @@ class ReachGoalEnvConfig(EnvConfig):
 
     @property
     def gym_kwargs(self) -> dict:
-        return {"episode_length": self.episode_length}
+        return {"episode_length": self.episode_length, "fault": self.fault}

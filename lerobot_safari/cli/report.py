@@ -1,0 +1,167 @@
+"""safari-report: where a guard would have fired on your robot's recorded episodes (no sim needed).
+
+    safari-report --guard.path=outputs/guarded --episodes.repo_id=me/so101_runs --episodes.root=DIR \\
+        --output_dir=outputs/report [--episodes.success_key=next.success | --episodes.failed='[3,7]']
+
+The guard's judge replays every recorded episode in order (`lerobot_safari.replay`; outcomes as safari-guard reads
+them: a success column, a list of failed episodes, or LeRobot's `intervention` column, where a takeover marks the
+episode as not solved alone and the replay ends at it). Written to --output_dir: `u_traces.png` (every episode's u
+with the query and stop levels), `episodes/episode_<i>.png` (one per episode, the stop marked), and `report.json`
+(per episode the step the guard would have stopped and asked; with outcomes, failures caught and successes stopped
+with 95 % t-intervals over episodes). `--guard.path` may also be a calibrated SAFARI policy (it judges itself).
+"""
+
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+from lerobot.configs import parser
+
+from lerobot_safari.cli.common import run_cli
+from lerobot_safari.cli.guard import PartPath, RecordedEpisodes
+
+
+@dataclass
+class ReportConfig:
+    guard: PartPath = field(default_factory=PartPath)
+    episodes: RecordedEpisodes = field(default_factory=RecordedEpisodes)
+    output_dir: Path | None = None
+
+    def __post_init__(self):
+        if not self.guard.path:
+            raise ValueError(
+                "--guard.path is required: a safari-guard folder (or a calibrated SAFARI policy)"
+            )
+        if not self.episodes.repo_id:
+            raise ValueError(
+                "--episodes.repo_id is required: the LeRobotDataset of the actor's recorded episodes"
+            )
+        if self.output_dir is None:
+            raise ValueError("--output_dir is required: the folder the report is written to")
+
+
+def rate(flags: list[bool]) -> dict:
+    """A proportion over episodes with its 95 % t-interval (None when no episode counts)."""
+    from lerobot_safari.stats import t_interval
+
+    if not flags:
+        return {"rate": None, "ci95": None, "n": 0}
+    low, high = t_interval(np.asarray(flags, dtype=float))
+    return {"rate": float(np.mean(flags)), "ci95": [low, high], "n": len(flags)}
+
+
+def summarize(episodes: list[dict], stop: float, query: float | None) -> dict:
+    """The report's totals: where the guard fires, and against known outcomes what it catches."""
+    known = [e for e in episodes if e["solved"] is not None]
+    failures = [e for e in known if not e["solved"]]
+    successes = [e for e in known if e["solved"]]
+    return {
+        "stop_level": stop, "query_level": query, "episodes": len(episodes),
+        "would_stop": sum(e["stop_step"] is not None for e in episodes),
+        "would_ask": sum(e["query_step"] is not None for e in episodes),
+        "outcomes_known": len(known), "failures": len(failures), "successes": len(successes),
+        "failures_caught": rate([e["stop_step"] is not None for e in failures]),
+        "failures_warned": rate([e["query_step"] is not None for e in failures]),
+        "successes_stopped": rate([e["stop_step"] is not None for e in successes]),
+    }  # fmt: skip
+
+
+def plot_traces(episodes: list[dict], stop: float, query: float | None, path: Path, title: str) -> None:
+    """Episodes' u traces (failures red, successes green, unknown grey), the levels dashed, stops as crosses."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(7, 3.6), dpi=110)
+    colors = {True: "tab:green", False: "tab:red", None: "tab:grey"}
+    for e in episodes:
+        ax.plot(e["u"], color=colors[e["solved"]], lw=1.0, alpha=0.8 if len(episodes) < 20 else 0.4)
+        if e["stop_step"] is not None:
+            ax.plot(e["stop_step"], e["u"][e["stop_step"]], "x", color="black", ms=6)
+    if np.isfinite(stop):
+        ax.axhline(stop, color="black", ls="--", lw=1, label=f"stop level {stop:.3g}")
+    if query is not None and np.isfinite(query):
+        ax.axhline(query, color="tab:orange", ls=":", lw=1.2, label=f"query level {query:.3g}")
+    present = {e["solved"] for e in episodes}
+    names = ((False, "failed"), (True, "solved"), (None, "outcome unknown"))
+    handles = [plt.Line2D([], [], color=colors[k], label=n) for k, n in names if k in present]
+    ax.legend(handles=[*ax.get_legend_handles_labels()[0], *handles], fontsize=7, loc="upper left")
+    ax.set(xlabel="step", ylabel="u (judge's imagined uncertainty)", title=title)
+    ax.set_yscale("log")
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+
+
+def report(cfg: ReportConfig) -> dict:
+    from lerobot_safari.cli.guard import build_guard
+    from lerobot_safari.modeling_safari_guard import load_part, resolve_folder
+    from lerobot_safari.replay import first_crossing, recorded_outcomes, replay
+
+    folder = resolve_folder(cfg.guard.path)
+    policy, pre, _ = load_part(folder)
+    if policy.config.type == "safari":
+        policy, pre, _ = build_guard(folder, folder)  # a SAFARI policy judges its own runs
+    dataset = cfg.episodes.load()
+    outcomes = recorded_outcomes(dataset, cfg.episodes.source())
+    results = replay(policy, pre, dataset, outcomes)
+    stop = float(policy.failure_threshold)
+    query = float(policy.query_threshold) if np.isfinite(policy.query_threshold) else None
+    episodes = [
+        {"episode": o.episode, "solved": o.solved, "frames": o.frames, "replayed": r.length,
+         "trouble_step": o.trouble_step, "max_u": max(r.uncertainty) if r.uncertainty else None,
+         "stop_step": first_crossing(r.uncertainty, stop), "query_step": first_crossing(r.uncertainty, query),
+         "u": r.uncertainty}
+        for o, r in zip(outcomes, results, strict=True)
+    ]  # fmt: skip
+    out = Path(cfg.output_dir)
+    (out / "episodes").mkdir(parents=True, exist_ok=True)
+    plot_traces(
+        episodes, stop, query, out / "u_traces.png", f"{cfg.episodes.repo_id}: {len(episodes)} episodes"
+    )
+    for e in episodes:
+        name = {True: "solved", False: "failed", None: "outcome unknown"}[e["solved"]]
+        plot_traces([e], stop, query, out / "episodes" / f"episode_{e['episode']:04d}.png",
+                    f"episode {e['episode']} ({name})")  # fmt: skip
+    summary = summarize(episodes, stop, query)
+    data = {
+        "guard": cfg.guard.path,
+        "dataset": cfg.episodes.repo_id,
+        "summary": summary,
+        "episodes": episodes,
+    }
+    (out / "report.json").write_text(json.dumps(data, indent=1))
+    lines = [
+        f"{summary['would_stop']}/{len(episodes)} episodes would have been stopped (stop level {stop:.4g})"
+    ]
+    if summary["outcomes_known"]:
+        caught, stopped = summary["failures_caught"], summary["successes_stopped"]
+        lines.append(
+            f"failures caught {fmt(caught)} of {summary['failures']}; successes stopped {fmt(stopped)} of "
+            f"{summary['successes']}"
+        )
+    print("\n".join([*lines, f"report: {out / 'report.json'}, traces: {out / 'u_traces.png'}"]))
+    return data
+
+
+def fmt(r: dict) -> str:
+    if r["rate"] is None:
+        return "n/a"
+    low, high = r["ci95"]
+    ci = f" ({100 * low:.0f}..{100 * high:.0f})" if np.isfinite(low) else ""
+    return f"{100 * r['rate']:.0f} %{ci}"
+
+
+@parser.wrap()
+def report_cli(cfg: ReportConfig) -> None:
+    report(cfg)
+
+
+def main() -> None:
+    run_cli("safari-report", report_cli)
+
+
+if __name__ == "__main__":
+    main()

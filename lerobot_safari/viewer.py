@@ -1,0 +1,44 @@
+"""The judge in LeRobot's own viewer: while `lerobot-rollout --display_data=true` (or any LeRobot command that started
+rerun) runs a guarded policy, each step's u, the query and stop levels and the stop flag go to the same rerun
+recording as LeRobot's observation and action streams, under `safari/`.
+
+Nothing is imported or logged unless the process already started a rerun recording (LeRobot's `init_rerun`), so a
+guard costs nothing more in lerobot-eval, training or a deploy without a viewer.
+"""
+
+import math
+import sys
+
+import torch
+
+ENTITIES = ("safari/u", "safari/query_level", "safari/stop_level", "safari/stop")
+
+
+def active_recording():
+    """The rerun recording this process logs to, if LeRobot (or anyone) started one; else None."""
+    rr = sys.modules.get("rerun")
+    if rr is None:
+        return None
+    return rr.get_global_data_recording()
+
+
+def log_verdict(
+    uncertainty: torch.Tensor, query_level: float, stop_level: float, stopped: torch.Tensor
+) -> bool:
+    """One step of a single robot's verdict (batch of one) in the active rerun recording; False when there is no
+    recording or the batch holds several episodes (lerobot-eval's vector envs: no viewer)."""
+    recording = active_recording()
+    if recording is None or uncertainty.numel() != 1:
+        return False
+    import rerun as rr
+
+    values = {
+        "safari/u": float(uncertainty.reshape(-1)[0]),
+        "safari/query_level": query_level,
+        "safari/stop_level": stop_level,
+        "safari/stop": float(bool(stopped.reshape(-1)[0])),
+    }
+    for entity, value in values.items():
+        if math.isfinite(value):
+            rr.log(entity, rr.Scalars(value), recording=recording)
+    return True
