@@ -242,7 +242,9 @@ class SafariGuardPolicy(PreTrainedPolicy):
         uncertainty = self.judge_uncertainty(batch, action)  # (B,)
         self.last_uncertainty = uncertainty
         newly = self.stop.update(uncertainty > self.failure_threshold)
-        log_verdict(uncertainty, self.query_threshold, self.failure_threshold, self.stop.flags)  # LeRobot's viewer
+        log_verdict(
+            uncertainty, self.query_threshold, self.failure_threshold, self.stop.flags
+        )  # LeRobot's viewer
         if newly and stop:
             self.stop.warn(newly, uncertainty, self.failure_threshold, self.config.safe_action)
         if stop and self.stop.any:

@@ -72,7 +72,7 @@ def guard_and_runs(trained, tmp_path_factory):
     tmp = tmp_path_factory.mktemp("replay")
     folder = write_policy_folder(trained["policy"], trained["pre"], trained["post"], tmp / "safari")
     guard, pre, post = build_guard(folder, folder)
-    sim = calibrate_stop(guard, pre, post, ENV_CFG, 8, alpha=0.25)
+    sim = calibrate_stop(guard, pre, post, ENV_CFG, 8, alpha=0.5)
     Capture.episodes = []
     seeds = validation_seeds(8)
     torch.manual_seed(seeds[0])  # as validation_rollouts seeds its rollouts
@@ -93,7 +93,7 @@ def test_calibrating_from_recorded_rollouts_gives_the_sim_validations_levels(gua
     online = guard_and_runs["online"]
     assert 0 < sum(r.success for r in online) < len(online)  # both outcomes, so the success column matters
     recorded = RecordedEpisodes("local/runs", guard_and_runs["root"], success_key="next.success")
-    stop, query, measured = calibrate_on_recorded(guard, pre, recorded, alpha=0.25)
+    stop, query, measured = calibrate_on_recorded(guard, pre, recorded, alpha=0.5)
     sim_stop, sim_query, sim_measured = guard_and_runs["sim"]
     assert np.isfinite(sim_stop) and sim_query is not None
     assert stop == pytest.approx(sim_stop, rel=1e-5) and query == pytest.approx(sim_query, rel=1e-5)
@@ -135,7 +135,7 @@ def test_safari_report_marks_where_the_guard_would_have_stopped_each_recorded_ep
     for args in (
         ["safari-guard", f"--actor.path={guard_and_runs['folder']}", f"--judge.path={guard_and_runs['folder']}",
          f"--output_dir={guard_dir}", "--episodes.repo_id=local/runs", f"--episodes.root={guard_and_runs['root']}",
-         "--episodes.success_key=next.success", "--false_stop_rate=0.25"],
+         "--episodes.success_key=next.success", "--false_stop_rate=0.5"],
         ["safari-report", f"--guard.path={guard_dir}", "--episodes.repo_id=local/runs",
          f"--episodes.root={guard_and_runs['root']}", "--episodes.success_key=next.success", f"--output_dir={out}"],
     ):  # fmt: skip

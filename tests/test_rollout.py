@@ -56,3 +56,35 @@ def test_the_rollout_robot_names_a_bad_task_and_refuses_the_camera_task():
         SafariRolloutRobotConfig(env_type="pusht")
     with pytest.raises(ValueError, match="is a camera task"):
         SafariRolloutRobotConfig(env_type="safari_sawyer_push_vision")
+
+
+def test_the_guards_u_levels_and_stop_reach_lerobots_viewer_under_unpatched_lerobot_rollout(guard_folder):
+    import os
+    import subprocess
+    from collections import defaultdict
+
+    from rerun.experimental import RrdReader
+
+    from tests.test_cli import BIN, ENV
+
+    tmp, folder = guard_folder
+    rrd = tmp / "viewer.rrd"
+    # rerun's own switch for a headless machine: LeRobot's viewer (rr.spawn) writes this file instead of a window
+    env = {**ENV, "_RERUN_TEST_FORCE_SAVE": str(rrd)}
+    args = ["--robot.type=safari_sim", "--robot.env_type=safari_fetch_pick_place", f"--robot.episodes_log={tmp / 'v.jsonl'}",
+            "--robot.first_seed=600", f"--policy.path={folder}", "--strategy.type=base", "--duration=3", "--fps=100",
+            "--return_to_initial_position=false", "--play_sounds=false", "--display_data=true"]  # fmt: skip
+    proc = subprocess.run(
+        [str(BIN / "lerobot-rollout"), *args], cwd=tmp, env=env, capture_output=True, text=True
+    )
+    assert proc.returncode == 0, proc.stderr[-4000:]
+    rows, u = defaultdict(int), []
+    for chunk in RrdReader(str(rrd)).store().stream():
+        rows[chunk.entity_path] += chunk.num_rows
+        if chunk.entity_path == "/safari/u":
+            u += [v for row in chunk.to_record_batch().to_pylist() for v in row["Scalars:scalars"]]
+    steps = rows["/action.dx.pos"]  # LeRobot's own stream: one row per control step
+    assert steps > 10 and os.path.getsize(rrd) > 0
+    for entity in ("/safari/u", "/safari/stop", "/safari/stop_level", "/safari/query_level"):
+        assert rows[entity] == steps, (entity, rows[entity], steps)
+    assert len(u) == steps and all(v > 0 for v in u)

@@ -172,7 +172,10 @@ def train(cfg: TrainPipelineConfig) -> dict:
         processes = load_training_num_processes(cfg.checkpoint_path) or 1
         sampler.load_state_dict(compute_sampler_state(step, len(sampler), batch_size, processes))
     start = time.perf_counter()
-    table = FrameTable(dataset, num_workers=cfg.num_workers)
+    with torch.random.fork_rng(
+        devices=[]
+    ):  # reading the frames draws no random number lerobot-train would not
+        table = FrameTable(dataset, num_workers=cfg.num_workers)
     read_s = time.perf_counter() - start
     # The loader lerobot-train builds (its sampler, batch size, drop_last=False), over the table: batches come
     # out already stacked, so there is nothing left to collate.
@@ -212,8 +215,9 @@ def train(cfg: TrainPipelineConfig) -> dict:
             if key in batch and batch[key].dtype == torch.uint8:
                 batch[key] = batch[key].to(dtype=torch.float32) / 255.0
         batch = preprocessor(batch)
-        tracker.dataloading_s = time.perf_counter() - t0
-        data_s += tracker.dataloading_s
+        loaded = time.perf_counter() - t0
+        tracker.dataloading_s = loaded
+        data_s += loaded
         t1 = time.perf_counter()
         tracker, _ = update_policy(
             tracker, policy, batch, optimizer, cfg.optimizer.grad_clip_norm, accelerator=accelerator,
