@@ -1,14 +1,18 @@
-"""safari-report: where a guard would have fired on your robot's recorded episodes (no sim needed).
+"""safari-report: where a guard would have fired on your robot's recorded episodes (no sim needed), or in a sim.
 
     safari-report --guard.path=outputs/guarded --episodes.repo_id=me/so101_runs --episodes.root=DIR \\
         --output_dir=outputs/report [--episodes.success_key=next.success | --episodes.failed='[3,7]']
+    safari-report --guard.path=outputs/guarded --env.type=safari_fetch_pick_place --env.obs_layout=split \\
+        --n_episodes=50 --output_dir=outputs/report      # the actor alone on test starts 1000.., as lerobot-eval
 
 The guard's judge replays every recorded episode in order (`lerobot_safari.replay`; outcomes as safari-guard reads
 them: a success column, a list of failed episodes, or LeRobot's `intervention` column, where a takeover marks the
 episode as not solved alone and the replay ends at it). Written to --output_dir: `u_traces.png` (every episode's u
 with the query and stop levels), `episodes/episode_<i>.png` (one per episode, the stop marked), and `report.json`
 (per episode the step the guard would have stopped and asked; with outcomes, failures caught and successes stopped
-with 95 % t-intervals over episodes). `--guard.path` may also be a calibrated SAFARI policy (it judges itself).
+with 95 % t-intervals over episodes). In a sim (`--env.type`, any LeRobot env type) the actor runs alone, never
+stopped, on `--n_episodes` starts from `--seed` (1000: lerobot-eval's): the report says what the stop would have
+caught on the episodes it runs. `--guard.path` may also be a calibrated SAFARI policy (it judges itself).
 """
 
 import json
@@ -16,7 +20,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+import torch
 from lerobot.configs import parser
+from lerobot.envs.configs import EnvConfig
 
 from lerobot_safari.cli.common import run_cli
 from lerobot_safari.cli.guard import PartPath, RecordedEpisodes
@@ -26,6 +32,10 @@ from lerobot_safari.cli.guard import PartPath, RecordedEpisodes
 class ReportConfig:
     guard: PartPath = field(default_factory=PartPath)
     episodes: RecordedEpisodes = field(default_factory=RecordedEpisodes)
+    # Or a sim: the actor's own episodes there, run to their end without a stop.
+    env: EnvConfig | None = None
+    n_episodes: int = 50
+    seed: int = 1000
     output_dir: Path | None = None
 
     def __post_init__(self):
@@ -33,10 +43,13 @@ class ReportConfig:
             raise ValueError(
                 "--guard.path is required: a safari-guard folder (or a calibrated SAFARI policy)"
             )
-        if not self.episodes.repo_id:
+        if bool(self.episodes.repo_id) == (self.env is not None):
             raise ValueError(
-                "--episodes.repo_id is required: the LeRobotDataset of the actor's recorded episodes"
+                "give the actor's episodes either recorded (--episodes.repo_id=..., a LeRobotDataset) or in a "
+                "sim (--env.type=...), one of the two"
             )
+        if self.n_episodes < 1:
+            raise ValueError(f"--n_episodes must be >= 1, got {self.n_episodes}")
         if self.output_dir is None:
             raise ValueError("--output_dir is required: the folder the report is written to")
 
@@ -46,9 +59,9 @@ def rate(flags: list[bool]) -> dict:
     from lerobot_safari.stats import t_interval
 
     if not flags:
-        return {"rate": None, "ci95": None, "n": 0}
+        return {"count": 0, "n": 0, "rate": None, "ci95": None}
     low, high = t_interval(np.asarray(flags, dtype=float))
-    return {"rate": float(np.mean(flags)), "ci95": [low, high], "n": len(flags)}
+    return {"count": int(sum(flags)), "n": len(flags), "rate": float(np.mean(flags)), "ci95": [low, high]}
 
 
 def summarize(episodes: list[dict], stop: float, query: float | None) -> dict:
@@ -97,16 +110,25 @@ def plot_traces(episodes: list[dict], stop: float, query: float | None, path: Pa
 
 def report(cfg: ReportConfig) -> dict:
     from lerobot_safari.cli.guard import build_guard
+    from lerobot_safari.evaluation import rollout_policy
     from lerobot_safari.modeling_safari_guard import load_part, resolve_folder
-    from lerobot_safari.replay import first_crossing, recorded_outcomes, replay
+    from lerobot_safari.replay import RecordedOutcome, first_crossing, recorded_outcomes, replay
 
     folder = resolve_folder(cfg.guard.path)
-    policy, pre, _ = load_part(folder)
+    policy, pre, post = load_part(folder)
     if policy.config.type == "safari":
-        policy, pre, _ = build_guard(folder, folder)  # a SAFARI policy judges its own runs
-    dataset = cfg.episodes.load()
-    outcomes = recorded_outcomes(dataset, cfg.episodes.source())
-    results = replay(policy, pre, dataset, outcomes)
+        policy, pre, post = build_guard(folder, folder)  # a SAFARI policy judges its own runs
+    if cfg.env is not None:
+        seeds = list(range(cfg.seed, cfg.seed + cfg.n_episodes))
+        torch.manual_seed(cfg.seed)
+        results = rollout_policy(policy, pre, post, cfg.env, seeds, stop_on_failure=False)
+        outcomes = [RecordedOutcome(r.seed, r.success, None, r.length) for r in results]
+        source = f"{cfg.env.type}, starts {seeds[0]}..{seeds[-1]}"
+    else:
+        dataset = cfg.episodes.load()
+        outcomes = recorded_outcomes(dataset, cfg.episodes.source())
+        results = replay(policy, pre, dataset, outcomes)
+        source = cfg.episodes.repo_id
     stop = float(policy.failure_threshold)
     query = float(policy.query_threshold) if np.isfinite(policy.query_threshold) else None
     episodes = [
@@ -118,20 +140,13 @@ def report(cfg: ReportConfig) -> dict:
     ]  # fmt: skip
     out = Path(cfg.output_dir)
     (out / "episodes").mkdir(parents=True, exist_ok=True)
-    plot_traces(
-        episodes, stop, query, out / "u_traces.png", f"{cfg.episodes.repo_id}: {len(episodes)} episodes"
-    )
+    plot_traces(episodes, stop, query, out / "u_traces.png", f"{source}: {len(episodes)} episodes")
     for e in episodes:
         name = {True: "solved", False: "failed", None: "outcome unknown"}[e["solved"]]
         plot_traces([e], stop, query, out / "episodes" / f"episode_{e['episode']:04d}.png",
                     f"episode {e['episode']} ({name})")  # fmt: skip
     summary = summarize(episodes, stop, query)
-    data = {
-        "guard": cfg.guard.path,
-        "dataset": cfg.episodes.repo_id,
-        "summary": summary,
-        "episodes": episodes,
-    }
+    data = {"guard": cfg.guard.path, "episodes_from": source, "summary": summary, "episodes": episodes}
     (out / "report.json").write_text(json.dumps(data, indent=1))
     lines = [
         f"{summary['would_stop']}/{len(episodes)} episodes would have been stopped (stop level {stop:.4g})"
