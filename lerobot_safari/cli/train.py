@@ -24,6 +24,7 @@ import time
 import torch
 from lerobot.configs import parser
 from lerobot.configs.train import TrainPipelineConfig
+from lerobot.policies import make_policy, make_pre_post_processors  # every policy type
 from tqdm import tqdm
 
 from lerobot_safari.cli.common import run_cli
@@ -109,7 +110,6 @@ def train(cfg: TrainPipelineConfig) -> dict:
     from lerobot.datasets import EpisodeAwareSampler, compute_sampler_state
     from lerobot.datasets.factory import make_train_eval_datasets
     from lerobot.optim.factory import make_optimizer_and_scheduler
-    from lerobot.policies import make_policy, make_pre_post_processors
     from lerobot.scripts.lerobot_train import update_policy
     from lerobot.utils.logging_utils import AverageMeter, MetricsTracker
     from lerobot.utils.random_utils import set_seed
