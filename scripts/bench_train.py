@@ -50,8 +50,11 @@ def main() -> None:
                  "--log_freq=50", "--seed=0", "--policy.device=cpu", "--policy.push_to_hub=false"]  # fmt: skip
         results = {}
         for workers in (0, 2):
-            text = run("lerobot-train", *flags, f"--num_workers={workers}", f"--output_dir=lt{workers}", cwd=tmp)
-            windows = [tuple(map(float, m)) for m in LOG.findall(text)][1:]  # the first window holds the start-up
+            text = run(
+                "lerobot-train", *flags, f"--num_workers={workers}", f"--output_dir=lt{workers}", cwd=tmp
+            )
+            windows = [tuple(map(float, m)) for m in LOG.findall(text)]
+            windows = windows[1:]  # the first window holds the start-up
             results[f"lerobot-train, {workers} workers"] = {
                 "samples_per_s": statistics.mean(w[2] for w in windows),
                 "data_ms_per_step": 1e3 * statistics.mean(w[1] for w in windows),

@@ -1,6 +1,7 @@
 """Build single envs of any LeRobot env type (ours, LeRobot's own, or a `lerobot_env_*` plugin) for recording,
 calibration and our own evaluation, and check what they return against their `EnvConfig`."""
 
+import dataclasses
 import importlib
 
 import gymnasium as gym
@@ -33,6 +34,44 @@ def make_env(env_cfg: EnvConfig, render: bool = False) -> gym.Env:
                 f"{env_cfg.package_name!r}"
             )
     return gym.make(env_cfg.gym_id, disable_env_checker=True, **kwargs)
+
+
+def perturb_steps(env_cfg: EnvConfig) -> int:
+    """The random actions before each start (SAFARI's sims' `perturb_steps`; 0 for an env type without it)."""
+    return getattr(env_cfg, "perturb_steps", 0)
+
+
+def nominal_starts(env_cfg: EnvConfig) -> EnvConfig:
+    """`env_cfg` with unperturbed starts (itself for an env type that has no `perturb_steps`)."""
+    return dataclasses.replace(env_cfg, perturb_steps=0) if perturb_steps(env_cfg) else env_cfg
+
+
+def env_cli_args(env_cfg: EnvConfig) -> list[str]:
+    """The `--env.*` flags that rebuild `env_cfg` in a LeRobot command (lerobot-eval, safari-guard): its type,
+    every scalar field that differs from the type's default, and the package that registers a type from outside
+    LeRobot and SAFARI (`--env.discover_packages_path`, as a user names it). A config those flags do not
+    rebuild (a non-scalar field set by hand) is a clear error naming the field."""
+    cls = type(env_cfg)
+    default = cls()
+    scalars = {
+        f.name: getattr(env_cfg, f.name)
+        for f in dataclasses.fields(env_cfg)
+        if f.init
+        and isinstance(getattr(env_cfg, f.name), bool | int | float | str | None)
+        and getattr(env_cfg, f.name) != getattr(default, f.name)
+    }
+    rebuilt = cls(**scalars)
+    for f in dataclasses.fields(env_cfg):
+        if getattr(rebuilt, f.name) != getattr(env_cfg, f.name):
+            raise ValueError(
+                f"env type {env_cfg.type!r}: field {f.name!r} = {getattr(env_cfg, f.name)!r} is not what its "
+                "scalar fields on a command line give; set it through them"
+            )
+    args = [f"--env.type={env_cfg.type}"]
+    module = cls.__module__.split(".")[0]
+    if module not in ("lerobot", "lerobot_safari"):
+        args.append(f"--env.discover_packages_path={module}")
+    return args + [f"--env.{name}={value}" for name, value in scalars.items()]
 
 
 def env_success(env_type: str, info: dict) -> bool:

@@ -36,6 +36,7 @@ from tqdm import tqdm
 
 from lerobot_safari.configuration_safari import SafariConfig
 from lerobot_safari.envs.configs import TEST_SEEDS
+from lerobot_safari.envs.factory import nominal_starts
 from lerobot_safari.quiet import say
 from lerobot_safari.record.active_config import ACTORS, DEMO_FROM, PREFIXES, ActiveConfig  # noqa: F401
 from lerobot_safari.record.active_gate import make_gate, solved_threshold, threshold_scale
@@ -471,9 +472,7 @@ def open_demos(
     demos = DurableRecorder.open(repo_id, root, env_cfg, video, features=features)
     missing = json.loads(marker.read_text())["initial_demos"] - demos.num_episodes if marker.exists() else 0
     if missing > 0 and not (output_dir / STATE_FILE).exists():
-        nominal = (
-            dataclasses.replace(env_cfg, perturb_steps=0) if hasattr(env_cfg, "perturb_steps") else env_cfg
-        )
+        nominal = nominal_starts(env_cfg)
         seeds = range(max([seed - 1, *demos.recorded_seeds()]) + 1, TEST_SEEDS.start)
         record_expert_episodes(nominal, demos, make_expert(env_cfg.type), missing, seeds, task)
     return demos

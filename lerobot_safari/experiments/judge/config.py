@@ -5,6 +5,7 @@ seeds far from the reported ones."""
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from lerobot.configs import FeatureType
 from lerobot.envs.configs import EnvConfig
 
 from lerobot_safari.configuration_safari import SafariConfig
@@ -71,9 +72,11 @@ class ActorStudyConfig:
 
     def __post_init__(self):
         check_launcher(self.launcher)
-        if getattr(self.env, "obs_layout", "flat") != "split" and self.actor_type in ("act", "diffusion"):
+        has_env_state = any(f.type is FeatureType.ENV for f in self.env.features.values())
+        if not has_env_state and self.actor_type in ("act", "diffusion"):
             raise ValueError(
-                f"actor_type={self.actor_type!r} needs observation.environment_state: set env.obs_layout=split"
+                f"actor_type={self.actor_type!r} needs observation.environment_state, which env type "
+                f"{self.env.type!r} does not observe (SAFARI's sims: set env.obs_layout=split)"
             )
         if (self.first_seed + self.n_seeds) * self.n_test > TEST_SEED_COUNT:
             raise ValueError("first_seed + n_seeds x n_test exceed the reserved test seeds")

@@ -20,7 +20,6 @@ rolling the pre-fine-tuning actor out from each active start: the sims are deter
 """
 
 import copy
-import dataclasses
 import json
 import logging
 import shutil
@@ -36,6 +35,7 @@ from tqdm import tqdm
 
 from lerobot_safari.calibration import frames_threshold, traces_step_reference
 from lerobot_safari.envs.configs import TEST_SEED_START
+from lerobot_safari.envs.factory import nominal_starts, perturb_steps
 from lerobot_safari.experiments.judge.actor import train_lerobot_policy
 from lerobot_safari.experiments.judge.config import VALIDATION_SEED_START, ActorStudyConfig
 from lerobot_safari.experiments.judge.rollout import scored_rollouts
@@ -129,10 +129,6 @@ class DaggerStudyConfig(ActorStudyConfig):
         return self.offset + 40_000 + k * 1000
 
 
-def nominal(env_cfg: EnvConfig) -> EnvConfig:
-    return dataclasses.replace(env_cfg, perturb_steps=0)
-
-
 def actor_success(folder: Path, env_cfg: EnvConfig, seeds: list[int]) -> list[bool]:
     """Whether the actor in this LeRobot policy folder, alone, solves each start."""
     from lerobot_safari.modeling_safari_guard import load_part
@@ -152,7 +148,7 @@ def prepare_seed(cfg: DaggerStudyConfig, k: int, work: Path) -> dict:
     started = time.perf_counter()
     demo_seeds = range(cfg.offset + 20_000 + k * 1000, 2**31 - 1)
     trained = seed_policy(
-        nominal(cfg.env), cfg.judge, work / "initial", REPO_ID, cfg.n_demos, cfg.n_heldout, demo_seeds,
+        nominal_starts(cfg.env), cfg.judge, work / "initial", REPO_ID, cfg.n_demos, cfg.n_heldout, demo_seeds,
         cfg.judge_steps, seed=k,
     )  # fmt: skip
     write_policy_folder(trained.policy, trained.preprocessor, trained.postprocessor, work / "judge")
@@ -238,7 +234,7 @@ def collect(cfg: DaggerStudyConfig, k: int, arm: str, work: Path, demos: Path) -
     from lerobot_safari.record.bundle import load_bundle_from_policy_path
 
     gate, perturbed = ARMS[arm]
-    env = cfg.env if perturbed else nominal(cfg.env)
+    env = cfg.env if perturbed else nominal_starts(cfg.env)
     policy_acts = gate != "zero"
     threshold, source, steps = query_threshold(cfg, k, work) if gate == "uncertainty" else (None, None, None)
     active = ActiveConfig(
@@ -435,7 +431,7 @@ def arm_title(arm: str, cfg: DaggerStudyConfig) -> str:
     when `env.perturb_steps` is 0)."""
     if arm != "zero":
         return ARM_TITLES[arm]
-    starts = f"perturbed by {cfg.env.perturb_steps} random actions" if cfg.env.perturb_steps else "nominal"
+    starts = f"perturbed by {perturb_steps(cfg.env)} random actions" if perturb_steps(cfg.env) else "nominal"
     return f"{ARM_TITLES[arm]} ({starts})"
 
 
@@ -495,7 +491,7 @@ def markdown(cfg: DaggerStudyConfig, seeds: list[dict], summary: dict, command: 
     lines += [
         "",
         f"{len(seeds)} seeds, each its own {cfg.n_demos} initial demos (+{cfg.n_heldout} held out for the judge's "
-        f"threshold, nominal starts), active starts and {cfg.n_test} test starts (after {cfg.env.perturb_steps} "
+        f"threshold, nominal starts), active starts and {cfg.n_test} test starts (after {perturb_steps(cfg.env)} "
         "random actions). A false alarm: a takeover in an episode the actor alone solves from the same start. "
         f"Actor: LeRobot `{cfg.actor_type}` {json.dumps(cfg.actor_fields)}, {cfg.actor_steps} steps, batch "
         f"{cfg.actor_batch_size}.",

@@ -16,6 +16,7 @@ import json
 import numpy as np
 
 from lerobot_safari.calibration import conformal_threshold
+from lerobot_safari.envs.factory import perturb_steps
 from lerobot_safari.experiments.judge.scores import SCORES
 from lerobot_safari.experiments.stats import auroc, defined_mean, mean_and_se, paired_summary, t_interval
 
@@ -189,7 +190,7 @@ def write_report(
     lines += [
         "",
         f"{len(seeds)} seeds (each its own {cfg.n_demos} demos from "
-        f"{'perturbed' if cfg.env.perturb_steps else 'nominal'} starts, {cfg.n_test} test and "
+        f"{'perturbed' if perturb_steps(cfg.env) else 'nominal'} starts, {cfg.n_test} test and "
         f"{cfg.n_validation} validation starts); means over seeds with 95 % t-intervals. The stop: at most "
         f"{cfg.false_stop_rate:g} of the successful validation episodes cross the threshold. Actor: LeRobot "
         f"`{cfg.actor_type}` {json.dumps(cfg.actor_fields)}, {cfg.actor_steps} steps, batch {cfg.actor_batch_size}.",

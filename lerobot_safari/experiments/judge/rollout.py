@@ -14,7 +14,7 @@ import torch
 from lerobot.envs.configs import EnvConfig
 
 from lerobot_safari.envs.experts import make_expert
-from lerobot_safari.envs.factory import make_env
+from lerobot_safari.envs.factory import env_success, make_env
 from lerobot_safari.evaluation import GymEpisode, lerobot_batch, lockstep_rollouts
 from lerobot_safari.experiments.judge.scores import SCORES, judge_scores
 from lerobot_safari.modeling_safari import SafariPolicy
@@ -68,17 +68,19 @@ def scored_rollouts(
     return results
 
 
-def expert_recovers(env, expert, seed: int, actions: list[np.ndarray], t: int, recovery_steps: int) -> bool:
+def expert_recovers(
+    env, env_type: str, expert, seed: int, actions: list[np.ndarray], t: int, recovery_steps: int
+) -> bool:
     """Whether the expert, taking over after the first t actions of an episode, solves it in recovery_steps."""
     observation, _ = env.reset(seed=seed)
     for action in actions[:t]:
         observation, _, terminated, _, info = env.step(action)
         if terminated:
-            return bool(info["is_success"])
+            return env_success(env_type, info)
     expert.reset()
     for _ in range(recovery_steps):
         observation, _, terminated, truncated, info = env.step(expert.act(observation, env.unwrapped))
-        if info["is_success"]:
+        if env_success(env_type, info):
             return True
         if terminated or truncated:
             return False
@@ -98,7 +100,7 @@ def point_of_no_return(
     expert = make_expert(env_cfg.type)
     try:
         t = len(actions)
-        while t >= 0 and not expert_recovers(env, expert, seed, actions, t, recovery_steps):
+        while t >= 0 and not expert_recovers(env, env_cfg.type, expert, seed, actions, t, recovery_steps):
             t -= 1
         return None if t == len(actions) else t + 1
     finally:

@@ -55,7 +55,7 @@ def monotone_recovery(env, env_cfg, result: dict, recovery_steps: int) -> bool:
     """Whether the expert's recoverability along one failed episode is monotone (checked at every step)."""
     expert = make_expert(env_cfg.type)
     ok = [
-        expert_recovers(env, expert, result["seed"], result["actions"], t, recovery_steps)
+        expert_recovers(env, env_cfg.type, expert, result["seed"], result["actions"], t, recovery_steps)
         for t in range(len(result["actions"]) + 1)
     ]
     return all(a >= b for a, b in zip(ok[:-1], ok[1:], strict=True))

@@ -11,6 +11,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+from lerobot_safari.envs.factory import env_cli_args
 from lerobot_safari.experiments.judge.config import VALIDATION_SEED_START  # the one safari-guard uses
 
 STOP_LINE = re.compile(r"predicted in episode\(s\) \[([\d, ]+)\] of the batch at step (\d+)")
@@ -19,13 +20,6 @@ STOP_LINE = re.compile(r"predicted in episode\(s\) \[([\d, ]+)\] of the batch at
 def cli(name: str) -> str:
     """A console script of this environment (next to its Python)."""
     return str(Path(sys.executable).with_name(name))
-
-
-def env_args(env_cfg) -> list[str]:
-    return [
-        f"--env.type={env_cfg.type}", f"--env.obs_layout={env_cfg.obs_layout}",
-        f"--env.perturb_steps={env_cfg.perturb_steps}", f"--env.episode_length={env_cfg.episode_length}",
-    ]  # fmt: skip
 
 
 def eval_successes(info: dict) -> list[bool]:
@@ -53,7 +47,7 @@ def lerobot_eval(policy: Path, env_cfg, first_seed: int, episodes: int, out: Pat
     """(success per episode in seed order, stderr) of `lerobot-eval` on seeds first_seed .. + episodes - 1, all
     in one batch of synchronous envs (one process; 50 asynchronous env workers would not fit in memory here)."""
     proc = run(
-        [cli("lerobot-eval"), f"--policy.path={policy}", *env_args(env_cfg), f"--eval.n_episodes={episodes}",
+        [cli("lerobot-eval"), f"--policy.path={policy}", *env_cli_args(env_cfg), f"--eval.n_episodes={episodes}",
          f"--eval.batch_size={episodes}", "--eval.use_async_envs=false", f"--seed={first_seed}",
          f"--output_dir={out}"], cwd=out.parent,
     )  # fmt: skip
@@ -69,7 +63,7 @@ def guarded_through_lerobot(cfg, k: int, test_starts: list[int]) -> dict:
     guarded = root / "guarded"
     run(
         [cli("safari-guard"), f"--actor.path={root / 'actor'}", f"--judge.path={root / 'judge'}",
-         f"--output_dir={guarded}", *env_args(cfg.env), f"--validation_episodes={cfg.n_validation}",
+         f"--output_dir={guarded}", *env_cli_args(cfg.env), f"--validation_episodes={cfg.n_validation}",
          f"--false_stop_rate={cfg.false_stop_rate}"], cwd=root,
     )  # fmt: skip
     threshold = json.loads((guarded / "config.json").read_text())["stop_threshold"]
