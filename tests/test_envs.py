@@ -1,3 +1,6 @@
+import sys
+from pathlib import Path
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -6,7 +9,7 @@ from gymnasium.utils.env_checker import check_env
 from lerobot_safari.envs import ENV_CONFIGS
 from lerobot_safari.envs.configs import TEST_SEEDS, SafariFetchPickPlaceEnv, SafariSawyerPushVisionEnv
 from lerobot_safari.envs.experts import make_expert
-from lerobot_safari.envs.factory import make_env
+from lerobot_safari.envs.factory import env_cli_args, make_env
 
 ENVS = [cls() for cls in ENV_CONFIGS]
 IDS = [cfg.type for cfg in ENVS]
@@ -232,3 +235,24 @@ def test_split_layout_carries_the_flat_state_as_proprioception_and_world(env_cls
 def test_an_unknown_obs_layout_names_the_field():
     with pytest.raises(ValueError, match="env.obs_layout must be one of"):
         SafariFetchPickPlaceEnv(obs_layout="stacked")
+
+
+def test_env_cli_args_rebuild_the_config_and_name_a_user_plugin_package():
+    split = SafariFetchPickPlaceEnv(obs_layout="split", perturb_steps=10)
+    assert env_cli_args(SafariFetchPickPlaceEnv()) == ["--env.type=safari_fetch_pick_place"]
+    assert sorted(env_cli_args(split)[1:]) == ["--env.obs_layout=split", "--env.perturb_steps=10"]
+    plugin_dir = str(Path(__file__).parent / "user_task")
+    sys.path.insert(0, plugin_dir)
+    try:
+        from safari_reach_plugin import ReachGoalEnvConfig
+    finally:
+        sys.path.remove(plugin_dir)
+    assert env_cli_args(ReachGoalEnvConfig(episode_length=30)) == [
+        "--env.type=user_reach_goal",
+        "--env.discover_packages_path=safari_reach_plugin",
+        "--env.episode_length=30",
+    ]
+    renamed = SafariFetchPickPlaceEnv()
+    renamed.features_map = {**renamed.features_map, "agent_pos": "observation.joints"}
+    with pytest.raises(ValueError, match="field 'features_map'"):
+        env_cli_args(renamed)
