@@ -256,3 +256,25 @@ def test_env_cli_args_rebuild_the_config_and_name_a_user_plugin_package():
     renamed.features_map = {**renamed.features_map, "agent_pos": "observation.joints"}
     with pytest.raises(ValueError, match="field 'features_map'"):
         env_cli_args(renamed)
+
+
+@pytest.mark.parametrize("env_cfg", ENVS, ids=IDS)
+def test_rendering_a_frame_leaves_the_episode_as_it_was(env_cfg):
+    """lerobot-eval films episodes (env.render() after every step): a filmed episode must be the same episode."""
+    plain, filmed = make_env(env_cfg, render=True), make_env(env_cfg, render=True)
+    expert = make_expert(env_cfg.type)
+    expert.reset()
+    a, _ = plain.reset(seed=7)
+    b, _ = filmed.reset(seed=7)
+    filmed.render()
+    for _ in range(30):
+        action = expert.act(a, plain.unwrapped)
+        a, *_ = plain.step(action)
+        b, *_ = filmed.step(action)
+        assert filmed.render() is not None
+        for key in a:
+            np.testing.assert_array_equal(
+                a[key], b[key], err_msg=f"{env_cfg.type}: {key} after a rendered step"
+            )
+    plain.close()
+    filmed.close()

@@ -28,6 +28,18 @@ STACK_OBS_DIM, STACK_GOAL_DIM = 34, 6
 CUBE_SIZE = 0.05  # edge length of the Fetch cubes (m)
 
 
+def mjdata_arrays(data) -> list[tuple[str, np.ndarray]]:
+    """The writable numpy arrays of a MuJoCo MjData (its state and what mj_forward derives from it)."""
+    out = []
+    for name in dir(data):
+        if name.startswith("_"):
+            continue
+        array = getattr(data, name, None)
+        if isinstance(array, np.ndarray) and array.flags.writeable and array.size:
+            out.append((name, array))
+    return out
+
+
 class FetchSafariEnv(SafariSimEnv):
     """The Fetch tasks: a gymnasium-robotics `MujocoFetchEnv` (built by `make_inner`) with its flat
     observation and goal concatenated in `agent_pos`."""
@@ -87,7 +99,19 @@ class FetchSafariEnv(SafariSimEnv):
         return self._observation(raw), reward, bool(info["is_success"])
 
     def render(self) -> np.ndarray | None:
-        return self._env.render()
+        """A frame of the current state that leaves the simulation as it was: gymnasium-robotics' render runs
+        mj_forward, which refreshes the body positions the next step's mocap control reads, so without this a
+        filmed episode (lerobot-eval's videos) would not be the episode it films. Every fixed-size array of
+        MjData is put back (the constraint arrays, sized per step, are rebuilt by the next mj_step)."""
+        inner = self._env.unwrapped
+        saved = {name: array.copy() for name, array in mjdata_arrays(inner.data)}
+        site_pos = inner.model.site_pos.copy()
+        frame = self._env.render()
+        for name, array in mjdata_arrays(inner.data):
+            if name in saved and saved[name].shape == array.shape:
+                array[...] = saved[name]
+        inner.model.site_pos[:] = site_pos
+        return frame
 
 
 class FetchPickAndPlaceEnv(FetchSafariEnv):
