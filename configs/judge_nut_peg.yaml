@@ -11,7 +11,7 @@ env:
 # perturbed demos both actors sit at the ceiling (ACT 98-99 %: too few failures to judge); with 5 (2 tuning
 # seeds) ACT solves 58 % and SAFARI's BC head 41 % of the same starts (+17.0 points, 2 wins).
 n_demos: 5
-recovery_steps: 150  # the expert's budget after a handover: one episode length
+recovery_steps: 150  # the stored results' rule: one episode length past any handover, even past the horizon
 n_seeds: 10
 actor_steps: 12000
 actor_fields:

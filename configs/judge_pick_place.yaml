@@ -7,4 +7,5 @@ env:
   type: safari_fetch_pick_place
   perturb_steps: 10
   obs_layout: split
+recovery_steps: 50  # the stored results' rule: 50 expert steps past any handover, even past the horizon
 n_seeds: 10

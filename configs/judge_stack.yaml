@@ -8,7 +8,7 @@ env:
   perturb_steps: 0  # nominal starts, as Table I's stack (passive BC solves 0-4 % from perturbed ones)
   obs_layout: split
 n_demos: 80  # Table I's stack budget
-recovery_steps: 100  # the expert's budget after a handover: one episode length
+recovery_steps: 100  # the stored results' rule: one episode length past any handover, even past the horizon
 n_seeds: 10
 # The actor, chosen on tuning seeds (docs/results/judge_tune/safari_fetch_stack/results.md): the pick-place ACT
 # solved 0 % here, 12 000 steps of it 7 %; dim 128 / feedforward 512 / 2 encoder layers, 12 000 steps 15 %

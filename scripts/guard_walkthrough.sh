@@ -2,7 +2,7 @@
 # From demos to a guarded ACT, in plain commands (pick-place, starts perturbed by 10 random actions):
 # record split-layout demos, train a small ACT and a SAFARI judge, write the guard calibrated on the ACT's own
 # validation rollouts, run the ACT alone and guarded through unpatched lerobot-eval on the same 50 test starts,
-# and report what the stop caught. About 7 minutes on 2 CPU cores.
+# and report what the stop caught. About 5 minutes on 2 CPU cores.
 #
 #   scripts/guard_walkthrough.sh [OUT]        # default OUT=outputs/walkthrough (must not exist yet)
 #

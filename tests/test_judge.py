@@ -9,8 +9,10 @@ import pytest
 import torch
 
 from lerobot_safari.envs.configs import SafariFetchPickPlaceEnv
+from lerobot_safari.envs.experts import make_expert
 from lerobot_safari.experiments.judge import JudgeStudyConfig, run_judge_study
-from lerobot_safari.experiments.judge.rollout import point_of_no_return
+from lerobot_safari.experiments.judge.report import stop_metrics
+from lerobot_safari.experiments.judge.rollout import expert_recovers, point_of_no_return, replay_env
 from lerobot_safari.experiments.judge.scores import SCORES
 from lerobot_safari.imagination import imagine_policy_rollout, imagined_uncertainty, intent_uncertainty
 from lerobot_safari.judge import nearest_distance
@@ -60,9 +62,51 @@ def test_the_study_refuses_an_act_actor_on_the_flat_layout_and_unknown_act_field
 
 def test_point_of_no_return_on_the_real_sim():
     idle = [np.zeros(4, dtype=np.float32)] * 50  # the actor does nothing: the expert recovers from anywhere
-    assert point_of_no_return(SPLIT, 2000, idle, recovery_steps=50) is None
+    assert (
+        point_of_no_return(SPLIT, 2000, idle, recovery_steps=50) is None
+    )  # given 50 steps past any handover
     # an expert given 2 steps recovers from nowhere: the first handover already fails
     assert point_of_no_return(SPLIT, 2000, idle, recovery_steps=2) == 0
+
+
+def test_the_point_of_no_return_leaves_the_expert_only_the_episodes_own_steps():
+    idle = [np.zeros(4, dtype=np.float32)] * SPLIT.episode_length
+    t = point_of_no_return(SPLIT, 2000, idle)  # the default: the steps left in the episode
+    assert t is not None and 0 < t < SPLIT.episode_length  # the idle actor wasted the steps the expert needed
+    env, expert = replay_env(SPLIT, None), make_expert(SPLIT.type)
+    try:
+        left = [
+            expert_recovers(env, SPLIT.type, expert, 2000, idle, h, SPLIT.episode_length - h)
+            for h in (t - 1, t)
+        ]
+    finally:
+        env.close()
+    assert left == [True, False]
+
+
+def test_stop_metrics_on_hand_made_traces():
+    over, under = [0.0, 0.0, 2.0, 0.0, 0.0, 0.0, 0.0], [0.0] * 7
+    crossing_at = lambda w: np.array([2.0 if i == w else 0.0 for i in range(7)])  # noqa: E731
+    tests = [crossing_at(2), crossing_at(4), crossing_at(1), np.array(under), crossing_at(3), np.array(under),
+             crossing_at(3)]  # fmt: skip
+    failed = np.array([True, True, True, True, False, False, True])
+    # no return at 5 (warned 2: in time, lead 3), at 3 (warned 4: late), none reached (-2: warned only),
+    # at 6 (never warned), two successes (one stopped), at 3 (warned exactly at it: late)
+    no_return = np.array([5, 3, -2, 6, -1, -1, 3])
+    m = stop_metrics(tests, failed, no_return, threshold=1.0)
+    assert m["has_stop_level"] and m["failures"] == 5 and m["successes"] == 2
+    assert m["failures_with_no_return"] == 4 and m["in_time"] == 1 / 4  # the -2 failure is not "in time"
+    assert m["warned_failures"] == 4 / 5 and m["false_stops"] == 1 / 2
+    assert m["lead_to_no_return"] == 3.0 and m["mean_warn_step_failures"] == (2 + 4 + 1 + 3) / 4
+    assert m["f1"] == 2 * 4 / (5 + 5)  # 4 true warnings, 5 warnings, 5 failures
+    none = stop_metrics(tests, failed, no_return, threshold=float("inf"))  # too few successes for a level
+    assert (
+        not none["has_stop_level"] and none["in_time"] == none["warned_failures"] == none["false_stops"] == 0
+    )
+    only_late = stop_metrics([np.array(over)], np.array([True]), np.array([-2]), threshold=1.0)
+    assert (
+        only_late["warned_failures"] == 1.0 and only_late["in_time"] != only_late["in_time"]
+    )  # NaN: none reach
 
 
 @pytest.fixture(scope="module")
@@ -83,18 +127,28 @@ def test_the_study_scores_act_and_the_bc_head_with_every_score(study):
     for name in ("actor", "bc"):
         actor = seed["actors"][name]
         assert set(actor["scores"]) == set(SCORES)  # the judge has a dynamics ensemble: every score exists
-        assert 0.0 <= actor["success"] <= 1.0 and actor["failures"] == round(8 * (1 - actor["success"]))
-        for entry in actor["scores"].values():
-            stop = entry["stop"]
-            assert stop["failures"] + stop["successes"] == 8
-            for key in ("in_time", "warned_failures", "false_stops"):
-                assert stop[key] != stop[key] or 0.0 <= stop[key] <= 1.0  # NaN (no such episode) or a rate
-            assert stop["in_time"] != stop["in_time"] or stop["in_time"] <= stop["warned_failures"]
+        traces = np.load(cfg.output_dir / "traces_seed0.npz")
+        failed = ~traces[f"{name}_test_success"].astype(bool)
+        no_return, length = traces[f"{name}_test_no_return"], traces[f"{name}_test_length"]
+        assert actor["failures"] == failed.sum() and actor["success"] == 1 - failed.mean()
+        # the expert gets the episode's own steps left: a failure that ran its whole episode reaches a point
+        # of no return inside it
+        assert ((no_return >= 0) & (no_return <= length))[failed & (length == SPLIT.episode_length)].all()
+        for score, entry in actor["scores"].items():
+            stop, u = entry["stop"], traces[f"{name}_test_{score}"]
+            assert (stop["failures"], stop["successes"]) == (failed.sum(), (~failed).sum())
+            warn = [np.flatnonzero(row > stop["threshold"]) for row in u]  # NaN past the end: never over
+            in_time = [
+                len(w) > 0 and w[0] < no_return[i]
+                for i, w in enumerate(warn)
+                if failed[i] and no_return[i] >= 0
+            ]
+            assert stop["failures_with_no_return"] == len(in_time)
+            assert stop["in_time"] == np.mean(in_time) if in_time else np.isnan(stop["in_time"])
     from lerobot.configs import NormalizationMode, PreTrainedConfig
 
     actor = PreTrainedConfig.from_pretrained(cfg.seed_work(0) / "actor")
     assert actor.type == "act" and actor.normalization_mapping["ENV"] is NormalizationMode.MEAN_STD
-    traces = np.load(cfg.output_dir / "traces_seed0.npz")
     assert traces["actor_test_u_bc"].shape[0] == 8 and np.isfinite(traces["actor_loss"]).all()
     assert set(np.unique(traces["actor_test_no_return"])) <= {-2, -1, *range(0, 51)}
     assert (traces["actor_test_no_return"][traces["actor_test_success"]] == -1).all()
@@ -113,7 +167,12 @@ def test_the_guarded_act_runs_through_safari_guard_and_unpatched_lerobot_eval(st
     assert (
         through["guarded_success"] <= through["act_alone_success"]
     )  # a stop never turns a failure into a success
-    assert through["stop_threshold"] > 0 and 0 <= through["stopped"] <= cfg.n_test
+    # safari-guard calibrates on the study's own validation starts and stops where the study's u crosses
+    study = seed["scores"]["u_bc"]["stop"]
+    assert through["stop_threshold"] == pytest.approx(study["threshold"], rel=1e-4)
+    warned = study["warned_failures"] * study["failures"] if study["failures"] else 0
+    false = study["false_stops"] * study["successes"] if study["successes"] else 0
+    assert through["stopped"] == round(warned + false)
     assert "Through LeRobot's own commands" in (cfg.output_dir / "results.md").read_text()
 
 

@@ -280,6 +280,8 @@ def dagger_rows(root: Path) -> tuple[list[str], list[str]]:
 def mean_ci(x, scale: float = 1.0, digits: int = 2) -> str:
     """mean (95% t-CI) of the defined values of x, scaled."""
     x = [scale * v for v in x if v == v]
+    if len(x) < 2:
+        return f"{x[0]:.{digits}f}" if x else "n/a"
     low, high = t_interval(x)
     return f"{np.mean(x):.{digits}f} ({low:.{digits}f} .. {high:.{digits}f})"
 
@@ -306,8 +308,9 @@ JUDGE_SCORES = (("u_bc", "u"), ("u_intent", "u along ACT's chunk"), ("knn", "kNN
 
 def judge_table(root: Path) -> list[str]:
     """The judge of a LeRobot ACT (docs/results/judge/<task>/): per task the actors' success, and per score its
-    AUROC over the first 20 steps (matched horizon) and the conformal stop's in-time warnings and false stops."""
-    rows, solved = [], []
+    AUROC over the first 20 steps (matched horizon) and the conformal stop's warnings before the point of no return
+    (of the failures that reach one), warnings at all, false stops and the seeds that have a stop level."""
+    rows, solved, reached = [], [], []
     for task in TASK_NAMES:
         folder = root / "judge" / task
         seeds = seed_files(folder)
@@ -323,16 +326,24 @@ def judge_table(root: Path) -> list[str]:
             entries = [a["scores"][score] for a in actor]
             rows.append(
                 f"| {TASK_NAMES[task]} | {name} | {mean_ci([e['auroc_first_20'] for e in entries])} | "
-                f"{mean_ci([e['stop']['in_time'] for e in entries])} | "
-                f"{mean_ci([e['stop']['false_stops'] for e in entries])} |"
+                f"{mean_ci([e['stop']['in_time'] for e in entries], 100, 0)} | "
+                f"{mean_ci([e['stop']['warned_failures'] for e in entries], 100, 0)} | "
+                f"{mean_ci([e['stop']['false_stops'] for e in entries], 100, 0)} | "
+                f"{sum(e['stop']['has_stop_level'] for e in entries)}/{len(entries)} |"
             )
+        lost = sum(e["stop"]["failures_with_no_return"] for e in (a["scores"]["u_bc"] for a in actor))
+        reached.append(f"{TASK_NAMES[task]} {lost} of {sum(a['failures'] for a in actor)}")
     return [
         "SAFARI judging a LeRobot ACT, each score calibrated on the same validation rollouts:",
         "",
-        "| task | score | AUROC, first 20 steps | in-time warnings | false stops |",
-        "|---|---|---|---|---|",
+        "| task | score | AUROC, first 20 steps | % warned before no return | % warned at all | % false stops | "
+        "stop level |",
+        "|---|---|---|---|---|---|---|",
         *rows,
         "",
+        f"- ACT's failures that reach a point of no return: {', '.join(reached)}.",
+        "  The rest are recoverable from their last state: warned at all, never before no return. A seed without",
+        "  a stop level (too few successful validation episodes) stops nothing and counts as run.",
         *solved,
     ]
 
@@ -342,10 +353,25 @@ def speed_lines(root: Path) -> list[str]:
     ms = json.loads(path.read_text())["ms"]
     hybrid = next(v for k, v in ms.items() if k.startswith("SAFARI hybrid (default"))
     bc = next(v for k, v in ms.items() if k.startswith("SAFARI beta=0"))
-    return [
+    lines = [
         f"**Speed** (batch 1, one CPU thread, {LINKS.ref(path)}): the hybrid action {hybrid:.2f} ms per "
         f"`select_action`, BC with u every step {bc:.2f} ms."
     ]
+    train_path = root / "speed" / "train.json"
+    if train_path.exists():
+        train = json.loads(train_path.read_text())
+        r = train["results"]
+        ours, theirs = r["safari-train"], r["lerobot-train, 2 workers"]
+        lines += [
+            f"Training (batch {train['batch_size']}, {LINKS.ref(train_path)}): `safari-train` "
+            f"{ours['samples_per_s']:.0f} samples/s ({ours['data_ms_per_step']:.1f} ms data,",
+            f"{ours['update_ms_per_step']:.1f} ms update per step), `lerobot-train --policy.type=safari` with 2 "
+            f"workers {theirs['samples_per_s']:.0f} ({theirs['data_ms_per_step']:.0f} ms data):",
+            f"{train['speedup_vs_lerobot_train_2_workers']:.1f}×, "
+            f"{train['speedup_with_reading_vs_lerobot_train_2_workers']:.1f}× counting its one-off read of the "
+            f"frames over {train['steps']} steps.",
+        ]
+    return lines
 
 
 def study_index(root: Path = RESULTS) -> list[tuple[str, str]]:

@@ -110,8 +110,9 @@ class JudgeStudyConfig(ActorStudyConfig):
     # Matched horizons: scores over the first k steps, among the episodes still running at step k.
     matched_horizons: list[int] = field(default_factory=lambda: [10, 20, 30])
     # The expert's budget when it takes over (the point of no return: the first handover from which it
-    # recovers from no later handover either).
-    recovery_steps: int = 50
+    # recovers from no later handover either): None = the episode's own steps left (a robot stopped at t has
+    # only those); a number = that many steps, past the horizon if need be (the stored studies' rule, 50).
+    recovery_steps: int | None = None
     # Failed episodes per actor and seed whose recoverability is checked at every handover (is it monotone?).
     monotone_checks: int = 1
     # Which actors roll out: "actor" (the LeRobot policy) and "bc" (the judge's own BC head, the reference).

@@ -6,9 +6,11 @@ Per actor and score, on each seed's own test starts:
 - AUROC at matched horizons k: the max over the first k steps, among the episodes still running at step k
   (every episode has seen the same number of steps; those that succeeded earlier are left out).
 - The conformal stop: the threshold that at most `false_stop_rate` of the successful validation episodes
-  cross (their episode-max), then on test: failures warned in time (before the point of no return, or at any
-  step when the expert recovers from every visited state), failures warned at all, successes stopped (false
-  stops), F1 of "warned" for "failed", and the lead of an in-time warning (steps before the point of no return).
+  cross (their episode-max), then on test: failures warned in time (before the point of no return, among the
+  failures that reach one: a failure the expert recovers from its last state is counted under "warned" only),
+  failures warned at all, successes stopped (false stops), F1 of "warned" for "failed", and the lead of an
+  in-time warning (steps before the point of no return). A seed whose threshold is infinite (too few successful
+  validation episodes for the level) stops nothing; the table counts the seeds that have a stop level.
 """
 
 import json
@@ -42,23 +44,27 @@ def first_crossing(trace: np.ndarray, threshold: float) -> int | None:
 def stop_metrics(
     tests: list[np.ndarray], failed: np.ndarray, no_return: np.ndarray, threshold: float
 ) -> dict:
-    """The conformal stop's outcomes on the test episodes."""
+    """The conformal stop's outcomes on the test episodes. `no_return`: each episode's point of no return
+    (`failure_traces`: -1 solved, -2 a failure recoverable from its last state, else the step). A warning is in
+    time when it comes before the point of no return; a failure that reaches none (-2) counts under "warned"
+    only, never "in time": `in_time` is the share of the failures that reach a point of no return warned before
+    it. An infinite threshold (too few successful validation episodes for the level) stops nothing:
+    `has_stop_level` says so, and the episodes count as run (no warning)."""
     warns = [first_crossing(t, threshold) for t in tests]
-    warned = np.array([w is not None for w in warns])
-
-    def in_time(i: int) -> bool:
-        w, nr = warns[i], int(no_return[i])
-        return w is not None and (nr == -2 or w < nr)
-
+    warned = np.array([w is not None for w in warns], dtype=bool)
     fail_idx, ok_idx = np.flatnonzero(failed), np.flatnonzero(~failed)
-    leads = [int(no_return[i]) - warns[i] for i in fail_idx if in_time(i) and no_return[i] >= 0]
+    lost_idx = [i for i in fail_idx if no_return[i] >= 0]  # failures that reach their point of no return
+    in_time = [warns[i] is not None and warns[i] < no_return[i] for i in lost_idx]
+    leads = [int(no_return[i]) - warns[i] for i, ok in zip(lost_idx, in_time, strict=True) if ok]
     tp = float(np.sum(warned & failed))
     denominator = warned.sum() + failed.sum()
     return {
         "threshold": threshold,
+        "has_stop_level": bool(np.isfinite(threshold)),
         "failures": len(fail_idx),
+        "failures_with_no_return": len(lost_idx),
         "successes": len(ok_idx),
-        "in_time": float(np.mean([in_time(i) for i in fail_idx])) if len(fail_idx) else float("nan"),
+        "in_time": float(np.mean(in_time)) if lost_idx else float("nan"),
         "warned_failures": float(warned[fail_idx].mean()) if len(fail_idx) else float("nan"),
         "false_stops": float(warned[ok_idx].mean()) if len(ok_idx) else float("nan"),
         "f1": 2 * tp / denominator if denominator else float("nan"),
@@ -86,7 +92,7 @@ def analyze_seed(cfg, k: int, traces: dict) -> dict:
             "success": float(success.mean()),
             "validation_success": float(ok_val.mean()),
             "failures": int(failed.sum()),
-            "failures_out_of_time_only": int(np.sum(no_return == -2)),
+            "failures_recoverable_from_last_state": int(np.sum(no_return == -2)),
             "mean_no_return_step": float(no_return[no_return >= 0].mean())
             if (no_return >= 0).any()
             else None,
@@ -149,19 +155,21 @@ def write_report(
         )
     for name in cfg.actors:
         failures = sum(s["actors"][name]["failures"] for s in seeds)
-        timeouts = sum(s["actors"][name]["failures_out_of_time_only"] for s in seeds)
+        timeouts = sum(s["actors"][name]["failures_recoverable_from_last_state"] for s in seeds)
         mono = np.sum([s["actors"][name]["recovery_monotone"] for s in seeds], axis=0)
         lines.append(
-            f"- {ACTOR_TITLES[name]}: {failures} failures, {timeouts} of them recoverable by the expert from every "
-            f"visited state; recoverability monotone along {mono[0]} of {mono[1]} failures checked at every step"
+            f"- {ACTOR_TITLES[name]}: {failures} failures, {failures - timeouts} of them reach a point of no return; "
+            f"{timeouts} are recoverable by the expert from their last state (they count as warned or not, never "
+            f"as warned in time); recoverability monotone along {mono[0]} of {mono[1]} failures checked at every step"
         )
     header = (
         "| score | AUROC episode-max | "
         + " | ".join(f"AUROC first {h} steps" for h in horizons)
-        + " | failures warned in time | failures warned | successes stopped | F1 | lead (steps before no return) |"
+        + " | failures warned before their point of no return | failures warned | successes stopped | F1"
+        " | lead (steps before no return) | seeds with a stop level |"
     )
     for name in cfg.actors:
-        lines += ["", f"## {ACTOR_TITLES[name]} acting", "", header, "|" + "---|" * (6 + len(horizons))]
+        lines += ["", f"## {ACTOR_TITLES[name]} acting", "", header, "|" + "---|" * (header.count("|") - 1)]
         for score in SCORES:
             entries = [s["actors"][name]["scores"].get(score) for s in seeds]
             if any(e is None for e in entries):
@@ -172,7 +180,8 @@ def write_report(
                 + " | ".join(ci([e[f"auroc_first_{h}"] for e in entries]) for h in horizons)
                 + f" | {ci([s['in_time'] for s in stop])} | {ci([s['warned_failures'] for s in stop])}"
                 f" | {ci([s['false_stops'] for s in stop])} | {ci([s['f1'] for s in stop])}"
-                f" | {ci([s['lead_to_no_return'] for s in stop])} |"
+                f" | {ci([s['lead_to_no_return'] for s in stop])}"
+                f" | {sum(s['has_stop_level'] for s in stop)} of {len(stop)} |"
             )
     for t in through or []:
         study = next(s for s in seeds if s["seed"] == t["seed"])["actors"]["actor"]["scores"]["u_bc"]["stop"]
@@ -192,7 +201,16 @@ def write_report(
         f"{len(seeds)} seeds (each its own {cfg.n_demos} demos from "
         f"{'perturbed' if perturb_steps(cfg.env) else 'nominal'} starts, {cfg.n_test} test and "
         f"{cfg.n_validation} validation starts); means over seeds with 95 % t-intervals. The stop: at most "
-        f"{cfg.false_stop_rate:g} of the successful validation episodes cross the threshold. Actor: LeRobot "
+        f"{cfg.false_stop_rate:g} of the successful validation episodes cross the threshold; a seed without a "
+        "stop level (too few successful validation episodes) stops nothing and counts as run. The point of no "
+        "return: the first handover from which the expert, given "
+        + (
+            "the episode's own steps left"
+            if cfg.recovery_steps is None
+            else f"{cfg.recovery_steps} steps (past the horizon if need be)"
+        )
+        + ', recovers from no later handover either; "before their point of no return" is a share of the '
+        "failures that reach one (a seed with none is left out of that mean). Actor: LeRobot "
         f"`{cfg.actor_type}` {json.dumps(cfg.actor_fields)}, {cfg.actor_steps} steps, batch {cfg.actor_batch_size}.",
         "",
         f"Made by: `{command}`",

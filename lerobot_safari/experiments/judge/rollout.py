@@ -3,8 +3,9 @@
 The actors run in lock-step over a batch of episodes, as lerobot-eval runs a policy (LeRobot's observation
 mapping, the actor's own processors, chunks and `n_action_steps`). The point of no return of a failed episode
 is the first handover step t from which the scripted expert, taking over after the actor's first t actions,
-and from no later step either solves the task within `recovery_steps`: a warning at step w is in time when
-w < t. Found by replaying the episode (the sims are deterministic).
+and from no later step either solves the task within the episode's own steps (`expert_budget`: the steps left,
+as a robot stopped at t has them; a fixed `recovery_steps` past the horizon is the study's older rule): a
+warning at step w is in time when w < t. Found by replaying the episode (the sims are deterministic).
 """
 
 import dataclasses
@@ -68,17 +69,23 @@ def scored_rollouts(
     return results
 
 
+def expert_budget(env_cfg: EnvConfig, t: int, recovery_steps: int | None) -> int:
+    """The expert's steps when it takes over after the actor's first t actions: the episode's own steps left
+    (`recovery_steps` None), or a fixed `recovery_steps` that may run past the episode's horizon."""
+    return env_cfg.episode_length - t if recovery_steps is None else recovery_steps
+
+
 def expert_recovers(
-    env, env_type: str, expert, seed: int, actions: list[np.ndarray], t: int, recovery_steps: int
+    env, env_type: str, expert, seed: int, actions: list[np.ndarray], t: int, budget: int
 ) -> bool:
-    """Whether the expert, taking over after the first t actions of an episode, solves it in recovery_steps."""
+    """Whether the expert, taking over after the first t actions of an episode, solves it in `budget` steps."""
     observation, _ = env.reset(seed=seed)
     for action in actions[:t]:
         observation, _, terminated, _, info = env.step(action)
         if terminated:
             return env_success(env_type, info)
     expert.reset()
-    for _ in range(recovery_steps):
+    for _ in range(budget):
         observation, _, terminated, truncated, info = env.step(expert.act(observation, env.unwrapped))
         if env_success(env_type, info):
             return True
@@ -88,19 +95,22 @@ def expert_recovers(
 
 
 def point_of_no_return(
-    env_cfg: EnvConfig, seed: int, actions: list[np.ndarray], recovery_steps: int, env=None
+    env_cfg: EnvConfig, seed: int, actions: list[np.ndarray], recovery_steps: int | None = None, env=None
 ) -> int | None:
     """The first handover step t (0..len(actions)) from which the expert recovers from no later handover either,
-    or None when it recovers from the episode's last state (the actor only ran out of time). A backward scan:
-    recoverability need not be monotone along an episode (the expert may fail from an awkward state it recovers
-    from later), and the first failed handover alone would call transient trouble the point of no return.
-    `env`: a `replay_env` to reuse (its episode length must cover the actions plus the recovery)."""
+    or None when it recovers from the episode's last state (no point of no return reached: with the episode's
+    own steps as the budget only an episode cut short can be so). A backward scan: recoverability need not be
+    monotone along an episode (the expert may fail from an awkward state it recovers from later), and the first
+    failed handover alone would call transient trouble the point of no return. `recovery_steps`: see
+    `expert_budget`. `env`: a `replay_env(env_cfg, recovery_steps, len(actions))` to reuse."""
     own = env is None
-    env = replay_env(env_cfg, len(actions) + recovery_steps) if own else env
+    env = replay_env(env_cfg, recovery_steps, len(actions)) if own else env
     expert = make_expert(env_cfg.type)
     try:
         t = len(actions)
-        while t >= 0 and not expert_recovers(env, env_cfg.type, expert, seed, actions, t, recovery_steps):
+        while t >= 0 and not expert_recovers(
+            env, env_cfg.type, expert, seed, actions, t, expert_budget(env_cfg, t, recovery_steps)
+        ):
             t -= 1
         return None if t == len(actions) else t + 1
     finally:
@@ -108,6 +118,10 @@ def point_of_no_return(
             env.close()
 
 
-def replay_env(env_cfg: EnvConfig, episode_length: int):
-    """An env of `env_cfg` whose episodes run `episode_length` steps (a replay plus the expert's recovery)."""
-    return make_env(dataclasses.replace(env_cfg, episode_length=episode_length))
+def replay_env(env_cfg: EnvConfig, recovery_steps: int | None, n_actions: int | None = None):
+    """An env of `env_cfg` long enough for a replay of up to `n_actions` (default: the horizon) actions plus
+    the expert's budget (`expert_budget`): the episode's own length when the budget is the steps left."""
+    if recovery_steps is None:
+        return make_env(env_cfg)
+    n_actions = env_cfg.episode_length if n_actions is None else n_actions
+    return make_env(dataclasses.replace(env_cfg, episode_length=n_actions + recovery_steps))

@@ -18,6 +18,7 @@ from lerobot_safari.experiments.judge.actor import train_lerobot_policy
 from lerobot_safari.experiments.judge.config import VALIDATION_SEED_START, JudgeStudyConfig
 from lerobot_safari.experiments.judge.report import analyze_seed, tuning_summary, write_report
 from lerobot_safari.experiments.judge.rollout import (
+    expert_budget,
     expert_recovers,
     point_of_no_return,
     replay_env,
@@ -51,13 +52,14 @@ def padded(rows: list[list[float]]) -> np.ndarray:
     return out
 
 
-def monotone_recovery(env, env_cfg, result: dict, recovery_steps: int) -> bool:
+def monotone_recovery(env, env_cfg, result: dict, recovery_steps: int | None) -> bool:
     """Whether the expert's recoverability along one failed episode is monotone (checked at every step)."""
     expert = make_expert(env_cfg.type)
     ok = [
-        expert_recovers(env, env_cfg.type, expert, result["seed"], result["actions"], t, recovery_steps)
+        expert_recovers(env, env_cfg.type, expert, result["seed"], result["actions"], t,
+                        expert_budget(env_cfg, t, recovery_steps))
         for t in range(len(result["actions"]) + 1)
-    ]
+    ]  # fmt: skip
     return all(a >= b for a, b in zip(ok[:-1], ok[1:], strict=True))
 
 
@@ -74,7 +76,7 @@ def episode_traces(prefix: str, results: list[dict]) -> dict[str, np.ndarray]:
 
 def failure_traces(cfg: JudgeStudyConfig, name: str, results: list[dict], replay) -> dict[str, np.ndarray]:
     """Per test episode its point of no return (-1: solved; -2: failed, but the expert recovers from its last
-    state: the actor only ran out of time), and the monotonicity check of the first failures."""
+    state: no point of no return reached), and the monotonicity check of the first failures."""
     no_return = []
     for r in results:
         if r["success"]:
@@ -122,7 +124,7 @@ def simulate_seed(cfg: JudgeStudyConfig, k: int) -> dict[str, np.ndarray]:
     t_actor = time.time() - start - t_judge
     test_starts, validation_starts = starts(cfg, k)
     envs = [make_env(cfg.env) for _ in range(max(cfg.n_test, cfg.n_validation))]  # reused by every rollout
-    replay = replay_env(cfg.env, cfg.env.episode_length + cfg.recovery_steps)
+    replay = replay_env(cfg.env, cfg.recovery_steps)
     try:
         for name, actor in actors.items():
             for split, seeds in (("test", test_starts), ("validation", validation_starts)):
