@@ -133,9 +133,15 @@ def test_no_import_runs_back_up_the_layers():
 
 
 def test_the_policy_core_and_the_plain_install_never_import_the_harness_or_its_extra():
-    """Outside the harness (experiments/ and its two commands) no module imports it or the experiments extra."""
+    """Outside the harness (experiments/ and its two commands) no module imports it or the experiments extra
+    (read from pyproject.toml: what a plain `pip install .` lacks)."""
+    import re
+    import tomllib
+
     harness = {i for i, (n, _) in enumerate(LAYERS) if n in ("experiments", "harness cli", "outside")}
-    extra = ("matplotlib", "submitit", "scipy")
+    project = tomllib.loads((REPO / "pyproject.toml").read_text())["project"]
+    extra = tuple(re.split(r"[<>=\[ ;]", r)[0] for r in project["optional-dependencies"]["experiments"])
+    assert extra and all(e not in " ".join(project["dependencies"]) for e in extra)
     bad = []
     for name, path in repository_modules().items():
         if name == "lerobot_safari" or layer(name) in harness:

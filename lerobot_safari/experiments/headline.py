@@ -303,7 +303,7 @@ def failure_prediction_lines(root: Path) -> list[str]:
 
 
 # The judge's scores the headline compares, by their stored names.
-JUDGE_SCORES = (("u_bc", "u"), ("u_intent", "u along ACT's chunk"), ("knn", "kNN distance"))
+JUDGE_SCORES = (("u_bc", "u"), ("knn", "kNN distance"))  # every score: each task's results.md
 
 
 def judge_table(root: Path) -> list[str]:
@@ -332,7 +332,7 @@ def judge_table(root: Path) -> list[str]:
                 f"{sum(e['stop']['has_stop_level'] for e in entries)}/{len(entries)} |"
             )
         lost = sum(e["stop"]["failures_with_no_return"] for e in (a["scores"]["u_bc"] for a in actor))
-        reached.append(f"{TASK_NAMES[task]} {lost} of {sum(a['failures'] for a in actor)}")
+        reached.append(f"{TASK_NAMES[task]} {lost}/{sum(a['failures'] for a in actor)}")
     return [
         "SAFARI judging a LeRobot ACT, each score calibrated on the same validation rollouts:",
         "",
@@ -341,9 +341,8 @@ def judge_table(root: Path) -> list[str]:
         "|---|---|---|---|---|---|---|",
         *rows,
         "",
-        f"- ACT's failures that reach a point of no return: {', '.join(reached)}.",
-        "  The rest are recoverable from their last state: warned at all, never before no return. A seed without",
-        "  a stop level (too few successful validation episodes) stops nothing and counts as run.",
+        f"- failures that reach a point of no return: {', '.join(reached)}",
+        "  (the rest count as warned at all only); a seed without a stop level (too few successes to set one) counts as run.",
         *solved,
     ]
 
@@ -360,16 +359,14 @@ def speed_lines(root: Path) -> list[str]:
     train_path = root / "speed" / "train.json"
     if train_path.exists():
         train = json.loads(train_path.read_text())
-        r = train["results"]
-        ours, theirs = r["safari-train"], r["lerobot-train, 2 workers"]
-        lines += [
-            f"Training (batch {train['batch_size']}, {LINKS.ref(train_path)}): `safari-train` "
-            f"{ours['samples_per_s']:.0f} samples/s ({ours['data_ms_per_step']:.1f} ms data,",
-            f"{ours['update_ms_per_step']:.1f} ms update per step), `lerobot-train --policy.type=safari` with 2 "
-            f"workers {theirs['samples_per_s']:.0f} ({theirs['data_ms_per_step']:.0f} ms data):",
-            f"{train['speedup_vs_lerobot_train_2_workers']:.1f}×, "
-            f"{train['speedup_with_reading_vs_lerobot_train_2_workers']:.1f}× counting its one-off read of the "
-            f"frames over {train['steps']} steps.",
+        ours, theirs = train["results"]["safari-train"], train["results"]["lerobot-train, 2 workers"]
+        lines = [
+            f"**Speed** ({LINKS.ref(path)}, {LINKS.ref(train_path)}): the hybrid action {hybrid:.2f} ms per "
+            f"`select_action`, BC with u {bc:.2f} ms (batch 1, one thread);",
+            f"`safari-train` {ours['samples_per_s']:.0f} samples/s, `lerobot-train` (2 workers) "
+            f"{theirs['samples_per_s']:.0f}: {train['speedup_vs_lerobot_train_2_workers']:.1f}× "
+            f"({train['speedup_with_reading_vs_lerobot_train_2_workers']:.1f}× with its one-off frame read, "
+            f"{train['steps']} steps).",
         ]
     return lines
 
