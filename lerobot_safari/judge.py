@@ -30,13 +30,12 @@ from lerobot_safari.imagination import (
     intent_uncertainty,
 )
 
-__all__ = ["SCORES", "SafariJudge", "StickyStop", "level", "safe_action"]
+__all__ = ["SCORES", "STEP_SCORES", "SafariJudge", "StickyStop", "level", "safe_action"]
 
 SCORES = ("u", "u_now", "intent", "knn", "ensemble")
-# The scores a guard can stop on at every step with nothing but the judge's folder and the actor's outputs.
-STEP___all__ = ["SCORES", "SafariJudge", "StickyStop", "level", "safe_action"]
-
-SCORES = ("u", "u_now", "intent", "ensemble")
+# The scores a guard can stop on at every step with nothing but the judge's folder and the actor's outputs
+# (knn needs the judge's training states, which a guard folder does not hold).
+STEP_SCORES = ("u", "u_now", "intent", "ensemble")
 SAFE_ACTIONS = ("zero", "hold")
 
 

@@ -13,7 +13,7 @@ from lerobot.policies.pretrained import PreTrainedPolicy
 from lerobot.utils.constants import ACTION, OBS_ENV_STATE, OBS_STATE
 from torch import Tensor
 
-from lerobot_safari.configuration_safari_guard import SafariGuardConfig
+from lerobot_safari.configuration_safari_guard import GUARD_SCORES, SafariGuardConfig
 from lerobot_safari.judge import StickyStop, check_hold, safe_action
 from lerobot_safari.modeling_safari import SafariPolicy
 from lerobot_safari.viewer import log_verdict
@@ -108,6 +108,11 @@ class SafariGuardPolicy(PreTrainedPolicy):
         if not isinstance(self.judge, SafariPolicy):
             raise TypeError(f"the judge must be a SAFARI policy, got {type(self.judge).__name__}")
         self.judge.require_calibration("judge another policy")  # the guard stops; the judge only scores
+        if config.score == "ensemble" and not self.judge.judge.has_ensemble:
+            raise ValueError(
+                "score 'ensemble' needs a judge trained with a dynamics ensemble (--policy.dynamics_ensemble_size "
+                f"> 1); this judge has one dynamics network: pick another of {GUARD_SCORES}"
+            )
         self._robot_dims = None if config.flat_robot_dims is None else torch.tensor(config.flat_robot_dims)
         if self._robot_dims is not None:
             check_flat_layout(config, [self.actor.config, self.judge.config])

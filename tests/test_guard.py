@@ -1,5 +1,6 @@
 """The guarded policy: a LeRobot ACT acts, SAFARI judges and stops it, through LeRobot's own commands."""
 
+import dataclasses
 import json
 
 import numpy as np
@@ -209,6 +210,16 @@ def test_the_intent_score_imagines_the_actors_own_chunk_through_the_judge(guarde
     )
     torch.testing.assert_close(intent, expected)
     assert not torch.allclose(intent, u)  # the actor's chunk is not the judge's BC head
+    guard.config.score = "u_now"
+    torch.testing.assert_close(guard.judge_uncertainty(batch), judge.judge.u_now(state))
+    guard.config.score = "u"
+    parts = {
+        "actor": (guard.actor, guard.actor_pre, guard.actor_post),
+        "judge": (judge, guard.judge_pre, None),
+    }
+    assert not judge.judge.has_ensemble
+    with pytest.raises(ValueError, match="score 'ensemble' needs a judge trained with a dynamics ensemble"):
+        type(guard)(dataclasses.replace(guard.config, score="ensemble"), **parts)
     with pytest.raises(ValueError, match="score must be one of"):
         type(guard.config)(score="vibes", output_features=guard.config.output_features)
 

@@ -113,3 +113,10 @@ def test_select_action_takes_beta_and_stop_as_arguments_and_leaves_the_config_al
     hybrid = policy.select_action(far, beta=0.5, stop=False)
     assert hybrid.abs().sum() > 0  # the plan's correction toward the familiar origin
     assert (policy.config.beta, policy.config.stop_on_failure) == before
+
+
+def test_a_guard_stops_on_every_step_score_of_the_judge():
+    from lerobot_safari.configuration_safari_guard import GUARD_SCORES
+    from lerobot_safari.judge import STEP_SCORES
+
+    assert GUARD_SCORES == STEP_SCORES and set(STEP_SCORES) == set(SCORES) - {"knn"}

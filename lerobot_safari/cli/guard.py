@@ -39,6 +39,13 @@ from lerobot_safari.configuration_safari_guard import SafariGuardConfig
 from lerobot_safari.modeling_safari_guard import SafariGuardPolicy, load_part, resolve_folder
 from lerobot_safari.seeds import VALIDATION_SEED_START, validation_seeds  # noqa: F401  (the starts it validates on)
 
+SCORE_CARD = {
+    "u": "u along the judge's BC head",
+    "u_now": "the denoising error of the current state alone",
+    "intent": "u along the actor's own predicted chunk",
+    "ensemble": "the judge's dynamics ensemble disagreeing on the actor's action",
+}
+
 
 @dataclass
 class PartPath:
@@ -76,7 +83,9 @@ class SafariGuardCliConfig:
     output_dir: Path | None = None
     safe_action: str = "zero"
     stop_on_failure: bool = True
-    # "u" (u along the judge's BC head) or "intent" (u along the actor's own predicted chunk): SafariGuardConfig.
+    # The stop's score (SafariGuardConfig.score, judge.STEP_SCORES): "u" (u along the judge's BC head), "u_now"
+    # (e(s_t) alone), "intent" (u along the actor's own predicted chunk), "ensemble" (the judge's dynamics
+    # ensemble disagreeing on the actor's action; a judge trained with dynamics_ensemble_size > 1).
     score: str = "u"
     # The observation layout the guard reads (the env types' --env.obs_layout): "flat" reads the task's whole state
     # as one observation.state and splits it for parts trained on the split layout (SafariGuardConfig
@@ -224,8 +233,7 @@ def guard_card(guard: SafariGuardPolicy, actor_path: str, judge_path: str) -> st
         "the episode is reset. Run it with LeRobot's own commands: `lerobot-eval --policy.path=<this folder>` or "
         "`lerobot-rollout --policy.path=<this folder>` (with `pip install lerobot_policy_safari`).", "",
         f"- stop on a predicted failure: {guard.config.stop_on_failure}",
-        f"- score: `{guard.config.score}` (" + ("u along the judge's BC head" if guard.config.score == "u"
-        else "u along the actor's own predicted chunk") + ")",
+        f"- score: `{guard.config.score}` ({SCORE_CARD[guard.config.score]})",
         f"- stop threshold: {guard.failure_threshold:.4g} ("
         + ("conformal, from validation rollouts of this actor" if guard.config.stop_threshold is not None
            else "the judge's own failure threshold") + ")",
