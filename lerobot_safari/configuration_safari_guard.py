@@ -13,7 +13,13 @@ from lerobot.configs import NormalizationMode, PreTrainedConfig
 from lerobot.optim import AdamConfig
 
 SAFE_ACTIONS = ("zero", "hold")
-GUARD_SCORES = ("u", "u_now", "intent", "ensemble")  # judge.STEP_SCORES (this module stays torch-free)
+GUARD_SCORES = (
+    "u",
+    "u_now",
+    "intent",
+    "ensemble",
+    "chunk_shift",
+)  # judge.STEP_SCORES (this module stays torch-free)
 
 
 @PreTrainedConfig.register_subclass("safari_guard")

@@ -10,6 +10,8 @@ Scores of the current state s_t, each (B,) and NaN-free (an overflow is inf, the
     intent    e averaged along an actor's own predicted action chunk imagined through the judge's dynamics
     knn       the distance from s_t to the nearest training state (judge-normalized): a control
     ensemble  the judge's dynamics ensemble disagreeing on the actor's action: a control
+    chunk_shift  the actor's chunk predicted at t against the one it predicted at t-1, over their overlap (action
+              side: Sentinel's temporal consistency, FIPER's action key): a peer's score
 
 Levels: `level(factor, reference)` = factor x reference, the query (u_thr) and the paper's stop (failure_factor);
 the conformal stop is `calibration.conformal_threshold` of validation episodes. Every threshold in the project is
@@ -32,10 +34,10 @@ from lerobot_safari.imagination import (
 
 __all__ = ["SCORES", "STEP_SCORES", "SafariJudge", "StickyStop", "level", "safe_action"]
 
-SCORES = ("u", "u_now", "intent", "knn", "ensemble")
+SCORES = ("u", "u_now", "intent", "knn", "ensemble", "chunk_shift")
 # The scores a guard can stop on at every step with nothing but the judge's folder and the actor's outputs
 # (knn needs the judge's training states, which a guard folder does not hold).
-STEP_SCORES = ("u", "u_now", "intent", "ensemble")
+STEP_SCORES = ("u", "u_now", "intent", "ensemble", "chunk_shift")
 SAFE_ACTIONS = ("zero", "hold")
 
 
@@ -56,6 +58,12 @@ def safe_action(kind: str, position: Tensor, action_dim: int) -> Tensor:
     if kind == "zero":
         return torch.zeros(position.shape[0], action_dim, dtype=position.dtype, device=position.device)
     return position[:, :action_dim]
+
+
+def chunk_shift(chunk: Tensor, previous: Tensor) -> Tensor:
+    """The mean squared difference between an actor's action chunk predicted at t (B, H, A) and the one it
+    predicted at t-1 (B, H, A) over their H-1 overlapping steps (a_t[j] against a_{t-1}[j+1]), (B,)."""
+    return ((chunk[:, :-1] - previous[:, 1:]) ** 2).mean(dim=(1, 2))
 
 
 def nearest_distance(states: Tensor, reference: Tensor, chunk: int = 4096) -> Tensor:
@@ -174,6 +182,15 @@ class SafariJudge:
         )
         return fail_safe(spread)
 
+    @torch.no_grad()
+    def chunk_shift(self, chunk: Tensor, previous_chunk: Tensor | None) -> Tensor:
+        """`chunk_shift` of the actor's raw chunks at t and t-1 (B, H, A) in the judge's normalized action units,
+        (B,); 0 without a previous chunk (an episode's first step) or for chunks of one step."""
+        if previous_chunk is None or chunk.shape[1] < 2:
+            return torch.zeros(chunk.shape[0])
+        n = self._owner.normalized_action
+        return fail_safe(chunk_shift(n(chunk), n(previous_chunk)))
+
     def score(
         self,
         name: str,
@@ -182,10 +199,12 @@ class SafariJudge:
         action: Tensor | None = None,
         chunk: Tensor | None = None,
         reference_states: Tensor | None = None,
+        previous_chunk: Tensor | None = None,
     ) -> Tensor:
         """One named score of `SCORES` at s_t, (B,). `action` / `chunk` (raw) are the actor's: `ensemble` needs the
-        action, `intent` the chunk (None: the judge's own BC head acts, and intent is u); `knn` needs the
-        reference states."""
+        action, `intent` the chunk (None: the judge's own BC head acts, and intent is u), `chunk_shift` the chunk
+        and the one before (`previous_chunk`, None at an episode's first step); `knn` needs the reference
+        states."""
         if name == "u":
             return self.u(state)
         if name == "u_now":
@@ -200,15 +219,21 @@ class SafariJudge:
             if action is None:
                 raise ValueError("the ensemble score needs the actor's action (action=...)")
             return self.ensemble(state, action)
+        if name == "chunk_shift":
+            if chunk is None:
+                raise ValueError("the chunk_shift score needs the actor's predicted chunk (chunk=...)")
+            return self.chunk_shift(chunk, previous_chunk)
         raise ValueError(f"unknown score {name!r}; the judge's scores: {SCORES}")
 
     def scores(self, state: Tensor, **inputs) -> dict[str, Tensor]:
-        """Every score of `SCORES` at s_t (knn only with reference_states, ensemble only with action)."""
+        """Every score of `SCORES` at s_t (knn only with reference_states, ensemble only with action, chunk_shift
+        only with chunk)."""
         names = [
             n
             for n in SCORES
             if (n != "knn" or inputs.get("reference_states") is not None)
             and (n != "ensemble" or inputs.get("action") is not None)
+            and (n != "chunk_shift" or inputs.get("chunk") is not None)
         ]
         return {n: self.score(n, state, **inputs) for n in names}
 

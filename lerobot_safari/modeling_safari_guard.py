@@ -193,6 +193,7 @@ class SafariGuardPolicy(PreTrainedPolicy):
         self.judge.reset()
         self.stop.reset()
         self.last_uncertainty: Tensor | None = None
+        self._previous_chunk: Tensor | None = None  # the actor's chunk of the step before (chunk_shift)
 
     def get_optim_params(self) -> list:
         return []
@@ -219,19 +220,24 @@ class SafariGuardPolicy(PreTrainedPolicy):
     def judge_uncertainty(self, batch: dict[str, Tensor], action: Tensor | None = None) -> Tensor:
         """The judge's score (`config.score`, one of `judge.STEP_SCORES`) of the raw observation batch, (B,):
         u(s_t) (on a CPU, the numpy pass: the per-step cost on a robot's computer), u_now, u along the actor's own
-        predicted chunk imagined through the judge's dynamics ("intent"), or the dynamics ensemble's
-        disagreement on the actor's raw action (B, A) ("ensemble")."""
+        predicted chunk imagined through the judge's dynamics ("intent"), the dynamics ensemble's
+        disagreement on the actor's raw action (B, A) ("ensemble"), or the actor's chunk against its chunk of
+        the step before ("chunk_shift": 0 at the first step after `reset()`)."""
         batch = self.parts_batch(batch)
         judged = self.judge_pre({k: batch[k] for k in self.judge.config.input_features})
         state = self.judge.current_state(judged)
         if self.config.score == "u":
             return self.judge.judge.u(state, cpu=True)
-        chunk = None
-        if self.config.score == "intent":
+        chunk, previous = None, None
+        if self.config.score in ("intent", "chunk_shift"):
             chunk = self.actor_post(actor_intent(self.actor, self.actor_pre(dict(batch))))  # (B, H, A) raw
+        if self.config.score == "chunk_shift":
+            previous, self._previous_chunk = self._previous_chunk, chunk
         if self.config.score == "ensemble" and action is None:
             action = self.actor_post(self.actor.predict_action_chunk(self.actor_pre(dict(batch))))[:, 0]
-        return self.judge.judge.score(self.config.score, state, action=action, chunk=chunk)
+        return self.judge.judge.score(
+            self.config.score, state, action=action, chunk=chunk, previous_chunk=previous
+        )
 
     @torch.no_grad()
     def predict_action_chunk(self, batch: dict[str, Tensor], **kwargs) -> Tensor:

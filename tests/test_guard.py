@@ -191,7 +191,7 @@ def test_the_intent_score_imagines_the_actors_own_chunk_through_the_judge(guarde
 
     from lerobot_safari.envs.factory import make_env
     from lerobot_safari.imagination import intent_uncertainty
-    from lerobot_safari.modeling_safari_guard import SafariGuardPolicy
+    from lerobot_safari.modeling_safari_guard import SafariGuardPolicy, actor_intent
 
     guard = SafariGuardPolicy.from_pretrained(guarded["out"])
     pre, _ = make_pre_post_processors(guard.config, pretrained_path=str(guarded["out"]))
@@ -212,6 +212,20 @@ def test_the_intent_score_imagines_the_actors_own_chunk_through_the_judge(guarde
     assert not torch.allclose(intent, u)  # the actor's chunk is not the judge's BC head
     guard.config.score = "u_now"
     torch.testing.assert_close(guard.judge_uncertainty(batch), judge.judge.u_now(state))
+    guard.config.score = "chunk_shift"  # the actor's chunk against its chunk of the step before
+    guard.reset()
+    assert guard.judge_uncertainty(batch).tolist() == [0.0]  # no chunk before the first step
+    actor_chunk = guard.actor_post(actor_intent(guard.actor, guard.actor_pre(dict(batch))))
+    env = make_env(SPLIT)
+    env.reset(seed=1001)
+    moved, *_ = env.step(chunk[0, 0].numpy())
+    env.close()
+    batch2 = pre(preprocess_observation({k: v[None] for k, v in moved.items()}))
+    state2 = judge.current_state(guard.judge_pre({k: batch2[k] for k in judge.config.input_features}))
+    chunk2 = guard.actor_post(actor_intent(guard.actor, guard.actor_pre(dict(batch2))))
+    expected = judge.judge.score("chunk_shift", state2, chunk=chunk2, previous_chunk=actor_chunk)
+    torch.testing.assert_close(guard.judge_uncertainty(batch2), expected)
+    assert float(expected) > 0
     guard.config.score = "u"
     parts = {
         "actor": (guard.actor, guard.actor_pre, guard.actor_post),

@@ -126,7 +126,8 @@ def test_the_study_scores_act_and_the_bc_head_with_every_score(study):
     assert json.dumps(seed, sort_keys=True) == json.dumps(summary["seeds"][0], sort_keys=True)
     for name in ("actor", "bc"):
         actor = seed["actors"][name]
-        assert set(actor["scores"]) == set(SCORES)  # the judge has a dynamics ensemble: every score exists
+        # the judge has a dynamics ensemble: every score exists, but the BC head predicts no chunk to shift
+        assert set(actor["scores"]) == set(SCORES) - ({"chunk_shift"} if name == "bc" else set())
         traces = np.load(cfg.output_dir / "traces_seed0.npz")
         failed = ~traces[f"{name}_test_success"].astype(bool)
         no_return, length = traces[f"{name}_test_no_return"], traces[f"{name}_test_length"]
@@ -149,6 +150,8 @@ def test_the_study_scores_act_and_the_bc_head_with_every_score(study):
 
     actor = PreTrainedConfig.from_pretrained(cfg.seed_work(0) / "actor")
     assert actor.type == "act" and actor.normalization_mapping["ENV"] is NormalizationMode.MEAN_STD
+    shift = traces["actor_test_chunk_shift"]  # 0 at each episode's first step (no chunk before), then moving
+    assert (shift[:, 0] == 0).all() and np.nanmax(shift) > 0 and np.isnan(traces["bc_test_chunk_shift"]).all()
     assert traces["actor_test_u_bc"].shape[0] == 8 and np.isfinite(traces["actor_loss"]).all()
     assert set(np.unique(traces["actor_test_no_return"])) <= {-2, -1, *range(0, 51)}
     assert (traces["actor_test_no_return"][traces["actor_test_success"]] == -1).all()

@@ -120,3 +120,19 @@ def test_a_guard_stops_on_every_step_score_of_the_judge():
     from lerobot_safari.judge import STEP_SCORES
 
     assert GUARD_SCORES == STEP_SCORES and set(STEP_SCORES) == set(SCORES) - {"knn"}
+
+
+def test_chunk_shift_compares_the_overlap_of_consecutive_chunks_in_normalized_units():
+    policy = known_answer_policy(2)
+    policy.action_shift.fill_(1.0)
+    policy.action_scale.fill_(2.0)
+    judge, state = policy.judge, torch.zeros(2, 2)
+    before = torch.tensor([[[0.0, 0.0], [1.0, 1.0], [2.0, 2.0]], [[0.0, 0.0], [1.0, 1.0], [2.0, 2.0]]])
+    # the first chunk goes on where the previous one said; the second moves its first step by (2, 0) raw, 1
+    # normalized: squared 1 over 2 steps x 2 dims
+    now = torch.tensor([[[1.0, 1.0], [2.0, 2.0], [7.0, 7.0]], [[3.0, 1.0], [2.0, 2.0], [0.0, 0.0]]])
+    shift = judge.score("chunk_shift", state, chunk=now, previous_chunk=before)
+    torch.testing.assert_close(shift, torch.tensor([0.0, 1.0 / 4]))
+    assert judge.score("chunk_shift", state, chunk=now).tolist() == [0.0, 0.0]  # an episode's first step
+    with pytest.raises(ValueError, match="chunk_shift score needs the actor's predicted chunk"):
+        judge.score("chunk_shift", state)

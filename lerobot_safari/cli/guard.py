@@ -44,6 +44,7 @@ SCORE_CARD = {
     "u_now": "the denoising error of the current state alone",
     "intent": "u along the actor's own predicted chunk",
     "ensemble": "the judge's dynamics ensemble disagreeing on the actor's action",
+    "chunk_shift": "the actor's chunk against its chunk of the step before",
 }
 
 
@@ -85,7 +86,8 @@ class SafariGuardCliConfig:
     stop_on_failure: bool = True
     # The stop's score (SafariGuardConfig.score, judge.STEP_SCORES): "u" (u along the judge's BC head), "u_now"
     # (e(s_t) alone), "intent" (u along the actor's own predicted chunk), "ensemble" (the judge's dynamics
-    # ensemble disagreeing on the actor's action; a judge trained with dynamics_ensemble_size > 1).
+    # ensemble disagreeing on the actor's action; a judge trained with dynamics_ensemble_size > 1), "chunk_shift"
+    # (the actor's chunk against its chunk of the step before: the action side).
     score: str = "u"
     # The observation layout the guard reads (the env types' --env.obs_layout): "flat" reads the task's whole state
     # as one observation.state and splits it for parts trained on the split layout (SafariGuardConfig

@@ -28,6 +28,7 @@ SCORE_TITLES = {
     "u_intent": "u along the actor's own predicted chunk",
     "knn": "distance to the nearest training state",
     "ensemble": "dynamics-ensemble disagreement on the actor's action",
+    "chunk_shift": "the actor's chunk at t against its chunk at t−1 (action side)",
 }
 ACTOR_TITLES = {"actor": "the LeRobot actor", "bc": "SAFARI's BC head (reference)"}
 
@@ -103,8 +104,9 @@ def analyze_seed(cfg, k: int, traces: dict) -> dict:
             "scores": {},
         }
         for score in SCORES:
-            if np.isnan(traces[f"{name}_test_{score}"]).all():
-                continue  # a score this judge has not (the ensemble of a single dynamics network)
+            key = f"{name}_test_{score}"
+            if key not in traces or np.isnan(traces[key]).all():
+                continue  # a score this judge or actor has not, or traces stored before it existed
             tests = rows(traces[f"{name}_test_{score}"])
             validation = rows(traces[f"{name}_validation_{score}"])
             entry = {"auroc_max": auroc([t.max() for t in tests], failed)}

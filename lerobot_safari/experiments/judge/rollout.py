@@ -41,6 +41,8 @@ def scored_rollouts(
         for s in seeds
     ]
 
+    previous = {"intent": None}  # the actor's chunks of the step before (chunk_shift)
+
     def act(observations: list[dict], step: int, running):
         batch = lerobot_batch(observations)
         state, scores = None, {}
@@ -48,9 +50,9 @@ def scored_rollouts(
             state = judge.current_state(judge_pre({k: batch[k] for k in judge.config.input_features}))
         action, intent = actor.act_batch(batch, state)
         if judge is not None:
-            scores = {
-                k: v.numpy() for k, v in judge_scores(judge, state, action, intent, train_states).items()
-            }
+            scored = judge_scores(judge, state, action, intent, train_states, previous["intent"])
+            scores = {k: v.numpy() for k, v in scored.items()}
+        previous["intent"] = intent
         action = action.numpy()
         for i in running.nonzero()[0]:
             for k in scores:

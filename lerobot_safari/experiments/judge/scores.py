@@ -6,6 +6,8 @@ u_now     u_now    e(s_t) alone (T = 0)
 u_intent  intent   u along the actor's own predicted action chunk imagined through the judge's dynamics
 knn       knn      the distance from s_t to the nearest training state (judge-normalized): a reviewer's control
 ensemble  ensemble the disagreement of the judge's dynamics ensemble on the actor's action: the other control
+chunk_shift  chunk_shift  the actor's chunk at t against its chunk at t-1 over their overlap: a peer's action-side
+          score (traces stored before it was added lack it; the report leaves it out there)
 """
 
 import torch
@@ -14,7 +16,10 @@ from torch import Tensor
 from lerobot_safari.modeling_safari import SafariPolicy
 
 # The stored traces' names of the judge's scores (the raw files' schema, kept so that every stored study reads).
-STORED_NAMES = {"u_bc": "u", "u_now": "u_now", "u_intent": "intent", "knn": "knn", "ensemble": "ensemble"}
+STORED_NAMES = {
+    "u_bc": "u", "u_now": "u_now", "u_intent": "intent", "knn": "knn", "ensemble": "ensemble",
+    "chunk_shift": "chunk_shift",
+}  # fmt: skip
 SCORES = tuple(STORED_NAMES)
 
 
@@ -25,9 +30,10 @@ def judge_scores(
     action: Tensor,
     intent: Tensor | None,
     train_states: Tensor,
+    previous_intent: Tensor | None = None,
 ) -> dict[str, Tensor]:
     """Every score of `SCORES` at s_t, each (B,), NaN-free (an overflow is inf; `ensemble` is NaN, absent, for a
-    judge of one dynamics network).
+    judge of one dynamics network; `chunk_shift` NaN for the judge's own BC head, which predicts no chunk).
 
     Args:
         state: (B, state_dim) the judge's s_t.
@@ -35,6 +41,17 @@ def judge_scores(
         intent: (B, H, A) the actor's raw predicted chunk at s_t, or None when the actor is the judge's own BC
             head (then u_intent is u_bc).
         train_states: (N, state_dim) the judge's states of its training frames.
+        previous_intent: (B, H, A) the actor's chunk of the step before (None at the episodes' first step).
     """
-    inputs = {"action": action, "chunk": intent, "reference_states": train_states}
-    return {stored: judge.judge.score(name, state, **inputs) for stored, name in STORED_NAMES.items()}
+    inputs = {
+        "action": action,
+        "chunk": intent,
+        "reference_states": train_states,
+        "previous_chunk": previous_intent,
+    }
+    return {
+        stored: torch.full(state.shape[:-1], float("nan"))
+        if name == "chunk_shift" and intent is None
+        else judge.judge.score(name, state, **inputs)
+        for stored, name in STORED_NAMES.items()
+    }
