@@ -124,6 +124,28 @@ def conformal_threshold(max_u_successes, alpha: float) -> float:
     return scores[k - 1] if 0 < k <= len(scores) else float("inf")
 
 
+def conformal_band(success_traces, alpha: float, min_episodes: int = 5, floor: float = 0.05) -> np.ndarray:
+    """A time-varying stop level (FAIL-Detect's functional conformal band, on log u), one level per step (T,):
+    exp(m_t + c s_t), m_t and s_t the mean and std (at least `floor`) of log u at step t over the successful
+    episodes still running then, c the split-conformal level (`conformal_threshold`) of each success's largest
+    (log u - m_t) / s_t, so that a new successful episode crosses the band with probability <= alpha. Steps
+    where fewer than `min_episodes` successes still run keep the last band value; all inf (never stop) when the
+    successes are too few for the guarantee or for one step's statistics."""
+    logs = [np.log(np.maximum(np.asarray(t, dtype=float), 1e-12)) for t in success_traces if len(t)]
+    horizon = max((len(t) for t in logs), default=0)
+    if not logs or sum(len(t) > 0 for t in logs) < min_episodes:
+        return np.full(max(horizon, 1), np.inf)
+    mean, std = np.full(horizon, np.nan), np.full(horizon, np.nan)
+    for step in range(horizon):
+        x = [t[step] for t in logs if len(t) > step]
+        if len(x) >= min_episodes:
+            mean[step], std[step] = np.mean(x), max(float(np.std(x)), floor)
+    last = int(np.flatnonzero(~np.isnan(mean))[-1])
+    mean[last + 1 :], std[last + 1 :] = mean[last], std[last]
+    c = conformal_threshold([np.max((t - mean[: len(t)]) / std[: len(t)]) for t in logs], alpha)
+    return np.exp(mean + c * std) if np.isfinite(c) else np.full(horizon, np.inf)
+
+
 def frames_threshold(traces, u_thr: float, q: float) -> float:
     """u_thr x the q-quantile of u over every frame of these (successful) episodes: the judge's own query rule
     (u_thr x its held-out quantile) with an actor's successful rollouts in place of the held-out demos, which one

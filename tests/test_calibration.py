@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from lerobot_safari.calibration import conformal_threshold
+from lerobot_safari.calibration import conformal_band, conformal_threshold
 
 
 def test_conformal_threshold_is_the_right_order_statistic():
@@ -23,6 +23,24 @@ def test_conformal_threshold_keeps_false_stops_at_most_alpha():
     # Exact coverage gives P(exceed) = 1 - ceil((n+1)(1-alpha)) / (n+1) = 3/31 = 0.097; 3 standard errors.
     assert rate <= 3 / 31 + 3 * np.sqrt(0.1 * 0.9 / trials)
     assert rate > 0.05  # and it is not needlessly loose
+
+
+def test_the_conformal_band_follows_the_successes_step_by_step():
+    steps = np.arange(6)
+    # ten successes whose u grows with the step, k (1 + t) for k = 1..10: with alpha 0.1 the band is the
+    # highest of them at every step, 10 (1 + t) (the 10th of 10 z-scores, ceil(11 x 0.9) = 10)
+    successes = [k * (1.0 + steps) for k in range(1, 11)]
+    band = conformal_band(successes, alpha=0.1)
+    np.testing.assert_allclose(band, 10.0 * (1.0 + steps), rtol=1e-9)
+    # a constant level (the episode-max rule) at 60 would miss a failure at 30 on step 0; the band sees it
+    assert conformal_threshold([t.max() for t in successes], 0.1) == 60.0 and band[0] < 30.0
+    # shorter successes: steps where fewer than min_episodes still run keep the last band value
+    short = [k * (1.0 + steps[: 3 if k > 4 else 6]) for k in range(1, 11)]
+    band = conformal_band(short, alpha=0.1, min_episodes=5)
+    assert band[3] == band[4] == band[5] == band[2]
+    # too few successes for the guarantee (k > n) or for a step's statistics: never stop
+    assert np.isinf(conformal_band(successes[:5], alpha=0.1)).all()
+    assert np.isinf(conformal_band(successes[:4], alpha=0.5)).all()
 
 
 def test_per_step_reference_is_the_held_out_quantile_over_its_window():

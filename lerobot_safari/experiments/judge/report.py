@@ -17,7 +17,7 @@ import json
 
 import numpy as np
 
-from lerobot_safari.calibration import conformal_threshold
+from lerobot_safari.calibration import conformal_band, conformal_threshold
 from lerobot_safari.envs.factory import perturb_steps
 from lerobot_safari.experiments.judge.scores import SCORES
 from lerobot_safari.experiments.stats import auroc, defined_mean, mean_and_se, paired_summary, t_interval
@@ -29,7 +29,10 @@ SCORE_TITLES = {
     "knn": "distance to the nearest training state",
     "ensemble": "dynamics-ensemble disagreement on the actor's action",
     "chunk_shift": "the actor's chunk at t against its chunk at t−1 (action side)",
+    "u_band": "u over its time-varying conformal band (FAIL-Detect's rule)",
+    "two_key": "u and chunk_shift both over their levels (FIPER's rule)",
 }
+DERIVED_RULES = ("u_band", "two_key")  # stop rules built from the scores (`derived_rules`)
 ACTOR_TITLES = {"actor": "the LeRobot actor", "bc": "SAFARI's BC head (reference)"}
 
 
@@ -103,23 +106,62 @@ def analyze_seed(cfg, k: int, traces: dict) -> dict:
             ],
             "scores": {},
         }
+        judged = {}  # score -> (test traces, validation traces)
         for score in SCORES:
             key = f"{name}_test_{score}"
             if key not in traces or np.isnan(traces[key]).all():
                 continue  # a score this judge or actor has not, or traces stored before it existed
-            tests = rows(traces[f"{name}_test_{score}"])
-            validation = rows(traces[f"{name}_validation_{score}"])
+            judged[score] = rows(traces[key]), rows(traces[f"{name}_validation_{score}"])
+        judged.update(derived_rules(judged, ok_val, cfg.false_stop_rate))
+        for score, (tests, validation, *has_level) in judged.items():
             entry = {"auroc_max": auroc([t.max() for t in tests], failed)}
             for h in cfg.matched_horizons:
                 running = length >= h
                 entry[f"auroc_first_{h}"] = auroc([t[:h].max() for t in np.array(tests, dtype=object)[running]],
                                                   failed[running]) if running.any() else float("nan")  # fmt: skip
                 entry[f"running_at_{h}"] = int(running.sum())
-            threshold = conformal_threshold([v.max() for v, s in zip(validation, ok_val, strict=True) if s],
-                                            cfg.false_stop_rate)  # fmt: skip
+            # a derived rule's trace is its scores over their levels: it stops above 1 by construction
+            threshold = 1.0 if score in DERIVED_RULES else conformal_threshold(
+                [v.max() for v, s in zip(validation, ok_val, strict=True) if s], cfg.false_stop_rate)  # fmt: skip
             entry["stop"] = stop_metrics(tests, failed, no_return, threshold)
+            if has_level:  # a derived rule: its levels, not its 1, say whether it can stop
+                entry["stop"]["has_stop_level"] = has_level[0]
             actor["scores"][score] = entry
         out["actors"][name] = actor
+    return out
+
+
+def over_band(trace: np.ndarray, band: np.ndarray) -> np.ndarray:
+    """A trace over a per-step level (its last value for the steps past it): above 1 where the trace crosses."""
+    level = np.concatenate([band, np.full(max(0, len(trace) - len(band)), band[-1])])[: len(trace)]
+    return trace / level
+
+
+def derived_rules(judged: dict, ok_val: np.ndarray, alpha: float) -> dict:
+    """The stop rules built from the judge's scores, as (test, validation) traces of score / level (the rule
+    stops above 1) and whether its levels exist: u_band (u over its time-varying conformal band,
+    `calibration.conformal_band`: FAIL-Detect's rule) and two_key (FIPER's rule: u and the action side,
+    chunk_shift, each over its own conformal level, must both cross: the smaller of the two ratios). Every level
+    is set on the successful validation episodes, as u's is."""
+    out = {}
+    successes = {score: [v for v, s in zip(judged[score][1], ok_val, strict=True) if s] for score in judged}
+    if "u_bc" in judged:
+        tests, validation = judged["u_bc"]
+        band = conformal_band(successes["u_bc"], alpha)
+        out["u_band"] = (
+            [over_band(t, band) for t in tests],
+            [over_band(v, band) for v in validation],
+            bool(np.isfinite(band).any()),
+        )
+    if "u_bc" in judged and "chunk_shift" in judged:
+        levels = [
+            conformal_threshold([v.max() for v in successes[k]], alpha) for k in ("u_bc", "chunk_shift")
+        ]
+        pairs = [zip(judged["u_bc"][i], judged["chunk_shift"][i], strict=True) for i in (0, 1)]
+        out["two_key"] = (
+            *([np.minimum(a / levels[0], b / levels[1]) for a, b in pair] for pair in pairs),
+            bool(np.isfinite(levels).all()),
+        )
     return out
 
 
@@ -172,7 +214,7 @@ def write_report(
     )
     for name in cfg.actors:
         lines += ["", f"## {ACTOR_TITLES[name]} acting", "", header, "|" + "---|" * (header.count("|") - 1)]
-        for score in SCORES:
+        for score in SCORES + DERIVED_RULES:
             entries = [s["actors"][name]["scores"].get(score) for s in seeds]
             if any(e is None for e in entries):
                 continue
@@ -240,7 +282,7 @@ def plot(cfg, seeds: list[dict], path) -> None:
 
     fig, axes = plt.subplots(1, len(cfg.actors), figsize=(5 * len(cfg.actors), 3.6), squeeze=False)
     for ax, name in zip(axes[0], cfg.actors, strict=True):
-        for score in SCORES:
+        for score in SCORES + DERIVED_RULES:
             entries = [s["actors"][name]["scores"].get(score) for s in seeds]
             if any(e is None for e in entries):
                 continue
