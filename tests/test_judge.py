@@ -145,8 +145,10 @@ def test_the_study_scores_act_and_the_bc_head_with_every_score(study):
     assert json.dumps(seed, sort_keys=True) == json.dumps(summary["seeds"][0], sort_keys=True)
     for name in ("actor", "bc"):
         actor = seed["actors"][name]
-        # the judge has a dynamics ensemble: every score exists, but the BC head predicts no chunk to shift
-        assert set(actor["scores"]) == set(SCORES) - ({"chunk_shift"} if name == "bc" else set())
+        # the judge has a dynamics ensemble: every score and rule exists, but the BC head predicts no chunk to
+        # shift (so it has no second key either)
+        expected = set(SCORES) | {"u_band", "two_key"}
+        assert set(actor["scores"]) == expected - ({"chunk_shift", "two_key"} if name == "bc" else set())
         traces = np.load(cfg.output_dir / "traces_seed0.npz")
         failed = ~traces[f"{name}_test_success"].astype(bool)
         no_return, length = traces[f"{name}_test_no_return"], traces[f"{name}_test_length"]
@@ -154,8 +156,8 @@ def test_the_study_scores_act_and_the_bc_head_with_every_score(study):
         # the expert gets the episode's own steps left: a failure that ran its whole episode reaches a point
         # of no return inside it
         assert ((no_return >= 0) & (no_return <= length))[failed & (length == SPLIT.episode_length)].all()
-        for score, entry in actor["scores"].items():
-            stop, u = entry["stop"], traces[f"{name}_test_{score}"]
+        for score in set(SCORES) & set(actor["scores"]):  # the stored scores (the rules: hand-made tests)
+            stop, u = actor["scores"][score]["stop"], traces[f"{name}_test_{score}"]
             assert (stop["failures"], stop["successes"]) == (failed.sum(), (~failed).sum())
             warn = [np.flatnonzero(row > stop["threshold"]) for row in u]  # NaN past the end: never over
             in_time = [
