@@ -11,12 +11,13 @@ import torch
 from lerobot_safari.envs.configs import SafariFetchPickPlaceEnv
 from lerobot_safari.envs.experts import make_expert
 from lerobot_safari.experiments.judge import JudgeStudyConfig, run_judge_study
-from lerobot_safari.experiments.judge.report import derived_rules, first_crossing, stop_metrics
+from lerobot_safari.experiments.judge.report import derived_rules, stop_metrics
 from lerobot_safari.experiments.judge.rollout import expert_recovers, point_of_no_return, replay_env
 from lerobot_safari.experiments.judge.scores import SCORES
 from lerobot_safari.imagination import imagine_policy_rollout, imagined_uncertainty, intent_uncertainty
 from lerobot_safari.judge import nearest_distance
 from lerobot_safari.networks import SafariDenoisingAutoencoder, SafariDynamicsNet, SafariPolicyNet
+from lerobot_safari.replay import first_crossing
 
 REPO = Path(__file__).resolve().parents[1]
 SPLIT = SafariFetchPickPlaceEnv(perturb_steps=10, obs_layout="split")
@@ -115,17 +116,18 @@ def test_fipers_two_keys_stop_only_where_both_scores_cross_their_levels():
     validation_shift = [np.full(5, 0.1 * k) for k in range(1, 11)]  # chunk_shift level 1.0
     test_u = [np.array([1.0, 1.0, 20.0, 20.0, 20.0, 1.0]), np.array([20.0] * 6)]
     test_shift = [np.array([0.0, 0.0, 0.0, 0.0, 3.0, 3.0]), np.array([0.5] * 6)]
-    judged = {"u_bc": (test_u, validation_u), "chunk_shift": (test_shift, validation_shift)}
+    judged = {"u_bc": (test_u, validation_u, 10.0), "chunk_shift": (test_shift, validation_shift, 1.0)}
     rules = derived_rules(judged, ok, alpha=0.1)
-    tests, validation, has_level = rules["two_key"]
+    tests, validation, level = rules["two_key"]
     # u crosses at step 2, the action side at 4: the two keys turn together at 4; the second episode's
     # action side never crosses, so however high its u, no stop
-    assert [first_crossing(t, 1.0) for t in tests] == [4, None] and has_level
+    assert [first_crossing(t, level) for t in tests] == [4, None] and level == 1.0
     assert all(first_crossing(v, 1.0) is None for v in validation)  # no success crosses its own levels
     band_tests, _, band_level = rules["u_band"]
-    assert band_level and [first_crossing(t, 1.0) for t in band_tests] == [2, 0]
-    few = np.arange(10) < 3  # three successes: too few for a 0.1 level, neither rule can stop
-    assert not any(rule[2] for rule in derived_rules(judged, few, alpha=0.1).values())
+    assert band_level == 1.0 and [first_crossing(t, 1.0) for t in band_tests] == [2, 0]
+    few = np.arange(10) < 3  # three successes: no 0.1 level for u (or its band), neither rule can stop
+    judged["u_bc"] = test_u, validation_u, float("inf")
+    assert all(np.isinf(rule[2]) for rule in derived_rules(judged, few, alpha=0.1).values())
 
 
 @pytest.fixture(scope="module")

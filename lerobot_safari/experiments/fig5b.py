@@ -43,6 +43,7 @@ from lerobot_safari.evaluation import rollout_policy
 from lerobot_safari.experiments.made_by import made_by
 from lerobot_safari.experiments.seeds import seed_policy
 from lerobot_safari.experiments.stats import auroc, defined_mean, defined_std, mean_and_se, t_interval
+from lerobot_safari.replay import first_crossing
 from lerobot_safari.seeds import VALIDATION_SEED_START
 from lerobot_safari.training import load_frames
 
@@ -112,12 +113,6 @@ def best_f1(max_u: list[float], failed: list[bool]) -> float:
     return max(
         [never] + [2 * np.sum((scores > c) & failed) / (np.sum(scores > c) + failed.sum()) for c in scores]
     )
-
-
-def first_crossing(u: np.ndarray, threshold: float) -> int | None:
-    """The first step with u above the threshold (the predicted failure), or None."""
-    over = np.flatnonzero(u > threshold)
-    return int(over[0]) if len(over) else None
 
 
 def step_scale(validation_traces: list[np.ndarray]) -> np.ndarray:

@@ -21,6 +21,7 @@ from lerobot_safari.calibration import conformal_band, conformal_threshold
 from lerobot_safari.envs.factory import perturb_steps
 from lerobot_safari.experiments.judge.scores import SCORES
 from lerobot_safari.experiments.stats import auroc, defined_mean, mean_and_se, paired_summary, t_interval
+from lerobot_safari.replay import first_crossing
 
 SCORE_TITLES = {
     "u_bc": "u along the judge's BC head (T steps; the guard's score)",
@@ -38,11 +39,6 @@ ACTOR_TITLES = {"actor": "the LeRobot actor", "bc": "SAFARI's BC head (reference
 
 def rows(array: np.ndarray) -> list[np.ndarray]:
     return [row[~np.isnan(row)].astype(float) for row in array]
-
-
-def first_crossing(trace: np.ndarray, threshold: float) -> int | None:
-    over = np.flatnonzero(trace > threshold)
-    return int(over[0]) if len(over) else None
 
 
 def stop_metrics(
@@ -106,26 +102,24 @@ def analyze_seed(cfg, k: int, traces: dict) -> dict:
             ],
             "scores": {},
         }
-        judged = {}  # score -> (test traces, validation traces)
+        judged = {}  # score or rule -> (test traces, validation traces, its stop level)
         for score in SCORES:
             key = f"{name}_test_{score}"
             if key not in traces or np.isnan(traces[key]).all():
                 continue  # a score this judge or actor has not, or traces stored before it existed
-            judged[score] = rows(traces[key]), rows(traces[f"{name}_validation_{score}"])
+            tests, validation = rows(traces[key]), rows(traces[f"{name}_validation_{score}"])
+            level = conformal_threshold([v.max() for v, s in zip(validation, ok_val, strict=True) if s],
+                                        cfg.false_stop_rate)  # fmt: skip
+            judged[score] = tests, validation, level
         judged.update(derived_rules(judged, ok_val, cfg.false_stop_rate))
-        for score, (tests, validation, *has_level) in judged.items():
+        for score, (tests, _, threshold) in judged.items():
             entry = {"auroc_max": auroc([t.max() for t in tests], failed)}
             for h in cfg.matched_horizons:
                 running = length >= h
                 entry[f"auroc_first_{h}"] = auroc([t[:h].max() for t in np.array(tests, dtype=object)[running]],
                                                   failed[running]) if running.any() else float("nan")  # fmt: skip
                 entry[f"running_at_{h}"] = int(running.sum())
-            # a derived rule's trace is its scores over their levels: it stops above 1 by construction
-            threshold = 1.0 if score in DERIVED_RULES else conformal_threshold(
-                [v.max() for v, s in zip(validation, ok_val, strict=True) if s], cfg.false_stop_rate)  # fmt: skip
             entry["stop"] = stop_metrics(tests, failed, no_return, threshold)
-            if has_level:  # a derived rule: its levels, not its 1, say whether it can stop
-                entry["stop"]["has_stop_level"] = has_level[0]
             actor["scores"][score] = entry
         out["actors"][name] = actor
     return out
@@ -138,30 +132,22 @@ def over_band(trace: np.ndarray, band: np.ndarray) -> np.ndarray:
 
 
 def derived_rules(judged: dict, ok_val: np.ndarray, alpha: float) -> dict:
-    """The stop rules built from the judge's scores, as (test, validation) traces of score / level (the rule
-    stops above 1) and whether its levels exist: u_band (u over its time-varying conformal band,
-    `calibration.conformal_band`: FAIL-Detect's rule) and two_key (FIPER's rule: u and the action side,
-    chunk_shift, each over its own conformal level, must both cross: the smaller of the two ratios). Every level
-    is set on the successful validation episodes, as u's is."""
+    """The stop rules built from the judge's scores (`judged`: score -> (test, validation traces, level)), each
+    as (test, validation) traces of score / level with its own level, 1 (inf when a level it needs is missing):
+    u_band (u over its time-varying conformal band, `calibration.conformal_band`: FAIL-Detect's rule) and
+    two_key (FIPER's rule: u and the action side, chunk_shift, each over its own conformal level, must both
+    cross: the smaller of the two ratios). Every level is set on the successful validation episodes."""
     out = {}
-    successes = {score: [v for v, s in zip(judged[score][1], ok_val, strict=True) if s] for score in judged}
     if "u_bc" in judged:
-        tests, validation = judged["u_bc"]
-        band = conformal_band(successes["u_bc"], alpha)
-        out["u_band"] = (
-            [over_band(t, band) for t in tests],
-            [over_band(v, band) for v in validation],
-            bool(np.isfinite(band).any()),
-        )
+        tests, validation, _ = judged["u_bc"]
+        band = conformal_band([v for v, s in zip(validation, ok_val, strict=True) if s], alpha)
+        level = 1.0 if np.isfinite(band).any() else float("inf")
+        out["u_band"] = [over_band(t, band) for t in tests], [over_band(v, band) for v in validation], level
     if "u_bc" in judged and "chunk_shift" in judged:
-        levels = [
-            conformal_threshold([v.max() for v in successes[k]], alpha) for k in ("u_bc", "chunk_shift")
-        ]
-        pairs = [zip(judged["u_bc"][i], judged["chunk_shift"][i], strict=True) for i in (0, 1)]
-        out["two_key"] = (
-            *([np.minimum(a / levels[0], b / levels[1]) for a, b in pair] for pair in pairs),
-            bool(np.isfinite(levels).all()),
-        )
+        (u_tests, u_val, u_level), (c_tests, c_val, c_level) = judged["u_bc"], judged["chunk_shift"]
+        keys = [[np.minimum(a / u_level, b / c_level) for a, b in zip(u, c, strict=True)]
+                for u, c in ((u_tests, c_tests), (u_val, c_val))]  # fmt: skip
+        out["two_key"] = (*keys, 1.0 if np.isfinite([u_level, c_level]).all() else float("inf"))
     return out
 
 
