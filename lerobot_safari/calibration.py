@@ -182,14 +182,27 @@ def failure_features(u, columns: tuple[str, ...] = FAILURE_FEATURES):
 
 
 def fit_failure_model(traces, failed, columns: tuple[str, ...] = FAILURE_FEATURES, l2: float = 1e-3) -> dict:
-    """P(episode fails | u trace up to t): logistic regression on every step of every episode, labelled with
-    its episode's outcome; standardized features, L2 penalty, L-BFGS from zero (deterministic)."""
+    """P(episode fails | u trace up to t): `fit_logistic` on the `failure_features` of every step."""
     if len(traces) != len(failed) or not len(traces):
         raise ValueError(f"need one outcome per trace, got {len(traces)} traces and {len(failed)} outcomes")
+    return {
+        "columns": list(columns),
+        **fit_logistic([failure_features(u, columns) for u in traces], failed, l2),
+    }
+
+
+def fit_logistic(features, failed, l2: float) -> dict:
+    """Logistic regression of each episode's outcome on every step's features (one (steps, F) array per
+    episode, every step labelled with its episode's outcome); standardized features, L2 penalty, L-BFGS from
+    zero (deterministic)."""
+    if len(features) != len(failed) or not len(features):
+        raise ValueError(
+            f"need one outcome per episode, got {len(features)} episodes and {len(failed)} outcomes"
+        )
     if len({bool(f) for f in failed}) < 2:
         raise ValueError("fitting a failure model needs validation episodes of both outcomes, got one")
-    x = np.concatenate([failure_features(u, columns) for u in traces])
-    y = np.concatenate([np.full(len(u), float(f)) for u, f in zip(traces, failed, strict=True)])
+    x = np.concatenate(features)
+    y = np.concatenate([np.full(len(f), float(o)) for f, o in zip(features, failed, strict=True)])
     mean, std = x.mean(0), x.std(0) + 1e-6
     xt = torch.tensor((x - mean) / std)
     yt = torch.tensor(y)
@@ -205,7 +218,6 @@ def fit_failure_model(traces, failed, columns: tuple[str, ...] = FAILURE_FEATURE
 
     opt.step(closure)
     return {
-        "columns": list(columns),
         "mean": mean.tolist(),
         "std": std.tolist(),
         "weights": w.detach().tolist(),
@@ -213,10 +225,60 @@ def fit_failure_model(traces, failed, columns: tuple[str, ...] = FAILURE_FEATURE
     }
 
 
+def logistic_logits(model: dict, x: np.ndarray) -> np.ndarray:
+    """A `fit_logistic` model's log-odds of failure at every row of x (steps, F), (steps,)."""
+    return (x - np.asarray(model["mean"])) / np.asarray(model["std"]) @ np.asarray(model["weights"]) + model[
+        "bias"
+    ]
+
+
+# The judge's learned failure predictor (issue: a predictor trained on the actor's own labelled rollouts): per
+# score, its log and the running max of its log so far, and the step; fixed before any run: clip, L2, folds.
+SCORE_FEATURE_CLIP = (1e-6, 1e6)
+FAILURE_PREDICTOR_L2 = 1e-2
+FAILURE_PREDICTOR_FOLDS = 2
+
+
+def score_features(traces: list[np.ndarray]) -> np.ndarray:
+    """The features at every step of one episode from its score traces (each (steps,)), (steps, 2 x scores + 1):
+    per score log x_t and max_{t'<=t} log x_t' (x clipped to `SCORE_FEATURE_CLIP`: a 0 or an overflow stays
+    finite), then t. Each uses steps 0..t only, so the predictor runs online."""
+    logs = [np.log(np.clip(np.asarray(t, dtype=np.float64), *SCORE_FEATURE_CLIP)) for t in traces]
+    columns = [c for x in logs for c in (x, np.maximum.accumulate(x))]
+    return np.stack([*columns, np.arange(len(logs[0]), dtype=np.float64)], axis=1)
+
+
+def cross_fit_failure_logits(
+    validation: list[np.ndarray],
+    failed,
+    tests: list[np.ndarray],
+    l2: float = FAILURE_PREDICTOR_L2,
+    folds: int = FAILURE_PREDICTOR_FOLDS,
+) -> tuple[list[np.ndarray], list[np.ndarray]]:
+    """A failure predictor fit on validation episodes (`score_features` arrays, outcomes `failed`), scored on
+    episodes it was not fit on: episode i of the validation falls in fold i mod `folds`; each fold's logits come
+    from the model fit on the other folds (so a level set on them is a conformal level on unseen episodes), and
+    a test episode's logits are the mean of the fold models'. Returns (validation logits, test logits); all inf
+    (never a level) when some fold's complement lacks an outcome."""
+    failed = np.asarray(failed, dtype=bool)
+    fold = np.arange(len(validation)) % folds
+    val_out: list = [None] * len(validation)
+    test_out = [np.zeros(len(t)) for t in tests]
+    for f in range(folds):
+        fit = np.flatnonzero(fold != f)
+        if len(set(failed[fit].tolist())) < 2:
+            return [np.full(len(v), np.inf) for v in validation], [np.full(len(t), np.inf) for t in tests]
+        model = fit_logistic([validation[i] for i in fit], failed[fit], l2)
+        for i in np.flatnonzero(fold == f):
+            val_out[i] = logistic_logits(model, validation[i])
+        for j, t in enumerate(tests):
+            test_out[j] += logistic_logits(model, t) / folds
+    return val_out, test_out
+
+
 def failure_logits(model: dict, u):
     """The model's log-odds of failure at every step of a u trace, (steps,)."""
-    x = (failure_features(u, tuple(model["columns"])) - np.asarray(model["mean"])) / np.asarray(model["std"])
-    return x @ np.asarray(model["weights"]) + model["bias"]
+    return logistic_logits(model, failure_features(u, tuple(model["columns"])))
 
 
 def best_alarm_threshold(scores, failed) -> float:

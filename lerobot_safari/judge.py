@@ -12,6 +12,8 @@ Scores of the current state s_t, each (B,) and NaN-free (an overflow is inf, the
     ensemble  the judge's dynamics ensemble disagreeing on the actor's action: a control
     chunk_shift  the actor's chunk predicted at t against the one it predicted at t-1, over their overlap (action
               side: Sentinel's temporal consistency, FIPER's action key): a peer's score
+    rnd       random network distillation on the judge-normalized s_t: a predictor fit to a frozen random
+              network on the training states errs where states are novel (FIPER's observation key): a peer's score
 
 Levels: `level(factor, reference)` = factor x reference, the query (u_thr) and the paper's stop (failure_factor);
 the conformal stop is `calibration.conformal_threshold` of validation episodes. Every threshold in the project is
@@ -21,7 +23,7 @@ made by one of the two.
 import logging
 
 import torch
-from torch import Tensor
+from torch import Tensor, nn
 
 from lerobot_safari.calibration import level, reference_level
 from lerobot_safari.imagination import (
@@ -31,12 +33,21 @@ from lerobot_safari.imagination import (
     imagined_uncertainty_cpu,
     intent_uncertainty,
 )
+from lerobot_safari.networks import mlp
 
-__all__ = ["SCORES", "STEP_SCORES", "SafariJudge", "StickyStop", "level", "safe_action"]
+__all__ = [
+    "SCORES",
+    "STEP_SCORES",
+    "RandomNetworkDistillation",
+    "SafariJudge",
+    "StickyStop",
+    "level",
+    "safe_action",
+]
 
-SCORES = ("u", "u_now", "intent", "knn", "ensemble", "chunk_shift")
+SCORES = ("u", "u_now", "intent", "knn", "ensemble", "chunk_shift", "rnd")
 # The scores a guard can stop on at every step with nothing but the judge's folder and the actor's outputs
-# (knn needs the judge's training states, which a guard folder does not hold).
+# (knn needs the judge's training states and rnd a network fit on them, which a guard folder does not hold).
 STEP_SCORES = ("u", "u_now", "intent", "ensemble", "chunk_shift")
 SAFE_ACTIONS = ("zero", "hold")
 
@@ -72,6 +83,43 @@ def nearest_distance(states: Tensor, reference: Tensor, chunk: int = 4096) -> Te
         [torch.cdist(states, reference[i : i + chunk]).min(dim=-1).values[:, None]
          for i in range(0, len(reference), chunk)], dim=1,
     ).min(dim=1).values  # fmt: skip
+
+
+def distillation_error(predictor: nn.Module, target: nn.Module, state: Tensor) -> Tensor:
+    """Random network distillation's novelty: the squared error of the predictor against the frozen random
+    target network at s_t (B, D), averaged over the target's outputs, (B,)."""
+    return (predictor(state) - target(state)).pow(2).mean(dim=-1)
+
+
+class RandomNetworkDistillation(nn.Module):
+    """The rnd score's two networks on judge-normalized states: a frozen random `target` and a `predictor`
+    trained to match it on the training states (`fit`); novel states keep a large error (Burda et al. 2019)."""
+
+    def __init__(self, state_dim: int, hidden_dims: list[int], out_dim: int, seed: int):
+        super().__init__()
+        with torch.random.fork_rng():
+            torch.manual_seed(seed)
+            self.target = mlp(state_dim, hidden_dims, out_dim).requires_grad_(False)
+            self.predictor = mlp(state_dim, hidden_dims, out_dim)
+
+    def fit(self, states: Tensor, steps: int, batch_size: int, lr: float, seed: int) -> list[float]:
+        """Train the predictor on the training states (N, D) by Adam; its losses, one per step."""
+        generator = torch.Generator().manual_seed(seed)
+        opt = torch.optim.Adam(self.predictor.parameters(), lr=lr)
+        losses = []
+        with torch.enable_grad():
+            for _ in range(steps):
+                batch = states[torch.randint(len(states), (batch_size,), generator=generator)]
+                loss = distillation_error(self.predictor, self.target, batch).mean()
+                opt.zero_grad()
+                loss.backward()
+                opt.step()
+                losses.append(float(loss.detach()))
+        return losses
+
+    @torch.no_grad()
+    def forward(self, state: Tensor) -> Tensor:
+        return distillation_error(self.predictor, self.target, state)
 
 
 def ensemble_disagreement(members: list, batch: dict) -> Tensor:
@@ -191,6 +239,11 @@ class SafariJudge:
         n = self._owner.normalized_action
         return fail_safe(chunk_shift(n(chunk), n(previous_chunk)))
 
+    @torch.no_grad()
+    def rnd(self, state: Tensor, rnd: RandomNetworkDistillation) -> Tensor:
+        """The rnd score of s_t (B, state_dim) by networks fit on the judge's training states, (B,)."""
+        return fail_safe(rnd(state))
+
     def score(
         self,
         name: str,
@@ -200,11 +253,12 @@ class SafariJudge:
         chunk: Tensor | None = None,
         reference_states: Tensor | None = None,
         previous_chunk: Tensor | None = None,
+        rnd: RandomNetworkDistillation | None = None,
     ) -> Tensor:
         """One named score of `SCORES` at s_t, (B,). `action` / `chunk` (raw) are the actor's: `ensemble` needs the
         action, `intent` the chunk (None: the judge's own BC head acts, and intent is u), `chunk_shift` the chunk
         and the one before (`previous_chunk`, None at an episode's first step); `knn` needs the reference
-        states."""
+        states, `rnd` its networks fit on them (`RandomNetworkDistillation`)."""
         if name == "u":
             return self.u(state)
         if name == "u_now":
@@ -223,17 +277,22 @@ class SafariJudge:
             if chunk is None:
                 raise ValueError("the chunk_shift score needs the actor's predicted chunk (chunk=...)")
             return self.chunk_shift(chunk, previous_chunk)
+        if name == "rnd":
+            if rnd is None:
+                raise ValueError("the rnd score needs networks fit on the judge's training states (rnd=...)")
+            return self.rnd(state, rnd)
         raise ValueError(f"unknown score {name!r}; the judge's scores: {SCORES}")
 
     def scores(self, state: Tensor, **inputs) -> dict[str, Tensor]:
         """Every score of `SCORES` at s_t (knn only with reference_states, ensemble only with action, chunk_shift
-        only with chunk)."""
+        only with chunk, rnd only with rnd)."""
         names = [
             n
             for n in SCORES
             if (n != "knn" or inputs.get("reference_states") is not None)
             and (n != "ensemble" or inputs.get("action") is not None)
             and (n != "chunk_shift" or inputs.get("chunk") is not None)
+            and (n != "rnd" or inputs.get("rnd") is not None)
         ]
         return {n: self.score(n, state, **inputs) for n in names}
 

@@ -105,6 +105,13 @@ class JudgeStudyConfig(ActorStudyConfig):
         default_factory=lambda: SafariConfig(device="cpu", beta=0.0, dynamics_ensemble_size=3)
     )
     n_validation: int = 50
+    # The rnd score's networks (a peer's observation-side novelty), fit on the judge-normalized training states
+    # after the judge trains: a frozen random target and a predictor of the same shape.
+    rnd_hidden_dims: list[int] = field(default_factory=lambda: [128, 128])
+    rnd_out_dim: int = 32
+    rnd_steps: int = 2000
+    rnd_batch_size: int = 256
+    rnd_lr: float = 1e-3
     # At most this share of the successful validation episodes crosses the conformal stop threshold.
     false_stop_rate: float = 0.1
     # Matched horizons: scores over the first k steps, among the episodes still running at step k.
@@ -120,14 +127,14 @@ class JudgeStudyConfig(ActorStudyConfig):
     # Seeds whose ACT also runs through LeRobot's own commands: safari-guard (its conformal stop from the
     # validation starts 3000+, which are seed 0's) and unpatched lerobot-eval, alone and guarded.
     lerobot_eval_seeds: list[int] = field(default_factory=lambda: [0])
-    output_dir: Path | None = (
-        None  # default docs/results/judge/<env type> (tune: docs/results/judge_tune/...)
-    )
+    # The results' folder: docs/results/<results_name>/<env type> (tune: docs/results/<results_name>_tune/...).
+    results_name: str = "judge"
+    output_dir: Path | None = None  # set: that folder instead
     work_dir: Path = Path("outputs/judge")
 
     def __post_init__(self):
         if self.output_dir is None:
-            folder = "judge_tune" if self.tune else "judge"
+            folder = f"{self.results_name}_tune" if self.tune else self.results_name
             self.output_dir = Path("docs/results") / folder / self.env.type
         self.output_dir, self.work_dir = Path(self.output_dir), Path(self.work_dir)
         super().__post_init__()
@@ -136,5 +143,11 @@ class JudgeStudyConfig(ActorStudyConfig):
         unknown = sorted(set(self.actors) - {"actor", "bc"})
         if unknown or not self.actors:
             raise ValueError(f"actors must be a non-empty subset of ['actor', 'bc'], got {self.actors}")
+        outside = sorted(set(self.lerobot_eval_seeds) - set(self.seeds()))
+        if outside:
+            raise ValueError(
+                f"lerobot_eval_seeds {outside} are not among this run's seeds {self.seeds()} (set "
+                "lerobot_eval_seeds to some of them, or [] for none)"
+            )
         if self.n_validation < 1:
             raise ValueError(f"n_validation must be >= 1, got {self.n_validation}")

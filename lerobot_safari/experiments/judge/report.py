@@ -17,7 +17,12 @@ import json
 
 import numpy as np
 
-from lerobot_safari.calibration import conformal_band, conformal_threshold
+from lerobot_safari.calibration import (
+    conformal_band,
+    conformal_threshold,
+    cross_fit_failure_logits,
+    score_features,
+)
 from lerobot_safari.envs.factory import perturb_steps
 from lerobot_safari.experiments.judge.scores import SCORES
 from lerobot_safari.experiments.stats import auroc, defined_mean, mean_and_se, paired_summary, t_interval
@@ -32,8 +37,10 @@ SCORE_TITLES = {
     "chunk_shift": "the actor's chunk at t against its chunk at t−1 (action side)",
     "u_band": "u over its time-varying conformal band (FAIL-Detect's rule)",
     "two_key": "u and chunk_shift both over their levels (FIPER's rule)",
+    "rnd": "random network distillation on the judge's state (observation side)",
+    "learned": "a failure predictor learned from the actor's labelled validation rollouts (every score)",
 }
-DERIVED_RULES = ("u_band", "two_key")  # stop rules built from the scores (`derived_rules`)
+DERIVED_RULES = ("u_band", "two_key", "learned")  # stop rules built from the scores (`derived_rules`)
 ACTOR_TITLES = {"actor": "the LeRobot actor", "bc": "SAFARI's BC head (reference)"}
 
 
@@ -136,8 +143,18 @@ def derived_rules(judged: dict, ok_val: np.ndarray, alpha: float) -> dict:
     as (test, validation) traces of score / level with its own level, 1 (inf when a level it needs is missing):
     u_band (u over its time-varying conformal band, `calibration.conformal_band`: FAIL-Detect's rule) and
     two_key (FIPER's rule: u and the action side, chunk_shift, each over its own conformal level, must both
-    cross: the smaller of the two ratios). Every level is set on the successful validation episodes."""
+    cross: the smaller of the two ratios), and learned (a logistic failure predictor on every score's
+    `score_features`, fit on the validation episodes of both outcomes and scored on episodes it was not fit on,
+    `calibration.cross_fit_failure_logits`: its level conformal on the successes' out-of-fold logits). Every
+    level is set on the validation episodes."""
     out = {}
+    base = [score for score in SCORES if score in judged]
+    if base:
+        features = [[score_features([judged[s][split][i] for s in base]) for i in range(len(judged[base[0]][split]))]
+                    for split in (0, 1)]  # fmt: skip
+        test_logits, val_logits = cross_fit_failure_logits(features[1], ~ok_val, features[0])[::-1]
+        level = conformal_threshold([v.max() for v, s in zip(val_logits, ok_val, strict=True) if s], alpha)
+        out["learned"] = test_logits, val_logits, level
     if "u_bc" in judged:
         tests, validation, _ = judged["u_bc"]
         band = conformal_band([v for v, s in zip(validation, ok_val, strict=True) if s], alpha)

@@ -31,6 +31,7 @@ from lerobot_safari.experiments.made_by import made_by
 from lerobot_safari.experiments.seeds import seed_policy
 from lerobot_safari.experiments.workers import cpu_kernels, init_worker
 from lerobot_safari.hub import write_policy_folder
+from lerobot_safari.judge import RandomNetworkDistillation
 from lerobot_safari.record.roles import Actor, BCHeadActor
 from lerobot_safari.training import load_frames
 
@@ -94,6 +95,13 @@ def failure_traces(cfg: JudgeStudyConfig, name: str, results: list[dict], replay
     }
 
 
+def fit_rnd(cfg: JudgeStudyConfig, train_states, seed: int) -> RandomNetworkDistillation:
+    """The rnd score's networks for one seed, fit on its judge's training states."""
+    rnd = RandomNetworkDistillation(train_states.shape[-1], cfg.rnd_hidden_dims, cfg.rnd_out_dim, seed=seed)
+    rnd.fit(train_states, cfg.rnd_steps, cfg.rnd_batch_size, cfg.rnd_lr, seed=seed)
+    return rnd
+
+
 def simulate_seed(cfg: JudgeStudyConfig, k: int) -> dict[str, np.ndarray]:
     """Train seed k's actor and judge, roll out every actor with every score, and return the traces."""
     from lerobot_safari.modeling_safari_guard import load_part
@@ -110,6 +118,7 @@ def simulate_seed(cfg: JudgeStudyConfig, k: int) -> dict[str, np.ndarray]:
     t_judge = time.time() - start
     train_frames = load_frames(REPO_ID, root / "demos", trained.train_episodes, judge.config, judge_pre)
     train_states = judge.policy_state(train_frames).detach()
+    rnd = fit_rnd(cfg, train_states, seed=k)
     out: dict[str, np.ndarray] = {}
     actors = {}
     if "actor" in cfg.actors:
@@ -128,7 +137,7 @@ def simulate_seed(cfg: JudgeStudyConfig, k: int) -> dict[str, np.ndarray]:
     try:
         for name, actor in actors.items():
             for split, seeds in (("test", test_starts), ("validation", validation_starts)):
-                results = scored_rollouts(actor, judge, judge_pre, train_states, cfg.env, seeds, envs)
+                results = scored_rollouts(actor, judge, judge_pre, train_states, cfg.env, seeds, envs, rnd)
                 out.update(episode_traces(f"{name}_{split}", results))
                 if split == "test":
                     out.update(failure_traces(cfg, name, results, replay))

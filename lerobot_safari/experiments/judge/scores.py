@@ -8,17 +8,20 @@ knn       knn      the distance from s_t to the nearest training state (judge-no
 ensemble  ensemble the disagreement of the judge's dynamics ensemble on the actor's action: the other control
 chunk_shift  chunk_shift  the actor's chunk at t against its chunk at t-1 over their overlap: a peer's action-side
           score (traces stored before it was added lack it; the report leaves it out there)
+rnd       rnd      random network distillation on the judge-normalized s_t (networks fit on the training states):
+          a peer's observation-side novelty (FIPER's observation key; likewise absent from older traces)
 """
 
 import torch
 from torch import Tensor
 
+from lerobot_safari.judge import RandomNetworkDistillation
 from lerobot_safari.modeling_safari import SafariPolicy
 
 # The stored traces' names of the judge's scores (the raw files' schema, kept so that every stored study reads).
 STORED_NAMES = {
     "u_bc": "u", "u_now": "u_now", "u_intent": "intent", "knn": "knn", "ensemble": "ensemble",
-    "chunk_shift": "chunk_shift",
+    "chunk_shift": "chunk_shift", "rnd": "rnd",
 }  # fmt: skip
 SCORES = tuple(STORED_NAMES)
 
@@ -31,9 +34,11 @@ def judge_scores(
     intent: Tensor | None,
     train_states: Tensor,
     previous_intent: Tensor | None = None,
+    rnd: RandomNetworkDistillation | None = None,
 ) -> dict[str, Tensor]:
     """Every score of `SCORES` at s_t, each (B,), NaN-free (an overflow is inf; `ensemble` is NaN, absent, for a
-    judge of one dynamics network; `chunk_shift` NaN for the judge's own BC head, which predicts no chunk).
+    judge of one dynamics network; `chunk_shift` NaN for the judge's own BC head, which predicts no chunk; `rnd`
+    NaN without its networks).
 
     Args:
         state: (B, state_dim) the judge's s_t.
@@ -42,16 +47,18 @@ def judge_scores(
             head (then u_intent is u_bc).
         train_states: (N, state_dim) the judge's states of its training frames.
         previous_intent: (B, H, A) the actor's chunk of the step before (None at the episodes' first step).
+        rnd: the rnd score's networks, fit on `train_states` (None: no rnd score).
     """
     inputs = {
         "action": action,
         "chunk": intent,
         "reference_states": train_states,
         "previous_chunk": previous_intent,
+        "rnd": rnd,
     }
     return {
         stored: torch.full(state.shape[:-1], float("nan"))
-        if name == "chunk_shift" and intent is None
+        if (name == "chunk_shift" and intent is None) or (name == "rnd" and rnd is None)
         else judge.judge.score(name, state, **inputs)
         for stored, name in STORED_NAMES.items()
     }
