@@ -11,7 +11,7 @@ import torch
 from lerobot_safari.envs.configs import SafariFetchPickPlaceEnv
 from lerobot_safari.envs.experts import make_expert
 from lerobot_safari.experiments.judge import JudgeStudyConfig, run_judge_study
-from lerobot_safari.experiments.judge.report import derived_rules, stop_metrics
+from lerobot_safari.experiments.judge.report import choose_judge, derived_rules, stop_metrics
 from lerobot_safari.experiments.judge.rollout import expert_recovers, point_of_no_return, replay_env
 from lerobot_safari.experiments.judge.scores import SCORES
 from lerobot_safari.imagination import imagine_policy_rollout, imagined_uncertainty, intent_uncertainty
@@ -130,6 +130,77 @@ def test_fipers_two_keys_stop_only_where_both_scores_cross_their_levels():
     assert all(np.isinf(rule[2]) for rule in derived_rules(judged, few, alpha=0.1).values())
 
 
+def test_rnd_is_zero_where_the_predictor_is_the_target_and_learns_the_training_states():
+    from lerobot_safari.judge import RandomNetworkDistillation, distillation_error
+
+    rnd = RandomNetworkDistillation(4, [16], 8, seed=0)
+    states = torch.randn(64, 4, generator=torch.Generator().manual_seed(0))
+    rnd.predictor.load_state_dict(rnd.target.state_dict())
+    assert torch.equal(rnd(states), torch.zeros(64))
+    x = torch.ones(1, 4)  # by hand: the mean squared difference over the outputs
+    with torch.no_grad():
+        rnd.predictor[-1].bias += 0.5
+    assert distillation_error(rnd.predictor, rnd.target, x).item() == pytest.approx(0.25)
+    fresh = RandomNetworkDistillation(4, [16], 8, seed=1)
+    before = fresh(states).mean()
+    losses = fresh.fit(states, steps=300, batch_size=32, lr=1e-2, seed=0)
+    assert (
+        losses[-1] < losses[0] and fresh(states).mean() < before / 10
+    )  # the training states become familiar
+    assert fresh(states + 5.0).mean() > 10 * fresh(states).mean()  # far states stay novel
+
+
+def test_the_learned_failure_predictor_scores_each_validation_episode_by_a_model_not_fit_on_it():
+    from lerobot_safari.calibration import cross_fit_failure_logits, score_features
+
+    rng = np.random.default_rng(0)
+    failed = np.arange(20) % 5 == 0  # 4 failures in 20, two in each fold
+    u = [rng.uniform(1, 2, 12) * (10.0 if f else 1.0) for f in failed]  # failures run 10x higher
+    features = [score_features([x]) for x in u]
+    assert features[0].shape == (12, 3) and np.allclose(features[0][:, 0], np.log(u[0]))
+    assert np.allclose(features[0][:, 1], np.maximum.accumulate(np.log(u[0]))) and features[0][-1, 2] == 11
+    assert np.isfinite(score_features([np.array([0.0, np.inf])])).all()  # a 0 or an overflow stays finite
+    validation, tests = cross_fit_failure_logits(features, failed, features[:2])
+    peaks = np.array([v.max() for v in validation])
+    assert peaks[failed].min() > peaks[~failed].max()  # out of fold, every failure above every success
+    # out of fold: episode 0's logits come from the model fit on the other fold alone, not on itself
+    changed = [f.copy() for f in features]
+    changed[0] = changed[0] * 0 + 50.0
+    again, _ = cross_fit_failure_logits(changed, failed, features[:2])
+    assert all(np.array_equal(again[i], validation[i]) for i in range(2, 20, 2))  # its own fold: unchanged
+    one_outcome = failed & (np.arange(20) % 2 == 0)  # every failure in fold 0: fold 1's model sees none
+    val, test = cross_fit_failure_logits(features, one_outcome, features[:1])
+    assert all(np.isinf(v).all() for v in val) and np.isinf(test[0]).all()
+
+
+def test_the_committed_rule_picks_the_best_auroc_among_judges_that_keep_their_false_stops():
+    def seed(k, scores):
+        return {"seed": k, "actors": {"actor": {"scores": {
+            name: {"auroc_first_20": a, "stop": {"false_stops": f}} for name, (a, f) in scores.items()}}}}  # fmt: skip
+
+    seeds = [
+        seed(
+            0,
+            {"u_bc": (0.70, 0.05), "u_band": (0.95, 0.30), "two_key": (0.80, 0.10), "learned": (0.84, 0.10)},
+        ),
+        seed(
+            1,
+            {"u_bc": (0.72, 0.05), "u_band": (0.95, 0.30), "two_key": (0.82, 0.10), "learned": (0.82, 0.18)},
+        ),
+    ]
+    choice = choose_judge(seeds, false_stop_rate=0.1)
+    # u_band has the best AUROC but stops 30 % of successes (> 0.1 + 0.05): out; learned (0.83, 0.14) is
+    # 0.02 ahead of two_key (0.81), more than the 0.01 tie: learned
+    assert choice["chosen"] == "learned" and choice["seeds"] == [0, 1]
+    assert choice["candidates"]["learned"] == pytest.approx({"auroc": 0.83, "false_stops": 0.14})
+    seeds[0]["actors"]["actor"]["scores"]["two_key"]["auroc_first_20"] = 0.83  # two_key 0.825: within the tie
+    assert choose_judge(seeds, false_stop_rate=0.1)["chosen"] == "two_key"  # the earlier candidate
+    for s in seeds:  # no candidate keeps its false stops: u_bc, the incumbent
+        for e in s["actors"]["actor"]["scores"].values():
+            e["stop"]["false_stops"] = 0.5
+    assert choose_judge(seeds, false_stop_rate=0.1)["chosen"] == "u_bc"
+
+
 @pytest.fixture(scope="module")
 def study(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("judge")
@@ -149,7 +220,7 @@ def test_the_study_scores_act_and_the_bc_head_with_every_score(study):
         actor = seed["actors"][name]
         # the judge has a dynamics ensemble: every score and rule exists, but the BC head predicts no chunk to
         # shift (so it has no second key either)
-        expected = set(SCORES) | {"u_band", "two_key"}
+        expected = set(SCORES) | {"u_band", "two_key", "learned"}
         assert set(actor["scores"]) == expected - ({"chunk_shift", "two_key"} if name == "bc" else set())
         traces = np.load(cfg.output_dir / "traces_seed0.npz")
         failed = ~traces[f"{name}_test_success"].astype(bool)
@@ -211,10 +282,10 @@ def test_a_rerun_reads_the_stored_traces_and_gives_the_same_report(study):
     assert json.dumps(again["seeds"], sort_keys=True) == json.dumps(summary["seeds"], sort_keys=True)
 
 
-STORED = sorted((REPO / "docs" / "results").glob("judge*/**/traces_seed0.npz"))
+STORED = sorted({p.parent for p in (REPO / "docs" / "results").glob("judge*/**/traces_seed*.npz")})
 
 
-@pytest.mark.parametrize("folder", [p.parent for p in STORED], ids=[p.parent.name for p in STORED])
+@pytest.mark.parametrize("folder", STORED, ids=[f"{p.parent.name}/{p.name}" for p in STORED])
 def test_every_stored_judge_result_is_what_its_recorded_command_reads_from_its_traces(folder, monkeypatch):
     import shlex
 

@@ -168,6 +168,37 @@ def derived_rules(judged: dict, ok_val: np.ndarray, alpha: float) -> dict:
     return out
 
 
+# SAFARI's own judges, the candidates for the guard's default (issue #41 item 2): u, u over its time-varying band,
+# u with the action key, the failure predictor learned on the judge's scores. The rule that picks one, committed
+# before the tuning seeds it reads ran: among the candidates whose successes stopped (ACT acting, mean over the
+# tuning seeds) stay within CHOICE_FALSE_STOP_SLACK of the nominal rate, the highest mean AUROC over the first
+# CHOICE_HORIZON steps; a candidate within CHOICE_TIE of the best loses to an earlier one (the simpler rule).
+JUDGE_CANDIDATES = ("u_bc", "u_band", "two_key", "learned")
+CHOICE_HORIZON = 20
+CHOICE_FALSE_STOP_SLACK = 0.05
+CHOICE_TIE = 0.01
+
+
+def choose_judge(seeds: list[dict], false_stop_rate: float, actor: str = "actor") -> dict:
+    """The committed rule (see JUDGE_CANDIDATES) on the tuning seeds' `analyze_seed` results: the chosen score
+    and each candidate's mean AUROC and false stops (u_bc when no candidate is eligible)."""
+    table = {}
+    for name in JUDGE_CANDIDATES:
+        entries = [s["actors"][actor]["scores"].get(name) for s in seeds]
+        if not entries or any(e is None for e in entries):
+            continue
+        table[name] = {
+            "auroc": defined_mean([e[f"auroc_first_{CHOICE_HORIZON}"] for e in entries]),
+            "false_stops": defined_mean([e["stop"]["false_stops"] for e in entries]),
+        }
+    eligible = [n for n, t in table.items() if t["false_stops"] <= false_stop_rate + CHOICE_FALSE_STOP_SLACK]
+    best = max((table[n]["auroc"] for n in eligible), default=float("nan"))
+    chosen = next((n for n in eligible if table[n]["auroc"] >= best - CHOICE_TIE), "u_bc")
+    return {"chosen": chosen, "candidates": table, "seeds": [s["seed"] for s in seeds],
+            "rule": f"max mean AUROC first {CHOICE_HORIZON} steps, false stops <= {false_stop_rate} + "
+                    f"{CHOICE_FALSE_STOP_SLACK}, ties within {CHOICE_TIE} to the earlier of {JUDGE_CANDIDATES}"}  # fmt: skip
+
+
 def fmt_rate(x) -> str:
     return "n/a" if x is None or x != x else f"{100 * x:.0f} %"
 
