@@ -201,6 +201,29 @@ def test_the_committed_rule_picks_the_best_auroc_among_judges_that_keep_their_fa
     assert choose_judge(seeds, false_stop_rate=0.1)["chosen"] == "u_bc"
 
 
+def test_the_guards_one_default_pools_every_tasks_tuning_seeds(tmp_path):
+    from lerobot_safari.experiments.judge.report import pooled_choice
+
+    def seed(k, band, learned):
+        return {"seed": k, "actors": {"actor": {"scores": {
+            "u_bc": {"auroc_first_20": 0.7, "stop": {"false_stops": 0.1}},
+            "u_band": {"auroc_first_20": band, "stop": {"false_stops": 0.1}},
+            "learned": {"auroc_first_20": learned, "stop": {"false_stops": 0.1}}}}}}  # fmt: skip
+
+    tasks = {"a": [seed(0, 0.90, 0.80), seed(1, 0.90, 0.80)], "b": [seed(0, 0.70, 0.86)]}
+    for name, seeds in tasks.items():
+        (tmp_path / name).mkdir()
+        (tmp_path / name / "results.json").write_text(json.dumps({"seeds": seeds}))
+        choice = choose_judge(seeds, 0.1)
+        (tmp_path / name / "choice.json").write_text(json.dumps(choice))
+    (tmp_path / "c").mkdir()  # a folder without a choice (an actor's tuning run) is not a task's pick
+    pooled = pooled_choice(tmp_path, 0.1)
+    # per task: a picks the band, b the learned predictor; pooled seed by seed, the band (0.833 vs 0.82)
+    assert pooled["per_task"] == {"a": "u_band", "b": "learned"} and pooled["chosen"] == "u_band"
+    assert pooled["candidates"]["u_band"]["auroc"] == pytest.approx((0.9 + 0.9 + 0.7) / 3)
+    assert pooled["seeds"] == {"a": [0, 1], "b": [0]}
+
+
 @pytest.fixture(scope="module")
 def study(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("judge")

@@ -199,6 +199,19 @@ def choose_judge(seeds: list[dict], false_stop_rate: float, actor: str = "actor"
                     f"{CHOICE_FALSE_STOP_SLACK}, ties within {CHOICE_TIE} to the earlier of {JUDGE_CANDIDATES}"}  # fmt: skip
 
 
+def pooled_choice(folder, false_stop_rate: float) -> dict:
+    """The guard's one default across tasks: `choose_judge` on the tuning seeds of every task's run in `folder`
+    (its sub-folders with a choice.json), pooled seed by seed; with each task's own pick beside it."""
+    from pathlib import Path
+
+    runs = sorted(p for p in Path(folder).iterdir() if (p / "choice.json").is_file())
+    seeds = [s for run in runs for s in json.loads((run / "results.json").read_text())["seeds"]]
+    pooled = choose_judge(seeds, false_stop_rate)
+    pooled["seeds"] = {run.name: json.loads((run / "choice.json").read_text())["seeds"] for run in runs}
+    pooled["per_task"] = {run.name: json.loads((run / "choice.json").read_text())["chosen"] for run in runs}
+    return pooled
+
+
 def fmt_rate(x) -> str:
     return "n/a" if x is None or x != x else f"{100 * x:.0f} %"
 

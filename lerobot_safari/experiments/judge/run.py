@@ -16,7 +16,13 @@ from lerobot_safari.envs.experts import make_expert
 from lerobot_safari.envs.factory import make_env
 from lerobot_safari.experiments.judge.actor import train_lerobot_policy
 from lerobot_safari.experiments.judge.config import VALIDATION_SEED_START, JudgeStudyConfig
-from lerobot_safari.experiments.judge.report import analyze_seed, choose_judge, tuning_summary, write_report
+from lerobot_safari.experiments.judge.report import (
+    analyze_seed,
+    choose_judge,
+    pooled_choice,
+    tuning_summary,
+    write_report,
+)
 from lerobot_safari.experiments.judge.rollout import (
     expert_budget,
     expert_recovers,
@@ -196,6 +202,8 @@ def run_judge_study(cfg: JudgeStudyConfig) -> dict:
     if cfg.tune and "actor" in cfg.actors:  # the committed rule's pick among SAFARI's judges (`choose_judge`)
         choice = choose_judge(seeds, cfg.false_stop_rate)
         (cfg.output_dir / "choice.json").write_text(json.dumps(choice, indent=2))
+        pooled = pooled_choice(cfg.output_dir.parent, cfg.false_stop_rate)  # every task's tuning run so far
+        (cfg.output_dir.parent / "choice.json").write_text(json.dumps(pooled, indent=2))
     if cfg.tune:  # every actor config tried on tuning seeds, side by side (one folder per run)
         (cfg.output_dir.parent / "results.md").write_text(tuning_summary(cfg.output_dir.parent))
     return summary
