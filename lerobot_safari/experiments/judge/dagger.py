@@ -96,12 +96,14 @@ class DaggerStudyConfig(ActorStudyConfig):
     expert_frames: int = 300
     max_tries: int = 200  # active episodes per arm at most (a gate that rarely asks stops here)
     arms: list[str] = field(default_factory=lambda: list(ARMS))
-    output_dir: Path | None = None  # default docs/results/judge/dagger/<env type> (tune: judge_tune/dagger/)
+    # The results' folder: docs/results/<results_name>/dagger/<env type> (tune: <results_name>_tune/dagger/...).
+    results_name: str = "judge"
+    output_dir: Path | None = None  # set: that folder instead
     work_dir: Path = Path("outputs/dagger")
 
     def __post_init__(self):
         if self.output_dir is None:
-            folder = "judge_tune" if self.tune else "judge"
+            folder = f"{self.results_name}_tune" if self.tune else self.results_name
             self.output_dir = Path("docs/results") / folder / "dagger" / self.env.type
         self.output_dir, self.work_dir = Path(self.output_dir), Path(self.work_dir)
         super().__post_init__()
