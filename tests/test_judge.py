@@ -339,3 +339,32 @@ def test_the_study_validates_on_the_starts_safari_guard_calibrates_on():
     from lerobot_safari.experiments.judge.config import VALIDATION_SEED_START
 
     assert VALIDATION_SEED_START == GUARD_START  # seed 0's validation starts are the guard's conformal ones
+
+
+def test_the_goal_lines_pair_the_chosen_judge_with_each_peer_by_seed_and_say_how_far_from_each_goal():
+    from lerobot_safari.experiments.judge.report import goal_lines, paired_aurocs
+
+    def seed(k, band, knn, in_time, false):
+        scores = {"u_band": {"auroc_first_20": band, "stop": {"in_time": in_time, "false_stops": false}},
+                  "knn": {"auroc_first_20": knn, "stop": {"in_time": 0.5, "false_stops": 0.1}}}  # fmt: skip
+        return {"seed": k, "actors": {"actor": {"scores": scores}}}
+
+    seeds = [
+        seed(0, 0.80, 0.70, 0.9, 0.05),
+        seed(1, 0.90, 0.75, 0.7, 0.15),
+        seed(2, float("nan"), 0.9, 0.8, 0.1),
+    ]
+    p = paired_aurocs(seeds, "u_band", "knn")
+    assert p["n"] == 2 and p["mean_diff"] == pytest.approx(
+        (0.10 + 0.15) / 2
+    )  # seed 2: band undefined, left out
+    assert (p["wins"], p["losses"]) == (2, 0)
+
+    class Cfg:
+        env = SafariFetchPickPlaceEnv()
+
+    text = "\n".join(goal_lines(Cfg, seeds, "u_band"))
+    # warned in time 0.80 against 0.90: short by 0.10; false stops 0.10 meets <= 0.10; AUROC 0.85 short by 0.05
+    assert "goal ≥ 0.90: short by 0.10" in text and "goal ≤ 0.10: met" in text
+    assert "AUROC over the first 20 steps: 0.85 (" in text and "short by 0.05" in text
+    assert "| `u_band` − `knn`" in text and "| 2 | +0.125" in text

@@ -212,6 +212,80 @@ def pooled_choice(folder, false_stop_rate: float) -> dict:
     return pooled
 
 
+# The scores SAFARI's default is measured against, side by side (issue #41's goal): the controls and the peers'.
+PEER_SCORES = ("knn", "ensemble", "chunk_shift", "rnd")
+# The goal on the fresh test seeds (issue #41): failures warned before their point of no return at most this
+# share of successes stopped, and AUROC over the first 20 steps.
+GOAL_IN_TIME = {"safari_sawyer_nut_peg": 0.6}  # every other task 0.9
+GOAL_FALSE_STOPS = 0.10
+GOAL_AUROC = 0.90
+
+
+def chosen_default(cfg) -> str | None:
+    """The judge chosen on tuning seeds for this study's test run: the pooled choice of
+    docs/results/<results_name>_tune/choice.json (None for a tuning run, or before any tuning run)."""
+    path = cfg.output_dir.parent.parent / f"{cfg.results_name}_tune" / "choice.json"
+    if cfg.tune or not path.is_file():
+        return None
+    return json.loads(path.read_text())["chosen"]
+
+
+def paired_aurocs(
+    seeds: list[dict], a: str, b: str, horizon: int = CHOICE_HORIZON, actor: str = "actor"
+) -> dict:
+    """AUROC over the first `horizon` steps of score a minus score b, paired by seed (seeds where both are
+    defined), `stats.paired_summary`."""
+    pairs = []
+    for s in seeds:
+        scores = s["actors"][actor]["scores"]
+        if a in scores and b in scores:
+            x, y = scores[a][f"auroc_first_{horizon}"], scores[b][f"auroc_first_{horizon}"]
+            if x == x and y == y:
+                pairs.append((x, y))
+    if len(pairs) < 2:
+        return {"n": len(pairs)}
+    return paired_summary([x for x, _ in pairs], [y for _, y in pairs])
+
+
+def goal_lines(cfg, seeds: list[dict], chosen: str, actor: str = "actor") -> list[str]:
+    """The chosen judge against issue #41's goals on these seeds, each met or short by how much, and its AUROC
+    paired against u, the controls and the peers' scores."""
+    entries = [s["actors"][actor]["scores"][chosen] for s in seeds]
+    in_time = [e["stop"]["in_time"] for e in entries]
+    false = [e["stop"]["false_stops"] for e in entries]
+    aurocs = [e[f"auroc_first_{CHOICE_HORIZON}"] for e in entries]
+    goal = GOAL_IN_TIME.get(cfg.env.type, 0.9)
+
+    def verdict(value: float, target: float, at_least: bool) -> str:
+        gap = value - target if at_least else target - value
+        return "met" if gap >= -1e-9 else f"short by {-gap:.2f}"  # float sums: 0.1 is met by 0.1
+
+    mean_in, mean_false, mean_auc = (defined_mean(v) for v in (in_time, false, aurocs))
+    lines = [
+        f"## The judge chosen on tuning seeds (`{chosen}`, {SCORE_TITLES[chosen]}) against the goals",
+        "",
+        f"- failures warned before their point of no return: {ci(in_time)} (goal ≥ {goal:.2f}: "
+        f"{verdict(mean_in, goal, True)}), successes stopped {ci(false)} (goal ≤ {GOAL_FALSE_STOPS:.2f}: "
+        f"{verdict(mean_false, GOAL_FALSE_STOPS, False)})",
+        f"- AUROC over the first {CHOICE_HORIZON} steps: {ci(aurocs)} (goal ≥ {GOAL_AUROC:.2f}: "
+        f"{verdict(mean_auc, GOAL_AUROC, True)})",
+        "",
+        f"| AUROC first {CHOICE_HORIZON} steps, paired by seed | seeds | mean difference (95 % t-CI) "
+        "| wins / ties / losses | CI clear of zero |",
+        "|---|---|---|---|---|",
+    ]
+    for other in [o for o in ("u_bc", *PEER_SCORES) if o != chosen]:
+        p = paired_aurocs(seeds, chosen, other, actor=actor)
+        if p["n"] < 2:
+            continue
+        clear = "ahead" if p["ci95_low"] > 0 else ("behind" if p["ci95_high"] < 0 else "no")
+        lines.append(
+            f"| `{chosen}` − `{other}` ({SCORE_TITLES[other]}) | {p['n']} | {p['mean_diff']:+.3f} "
+            f"({p['ci95_low']:+.3f} .. {p['ci95_high']:+.3f}) | {p['wins']} / {p['ties']} / {p['losses']} | {clear} |"
+        )
+    return lines
+
+
 def fmt_rate(x) -> str:
     return "n/a" if x is None or x != x else f"{100 * x:.0f} %"
 
@@ -274,6 +348,9 @@ def write_report(
                 f" | {ci([s['lead_to_no_return'] for s in stop])}"
                 f" | {sum(s['has_stop_level'] for s in stop)} of {len(stop)} |"
             )
+    chosen = chosen_default(cfg)
+    if chosen is not None and "actor" in cfg.actors:
+        lines += ["", *goal_lines(cfg, seeds, chosen)]
     for t in through or []:
         study = next(s for s in seeds if s["seed"] == t["seed"])["actors"]["actor"]["scores"]["u_bc"]["stop"]
         lines += [
@@ -309,6 +386,7 @@ def write_report(
     md = "\n".join(lines) + "\n"
     (cfg.output_dir / "results.md").write_text(md)
     summary = {
+        "chosen": chosen,
         "through_lerobot": through or [],
         "command": command, "cpu_kernels": kernels, "n_seeds": len(seeds),
         "actor": {"type": cfg.actor_type, "fields": cfg.actor_fields, "steps": cfg.actor_steps,
