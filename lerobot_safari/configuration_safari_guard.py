@@ -37,6 +37,10 @@ class SafariGuardConfig(PreTrainedConfig):
     # The u level that predicts a failure: a conformal threshold from validation rollouts of this actor
     # (`safari-guard --validation_episodes=50`), else the judge's own failure threshold.
     stop_threshold: float | None = None
+    # A time-varying stop level instead: one level of the score per step since reset (FAIL-Detect's functional
+    # conformal band over this actor's successful validation episodes, `calibration.conformal_band`; past its
+    # end, its last value), as `safari-guard --stop_rule=band` writes it. Set, the stop follows it, not stop_threshold.
+    stop_band: list[float] | None = None
     # The u level at which the active loop asks for the expert with this guard (`safari-record --guard.path`):
     # u_thr x the judge's held-out quantile of u, over every frame of this actor's successful validation rollouts
     # (safari-guard --validation_episodes); null: the stop threshold. Asking earlier than stopping, it also
@@ -76,6 +80,13 @@ class SafariGuardConfig(PreTrainedConfig):
             raise ValueError(f"score must be one of {GUARD_SCORES}, got {self.score!r}")
         if self.stop_threshold is not None and not self.stop_threshold >= 0:
             raise ValueError(f"stop_threshold must be a u level >= 0 (or null), got {self.stop_threshold}")
+        if self.stop_band is not None and (
+            not self.stop_band or not all(math.isfinite(x) and x > 0 for x in self.stop_band)
+        ):
+            raise ValueError(
+                f"stop_band must be a non-empty list of finite score levels > 0, one per step (or null), got "
+                f"{self.stop_band if self.stop_band is None or len(self.stop_band) < 8 else self.stop_band[:8]}"
+            )
         if self.query_threshold is not None and not (
             math.isfinite(self.query_threshold) and self.query_threshold > 0
         ):

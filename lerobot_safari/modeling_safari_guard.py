@@ -2,7 +2,8 @@
 
 Per step, on the raw observation batch that LeRobot's commands hand a policy:
     actor: its preprocessor -> select_action (its chunks, n_action_steps, temporal ensembling) -> postprocessor
-    judge: its preprocessor -> u(s_t) (imagined uncertainty) -> failure predicted when u > the stop threshold
+    judge: its preprocessor -> u(s_t) (imagined uncertainty) -> failure predicted when u > the stop level (one
+           conformal level, or a band: one level per step since reset)
     stop:  once predicted (sticky until reset), the safe action (raw zero, or hold the current position)
 """
 
@@ -170,6 +171,16 @@ class SafariGuardPolicy(PreTrainedPolicy):
             return float(self.config.stop_threshold)
         return self.judge.failure_threshold
 
+    def stop_level(self, step: int) -> float:
+        """The stop's level at `step` since reset: the calibrated band's (its last value past its end), else the
+        one `failure_threshold`."""
+        band = self.config.stop_band
+        return float(band[min(step, len(band) - 1)]) if band else self.failure_threshold
+
+    def stop_levels(self, steps: int) -> list[float]:
+        """The stop's level at each of the first `steps` steps since reset."""
+        return [self.stop_level(t) for t in range(steps)]
+
     @property
     def query_threshold(self) -> float:
         """The u level to ask for the expert at: the calibrated one (safari-guard), else the judge's own."""
@@ -252,12 +263,11 @@ class SafariGuardPolicy(PreTrainedPolicy):
         action = self.actor_post(self.actor.select_action(self.actor_pre(dict(batch))))  # (B, A), raw
         uncertainty = self.judge_uncertainty(batch, action)  # (B,)
         self.last_uncertainty = uncertainty
-        newly = self.stop.update(uncertainty > self.failure_threshold)
-        log_verdict(
-            uncertainty, self.query_threshold, self.failure_threshold, self.stop.flags
-        )  # LeRobot's viewer
+        level = self.stop_level(self.stop.steps_taken)  # this step's (a band's) or the one level
+        newly = self.stop.update(uncertainty > level)
+        log_verdict(uncertainty, self.query_threshold, level, self.stop.flags)  # LeRobot's viewer
         if newly and stop:
-            self.stop.warn(newly, uncertainty, self.failure_threshold, self.config.safe_action)
+            self.stop.warn(newly, uncertainty, level, self.config.safe_action)
         if stop and self.stop.any:
             action = self.stop.apply(action, self.safe_action(batch, action))
         if not torch.isfinite(action).all():

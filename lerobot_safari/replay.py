@@ -113,9 +113,16 @@ def replay(
     return results
 
 
-def first_crossing(trace: list[float], level: float | None) -> int | None:
-    """The first step whose score exceeds `level` (None: never, or no level)."""
-    if level is None or not np.isfinite(level):
+def first_crossing(trace: list[float], level) -> int | None:
+    """The first step whose score exceeds `level` (None: never, or no level): one level, or one per step (a
+    band; past its end, its last value). An infinite level never fires."""
+    if level is None:
         return None
-    above = np.flatnonzero(np.asarray(trace) > level)
+    trace = np.asarray(trace, dtype=float)
+    levels = np.asarray(level, dtype=float)
+    if levels.ndim:
+        if not len(levels):
+            return None
+        levels = np.concatenate([levels, np.full(max(0, len(trace) - len(levels)), levels[-1])])[: len(trace)]
+    above = np.flatnonzero(trace > levels)
     return int(above[0]) if len(above) else None

@@ -112,6 +112,16 @@ def test_the_guard_folder_loads_and_acts_as_its_actor_until_the_judge_stops_it(g
     stopped = post(guard.select_action(batch))
     np.testing.assert_allclose(stopped.numpy(), 0.0)
     assert guard.stop_steps == [0] and bool(guard.failure_predicted[0])
+    # a band (one level per step since reset, its last past its end): the stop fires at the first step whose u
+    # is over that step's level, here step 2, and stays (sticky)
+    guard.config.stop_band = [1e30, 1e30, 1e-30]
+    assert guard.stop_levels(5) == [1e30, 1e30, 1e-30, 1e-30, 1e-30]
+    guard.reset()
+    actions = []
+    for _ in range(4):
+        actions.append(post(guard.select_action(batch)))
+    assert guard.stop_steps == [2] and all(float(a.abs().sum()) == 0 for a in actions[2:])
+    assert float(actions[0].abs().sum()) > 0
     env.close()
 
 

@@ -99,6 +99,9 @@ def test_calibrating_from_recorded_rollouts_gives_the_sim_validations_levels(gua
     assert stop == pytest.approx(sim_stop, rel=1e-5) and query == pytest.approx(sim_query, rel=1e-5)
     assert measured["validation_success"] == sim_measured["validation_success"]
     assert measured["recorded_episodes"] == 8
+    assert (measured["band"] is None) == (sim_measured["band"] is None)  # the per-step band (stop_rule=band)
+    if measured["band"] is not None:
+        assert measured["band"] == pytest.approx(sim_measured["band"], rel=1e-5)
 
 
 def test_outcomes_come_from_failed_episodes_a_success_column_or_the_first_intervention(tmp_path):

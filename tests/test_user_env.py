@@ -10,6 +10,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 from lerobot.datasets import LeRobotDataset
 
@@ -50,10 +51,17 @@ def test_active_record_guard_validation_and_lerobot_eval_in_a_user_env_with_its_
     judge = sorted((tmp_path / "demos_active" / "checkpoints").glob("demos_*"))[-1] / "pretrained_model"
 
     proc = run("safari-guard", f"--actor.path={judge}", f"--judge.path={judge}", "--output_dir=guarded", *USER_ENV,
-               "--validation_episodes=12", cwd=tmp_path)  # fmt: skip
-    calibration = json.loads((tmp_path / "guarded" / "config.json").read_text())["calibration"]
+               "--validation_episodes=12", "--stop_rule=band", cwd=tmp_path)  # fmt: skip
+    config = json.loads((tmp_path / "guarded" / "config.json").read_text())
+    calibration = config["calibration"]
     assert calibration["env"] == "user_reach_goal" and calibration["validation_seeds"] == [3000, 3011]
     assert '"stop_threshold"' in proc.stdout
+    # the stop follows a per-step band where at least 9 of the 12 validation episodes succeed (the 0.1
+    # conformal level's minimum), else the one level; lerobot-eval below runs whichever the guard holds
+    solved = round(12 * calibration["validation_success"])
+    assert calibration["stop_rule"] == ("band" if solved >= 9 else "level")
+    assert (config["stop_band"] is not None) == (solved >= 9)
+    assert config["stop_band"] is None or all(np.isfinite(config["stop_band"]))
 
     run("lerobot-eval", "--policy.path=guarded", *USER_ENV, "--eval.n_episodes=4", "--eval.batch_size=4",
         "--output_dir=eval", "--policy.device=cpu", cwd=tmp_path)  # fmt: skip

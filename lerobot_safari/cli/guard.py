@@ -39,6 +39,7 @@ from lerobot_safari.configuration_safari_guard import SafariGuardConfig
 from lerobot_safari.modeling_safari_guard import SafariGuardPolicy, load_part, resolve_folder
 from lerobot_safari.seeds import VALIDATION_SEED_START, validation_seeds  # noqa: F401  (the starts it validates on)
 
+STOP_RULES = ("level", "band")
 SCORE_CARD = {
     "u": "u along the judge's BC head",
     "u_now": "the denoising error of the current state alone",
@@ -98,6 +99,11 @@ class SafariGuardCliConfig:
     # The actor's own recorded episodes to calibrate on, in place of --env.type (see the module docstring).
     episodes: RecordedEpisodes = field(default_factory=lambda: RecordedEpisodes())
     false_stop_rate: float = 0.1
+    # The stop's level from the calibration episodes: "level" (one conformal level of the episode-max score:
+    # at most --false_stop_rate of the successes cross it) or "band" (a level per step since reset, FAIL-Detect's
+    # functional conformal band on the successes, `calibration.conformal_band`: a phase where every episode's
+    # score runs high does not stop by itself). Too few successes for a band: the one level.
+    stop_rule: str = "level"
     push_to_hub: bool = False
     repo_id: str | None = None
     private: bool = False
@@ -121,6 +127,8 @@ class SafariGuardCliConfig:
             raise ValueError("--obs_layout=flat needs --env.type=... (the task whose state dims it splits)")
         if not 0 < self.false_stop_rate < 1:
             raise ValueError(f"--false_stop_rate must be in (0, 1), got {self.false_stop_rate}")
+        if self.stop_rule not in STOP_RULES:
+            raise ValueError(f"--stop_rule must be one of {STOP_RULES}, got {self.stop_rule!r}")
         if self.push_to_hub and not self.repo_id:
             raise ValueError("--push_to_hub=true needs --repo_id=<hf_user>/<name>")
 
@@ -207,8 +215,11 @@ def calibrate_on_recorded(
 def levels(guard, results, alpha: float) -> tuple[float, float | None, dict]:
     """(stop level, query level, what was measured) from an actor's episodes run to their end with no stop: the
     stop is the conformal level of u over the successes (`evaluation.validation_stop_threshold`), the query the
-    judge's own rule over every frame of the successes (`calibration.frames_threshold`)."""
-    from lerobot_safari.calibration import frames_threshold
+    judge's own rule over every frame of the successes (`calibration.frames_threshold`); `measured["band"]` the
+    per-step conformal band of the successes (`calibration.conformal_band`; None when they are too few)."""
+    import numpy as np
+
+    from lerobot_safari.calibration import conformal_band, frames_threshold
     from lerobot_safari.evaluation import validation_stop_threshold
 
     threshold, n_solved = validation_stop_threshold(results, alpha)
@@ -217,9 +228,11 @@ def levels(guard, results, alpha: float) -> tuple[float, float | None, dict]:
     query = frames_threshold(
         [r.uncertainty for r in results if r.success], judge.u_thr, judge.heldout_quantile
     )
+    band = conformal_band([r.uncertainty for r in results if r.success and r.uncertainty], alpha)
     measured = {
         "validation_success": n_solved / len(results), "false_stop_rate": alpha,
         "validation_failures_over_threshold": sum(u > threshold for u in failed) / len(failed) if failed else None,
+        "band": band.tolist() if np.isfinite(band).all() else None,  # the per-step levels (stop_rule=band)
     }  # fmt: skip
     return threshold, (query if math.isfinite(query) else None), measured
 
@@ -238,7 +251,10 @@ def guard_card(guard: SafariGuardPolicy, actor_path: str, judge_path: str) -> st
         f"- score: `{guard.config.score}` ({SCORE_CARD[guard.config.score]})",
         f"- stop threshold: {guard.failure_threshold:.4g} ("
         + ("conformal, from validation rollouts of this actor" if guard.config.stop_threshold is not None
-           else "the judge's own failure threshold") + ")",
+           else "the judge's own failure threshold") + ")"
+        + (f"; the stop follows a per-step band instead ({len(guard.config.stop_band)} steps, "
+           f"{min(guard.config.stop_band):.4g} .. {max(guard.config.stop_band):.4g})" if guard.config.stop_band
+           else ""),
         "- query threshold (`safari-record --mode=active --guard.path=<this folder>` asks above it): "
         + (f"{guard.config.query_threshold:.4g} (the judge's rule over every frame of the successful validation "
            "rollouts)" if guard.config.query_threshold is not None else "the stop threshold"),
@@ -272,16 +288,16 @@ def guard(cfg: SafariGuardCliConfig) -> Path:
     policy, pre, post = build_guard(
         cfg.actor.path, cfg.judge.path, cfg.safe_action, cfg.stop_on_failure, cfg.score, flat
     )
-    if cfg.validation_episodes:
-        stop, query, policy.config.calibration = calibrate_stop(
-            policy, pre, post, env_cfg, cfg.validation_episodes, cfg.false_stop_rate
+    if cfg.validation_episodes or cfg.episodes.repo_id:
+        stop, query, measured = (
+            calibrate_stop(policy, pre, post, env_cfg, cfg.validation_episodes, cfg.false_stop_rate)
+            if cfg.validation_episodes
+            else calibrate_on_recorded(policy, pre, cfg.episodes, cfg.false_stop_rate)
         )
+        band = measured.pop("band")
+        policy.config.calibration = {**measured, "stop_rule": cfg.stop_rule if band else "level"}
         policy.config.stop_threshold, policy.config.query_threshold = stop, query
-    elif cfg.episodes.repo_id:
-        stop, query, policy.config.calibration = calibrate_on_recorded(
-            policy, pre, cfg.episodes, cfg.false_stop_rate
-        )
-        policy.config.stop_threshold, policy.config.query_threshold = stop, query
+        policy.config.stop_band = band if cfg.stop_rule == "band" else None
     out = Path(cfg.output_dir)
     policy.save_pretrained(out)
     pre.save_pretrained(out)

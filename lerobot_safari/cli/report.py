@@ -80,8 +80,11 @@ def summarize(episodes: list[dict], stop: float, query: float | None) -> dict:
     }  # fmt: skip
 
 
-def plot_traces(episodes: list[dict], stop: float, query: float | None, path: Path, title: str) -> None:
-    """Episodes' u traces (failures red, successes green, unknown grey), the levels dashed, stops as crosses."""
+def plot_traces(
+    episodes: list[dict], stop: float, query: float | None, path: Path, title: str, band: list | None = None
+) -> None:
+    """Episodes' u traces (failures red, successes green, unknown grey), the levels dashed (the stop's band, one
+    level per step, where the guard has one), stops as crosses."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -93,7 +96,11 @@ def plot_traces(episodes: list[dict], stop: float, query: float | None, path: Pa
         ax.plot(e["u"], color=colors[e["solved"]], lw=1.0, alpha=0.8 if len(episodes) < 20 else 0.4)
         if e["stop_step"] is not None:
             ax.plot(e["stop_step"], e["u"][e["stop_step"]], "x", color="black", ms=6)
-    if np.isfinite(stop):
+    if band:
+        steps = max([len(band), *(len(e["u"]) for e in episodes)])
+        levels = [band[min(t, len(band) - 1)] for t in range(steps)]
+        ax.step(range(steps), levels, where="post", color="black", ls="--", lw=1, label="stop band")
+    elif np.isfinite(stop):
         ax.axhline(stop, color="black", ls="--", lw=1, label=f"stop level {stop:.3g}")
     if query is not None and np.isfinite(query):
         ax.axhline(query, color="tab:orange", ls=":", lw=1.2, label=f"query level {query:.3g}")
@@ -134,23 +141,23 @@ def report(cfg: ReportConfig) -> dict:
     episodes = [
         {"episode": o.episode, "solved": o.solved, "frames": o.frames, "replayed": r.length,
          "trouble_step": o.trouble_step, "max_u": max(r.uncertainty) if r.uncertainty else None,
-         "stop_step": first_crossing(r.uncertainty, stop), "query_step": first_crossing(r.uncertainty, query),
+         "stop_step": first_crossing(r.uncertainty, policy.stop_levels(len(r.uncertainty))), "query_step": first_crossing(r.uncertainty, query),
          "u": r.uncertainty}
         for o, r in zip(outcomes, results, strict=True)
     ]  # fmt: skip
     out = Path(cfg.output_dir)
     (out / "episodes").mkdir(parents=True, exist_ok=True)
-    plot_traces(episodes, stop, query, out / "u_traces.png", f"{source}: {len(episodes)} episodes")
+    band = policy.config.stop_band
+    plot_traces(episodes, stop, query, out / "u_traces.png", f"{source}: {len(episodes)} episodes", band)
     for e in episodes:
         name = {True: "solved", False: "failed", None: "outcome unknown"}[e["solved"]]
         plot_traces([e], stop, query, out / "episodes" / f"episode_{e['episode']:04d}.png",
-                    f"episode {e['episode']} ({name})")  # fmt: skip
-    summary = summarize(episodes, stop, query)
+                    f"episode {e['episode']} ({name})", band)  # fmt: skip
+    summary = {**summarize(episodes, stop, query), "stop_band": band}
     data = {"guard": cfg.guard.path, "episodes_from": source, "summary": summary, "episodes": episodes}
     (out / "report.json").write_text(json.dumps(data, indent=1))
-    lines = [
-        f"{summary['would_stop']}/{len(episodes)} episodes would have been stopped (stop level {stop:.4g})"
-    ]
+    level = f"stop band {min(band):.4g} .. {max(band):.4g}" if band else f"stop level {stop:.4g}"
+    lines = [f"{summary['would_stop']}/{len(episodes)} episodes would have been stopped ({level})"]
     if summary["outcomes_known"]:
         caught, stopped = summary["failures_caught"], summary["successes_stopped"]
         lines.append(
