@@ -130,13 +130,22 @@ class JudgeStudyConfig(ActorStudyConfig):
     # The results' folder: docs/results/<results_name>/<env type> (tune: docs/results/<results_name>_tune/...).
     results_name: str = "judge"
     output_dir: Path | None = None  # set: that folder instead
+    # The judge chosen on tuning seeds that a test run reports against (`report.choose_judge`, pooled over tasks):
+    # default docs/results/<results_name>_tune/choice.json.
+    choice_path: Path | None = None
     work_dir: Path = Path("outputs/judge")
 
     def __post_init__(self):
         if self.output_dir is None:
             folder = f"{self.results_name}_tune" if self.tune else self.results_name
             self.output_dir = Path("docs/results") / folder / self.env.type
-        self.output_dir, self.work_dir = Path(self.output_dir), Path(self.work_dir)
+        if self.choice_path is None:
+            self.choice_path = Path("docs/results") / f"{self.results_name}_tune" / "choice.json"
+        self.output_dir, self.work_dir, self.choice_path = (
+            Path(self.output_dir),
+            Path(self.work_dir),
+            Path(self.choice_path),
+        )
         super().__post_init__()
         if not 0 < self.false_stop_rate < 1:
             raise ValueError(f"false_stop_rate must be in (0, 1), got {self.false_stop_rate}")

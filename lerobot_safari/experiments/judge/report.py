@@ -222,12 +222,11 @@ GOAL_AUROC = 0.90
 
 
 def chosen_default(cfg) -> str | None:
-    """The judge chosen on tuning seeds for this study's test run: the pooled choice of
-    docs/results/<results_name>_tune/choice.json (None for a tuning run, or before any tuning run)."""
-    path = cfg.output_dir.parent.parent / f"{cfg.results_name}_tune" / "choice.json"
-    if cfg.tune or not path.is_file():
+    """The judge chosen on tuning seeds for this study's test run: the pooled choice in `cfg.choice_path` (None
+    for a tuning run, or before any tuning run)."""
+    if cfg.tune or not cfg.choice_path.is_file():
         return None
-    return json.loads(path.read_text())["chosen"]
+    return json.loads(cfg.choice_path.read_text())["chosen"]
 
 
 def paired_aurocs(
