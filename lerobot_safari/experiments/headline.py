@@ -189,7 +189,7 @@ def headline_markdown(root: Path = RESULTS) -> str:
         *dagger,
         *([""] + dagger_notes if dagger_notes else []),
         "",
-        *judge_table(root),
+        *(fresh_judge_table(root) or judge_table(root)),
         "",
         *failure_prediction_lines(root),
         "",
@@ -304,6 +304,63 @@ def failure_prediction_lines(root: Path) -> list[str]:
 
 # The judge's scores the headline compares, by their stored names.
 JUDGE_SCORES = (("u_bc", "u"), ("knn", "kNN distance"))  # every score: each task's results.md
+
+
+# The fresh test of the judge (issue #41): its folders, by the actor that acts.
+FRESH_JUDGE = (("judge_fresh", "ACT"), ("judge_fresh/diffusion", "diffusion"))
+FRESH_SCORES = ("u_bc", "knn", "ensemble", "chunk_shift", "rnd")  # beside the chosen judge
+FRESH_NAMES = {"u_bc": "u", "u_band": "u over its band", "two_key": "two keys (u, chunk_shift)",
+               "learned": "learned predictor", "knn": "kNN distance", "ensemble": "ensemble",
+               "chunk_shift": "chunk_shift", "rnd": "RND"}  # fmt: skip
+
+
+def fresh_judge_table(root: Path) -> list[str]:
+    """Issue #41's fresh test seeds (docs/results/judge_fresh/...: a results.json is written once every seed
+    ran, and counts every seed): per
+    task and actor the judge chosen on tuning seeds and the scores it is measured against, their AUROC over the
+    first 20 steps, the stop's warnings and false stops, and the chosen judge's AUROC minus each, paired by seed;
+    [] before a complete run."""
+    from lerobot_safari.experiments.judge.report import paired_aurocs
+
+    rows = []
+    for folder_name, actor_name in FRESH_JUDGE:
+        for task in TASK_NAMES:
+            folder = root / folder_name / task
+            path = folder / "results.json"
+            if not path.is_file():
+                continue
+            summary = json.loads(path.read_text())
+            chosen, seeds = summary.get("chosen"), summary["seeds"]
+            if chosen is None:  # a run written before the choice: not the fresh test
+                continue
+            for score in (chosen, *[s for s in FRESH_SCORES if s != chosen]):
+                entries = [s["actors"]["actor"]["scores"].get(score) for s in seeds]
+                if any(e is None for e in entries):
+                    continue
+                p = paired_aurocs(seeds, chosen, score) if score != chosen else None
+                paired = "—" if p is None or p["n"] < 2 else (
+                    f"{p['mean_diff']:+.2f} ({p['ci95_low']:+.2f} .. {p['ci95_high']:+.2f})")  # fmt: skip
+                name = FRESH_NAMES[score] + (" (chosen)" if score == chosen else "")
+                rows.append(
+                    f"| {TASK_NAMES[task]}, {actor_name} | {name} | {mean_ci([e['auroc_first_20'] for e in entries])} "
+                    f"| {paired} | {mean_ci([e['stop']['in_time'] for e in entries], 100, 0)} | "
+                    f"{mean_ci([e['stop']['false_stops'] for e in entries], 100, 0)} |"
+                )
+            rows.append(f"| | {len(seeds)} seeds: {LINKS.ref(folder / 'results.md')} | | | | |")
+    if not rows:
+        return []
+    return [
+        "Fresh test seeds (10-19, never run before): the judge chosen on tuning seeds by a rule committed first",
+        "(`report.choose_judge`), beside the controls and the peers' scores, each calibrated on the same rollouts:",
+        "",
+        "| task, actor | score | AUROC, first 20 steps | chosen − this (paired) | % warned before no return | "
+        "% false stops |",
+        "|---|---|---|---|---|---|",
+        *rows,
+        "",
+        f"The earlier study (seeds 0-9, before the peers' scores and with the expert's budget past the horizon): "
+        f"{', '.join(LINKS.ref(root / 'judge' / t / 'results.md') for t in TASK_NAMES if (root / 'judge' / t / 'results.md').is_file())}.",
+    ]
 
 
 def judge_table(root: Path) -> list[str]:
