@@ -124,17 +124,14 @@ def conformal_threshold(max_u_successes, alpha: float) -> float:
     return scores[k - 1] if 0 < k <= len(scores) else float("inf")
 
 
-def conformal_band(success_traces, alpha: float, min_episodes: int = 5, floor: float = 0.05) -> np.ndarray:
-    """A time-varying stop level (FAIL-Detect's functional conformal band, on log u), one level per step (T,):
-    exp(m_t + c s_t), m_t and s_t the mean and std (at least `floor`) of log u at step t over the successful
-    episodes still running then, c the split-conformal level (`conformal_threshold`) of each success's largest
-    (log u - m_t) / s_t, so that a new successful episode crosses the band with probability <= alpha. Steps
-    where fewer than `min_episodes` successes still run keep the last band value; all inf (never stop) when the
-    successes are too few for the guarantee or for one step's statistics."""
+def band_statistics(success_traces, min_episodes: int = 5, floor: float = 0.05):
+    """Per step t the mean m_t and std s_t (at least `floor`) of log u over the successful episodes still running
+    then (`conformal_band`'s shape), each (T,): steps where fewer than `min_episodes` still run keep the last
+    values; None when the successes are too few for one step's statistics."""
     logs = [np.log(np.maximum(np.asarray(t, dtype=float), 1e-12)) for t in success_traces if len(t)]
     horizon = max((len(t) for t in logs), default=0)
-    if not logs or sum(len(t) > 0 for t in logs) < min_episodes:
-        return np.full(max(horizon, 1), np.inf)
+    if len(logs) < min_episodes:
+        return None
     mean, std = np.full(horizon, np.nan), np.full(horizon, np.nan)
     for step in range(horizon):
         x = [t[step] for t in logs if len(t) > step]
@@ -142,8 +139,37 @@ def conformal_band(success_traces, alpha: float, min_episodes: int = 5, floor: f
             mean[step], std[step] = np.mean(x), max(float(np.std(x)), floor)
     last = int(np.flatnonzero(~np.isnan(mean))[-1])
     mean[last + 1 :], std[last + 1 :] = mean[last], std[last]
-    c = conformal_threshold([np.max((t - mean[: len(t)]) / std[: len(t)]) for t in logs], alpha)
-    return np.exp(mean + c * std) if np.isfinite(c) else np.full(horizon, np.inf)
+    return mean, std
+
+
+def band_z(trace, statistics) -> np.ndarray:
+    """A trace's per-step z = (log u_t - m_t) / s_t against `band_statistics` (its last values past their end)."""
+    mean, std = statistics
+    log = np.log(np.maximum(np.asarray(trace, dtype=float), 1e-12))
+    pad = max(0, len(log) - len(mean))
+    mean, std = np.concatenate([mean, np.full(pad, mean[-1])]), np.concatenate([std, np.full(pad, std[-1])])
+    return (log - mean[: len(log)]) / std[: len(log)]
+
+
+def band_level(success_traces, statistics, alpha: float) -> float:
+    """c of the band: the split-conformal level (`conformal_threshold`) of each success's largest z."""
+    return conformal_threshold([np.max(band_z(t, statistics)) for t in success_traces if len(t)], alpha)
+
+
+def conformal_band(success_traces, alpha: float, min_episodes: int = 5, floor: float = 0.05) -> np.ndarray:
+    """A time-varying stop level (FAIL-Detect's functional conformal band, on log u), one level per step (T,):
+    exp(m_t + c s_t), m_t and s_t the mean and std (at least `floor`) of log u at step t over the successful
+    episodes still running then (`band_statistics`), c the split-conformal level of each success's largest
+    (log u - m_t) / s_t (`band_level`), so that a new successful episode crosses the band with probability <=
+    alpha. Steps where fewer than `min_episodes` successes still run keep the last band value; all inf (never
+    stop) when the successes are too few for the guarantee or for one step's statistics."""
+    statistics = band_statistics(success_traces, min_episodes, floor)
+    horizon = max((len(t) for t in success_traces), default=0)
+    if statistics is None:
+        return np.full(max(horizon, 1), np.inf)
+    c = band_level(success_traces, statistics, alpha)
+    mean, std = statistics
+    return np.exp(mean + c * std) if np.isfinite(c) else np.full(len(mean), np.inf)
 
 
 def frames_threshold(traces, u_thr: float, q: float) -> float:

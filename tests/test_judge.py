@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 import torch
 
+from lerobot_safari.calibration import conformal_band
 from lerobot_safari.envs.configs import SafariFetchPickPlaceEnv
 from lerobot_safari.envs.experts import make_expert
 from lerobot_safari.experiments.judge import JudgeStudyConfig, run_judge_study
@@ -123,11 +124,24 @@ def test_fipers_two_keys_stop_only_where_both_scores_cross_their_levels():
     # action side never crosses, so however high its u, no stop
     assert [first_crossing(t, level) for t in tests] == [4, None] and level == 1.0
     assert all(first_crossing(v, 1.0) is None for v in validation)  # no success crosses its own levels
-    band_tests, _, band_level = rules["u_band"]
-    assert band_level == 1.0 and [first_crossing(t, 1.0) for t in band_tests] == [2, 0]
+    band_tests, band_validation, band_level = rules["u_band"]
+    # the band's trace is z against the successes' per-step log-u statistics, its level the conformal c: z
+    # crosses c exactly where u crosses the band exp(m + c s)
+    band = conformal_band(validation_u, 0.1)
+    assert (
+        [first_crossing(t, band_level) for t in band_tests]
+        == [first_crossing(t, band) for t in test_u]
+        == [2, 0]
+    )
+    assert all(first_crossing(v, band_level) is None for v in band_validation)
     few = np.arange(10) < 3  # three successes: no 0.1 level for u (or its band), neither rule can stop
     judged["u_bc"] = test_u, validation_u, float("inf")
-    assert all(np.isinf(rule[2]) for rule in derived_rules(judged, few, alpha=0.1).values())
+    rules = derived_rules(judged, few, alpha=0.1)
+    assert all(np.isinf(rules[name][2]) for name in ("u_band", "two_key"))
+    # ... but both still rank the episodes: the band as log u, the two keys on the largest successful peaks
+    assert np.allclose(rules["u_band"][0][1], np.log(test_u[1]))
+    # u over the largest of its 3 successful peaks (3), chunk_shift over its own level (1.0)
+    assert np.allclose(rules["two_key"][0][0], np.minimum(test_u[0] / 3.0, test_shift[0] / 1.0))
 
 
 def test_rnd_is_zero_where_the_predictor_is_the_target_and_learns_the_training_states():

@@ -18,7 +18,9 @@ import json
 import numpy as np
 
 from lerobot_safari.calibration import (
-    conformal_band,
+    band_level,
+    band_statistics,
+    band_z,
     conformal_threshold,
     cross_fit_failure_logits,
     score_features,
@@ -132,21 +134,28 @@ def analyze_seed(cfg, k: int, traces: dict) -> dict:
     return out
 
 
-def over_band(trace: np.ndarray, band: np.ndarray) -> np.ndarray:
-    """A trace over a per-step level (its last value for the steps past it): above 1 where the trace crosses."""
-    level = np.concatenate([band, np.full(max(0, len(trace) - len(band)), band[-1])])[: len(trace)]
-    return trace / level
+def key_scale(level: float, validation: list[np.ndarray], ok_val: np.ndarray) -> float:
+    """A key's scale in two_key's score: its conformal level, or without one (too few successes) the largest
+    episode-max of the successful validation episodes (of every validation episode without a success), so that
+    the score still ranks episodes where the rule cannot stop."""
+    if np.isfinite(level):
+        return level
+    peaks = [v.max() for v, s in zip(validation, ok_val, strict=True) if s and len(v)] or [
+        v.max() for v in validation if len(v)
+    ]
+    return max(peaks) if peaks and max(peaks) > 0 else 1.0
 
 
 def derived_rules(judged: dict, ok_val: np.ndarray, alpha: float) -> dict:
     """The stop rules built from the judge's scores (`judged`: score -> (test, validation traces, level)), each
-    as (test, validation) traces of score / level with its own level, 1 (inf when a level it needs is missing):
-    u_band (u over its time-varying conformal band, `calibration.conformal_band`: FAIL-Detect's rule) and
+    as (test, validation) traces with its own level: u_band (FAIL-Detect's rule, `calibration.conformal_band`:
+    the trace is z_t = (log u_t - m_t) / s_t against the successes' per-step statistics, the level the band's
+    conformal c, so z_t > c where u crosses the band; without statistics, too few successes, log u and no level),
     two_key (FIPER's rule: u and the action side, chunk_shift, each over its own conformal level, must both
-    cross: the smaller of the two ratios), and learned (a logistic failure predictor on every score's
-    `score_features`, fit on the validation episodes of both outcomes and scored on episodes it was not fit on,
-    `calibration.cross_fit_failure_logits`: its level conformal on the successes' out-of-fold logits). Every
-    level is set on the validation episodes."""
+    cross: the smaller of the two ratios, level 1, inf where a key has no level: `key_scale` keeps it ranking),
+    and learned (a logistic failure predictor on every score's `score_features`, fit on the validation episodes
+    of both outcomes and scored on episodes it was not fit on, `calibration.cross_fit_failure_logits`: its level
+    conformal on the successes' out-of-fold logits). Every level is set on the validation episodes."""
     out = {}
     base = [score for score in SCORES if score in judged]
     if base:
@@ -157,12 +166,25 @@ def derived_rules(judged: dict, ok_val: np.ndarray, alpha: float) -> dict:
         out["learned"] = test_logits, val_logits, level
     if "u_bc" in judged:
         tests, validation, _ = judged["u_bc"]
-        band = conformal_band([v for v, s in zip(validation, ok_val, strict=True) if s], alpha)
-        level = 1.0 if np.isfinite(band).any() else float("inf")
-        out["u_band"] = [over_band(t, band) for t in tests], [over_band(v, band) for v in validation], level
+        successes = [v for v, s in zip(validation, ok_val, strict=True) if s]
+        statistics = band_statistics(successes)
+        if statistics is None:
+            z = (
+                [np.log(np.maximum(t, 1e-12)) for t in tests],
+                [np.log(np.maximum(v, 1e-12)) for v in validation],
+            )
+            out["u_band"] = (*z, float("inf"))
+        else:
+            c = band_level(successes, statistics, alpha)
+            out["u_band"] = (
+                [band_z(t, statistics) for t in tests],
+                [band_z(v, statistics) for v in validation],
+                c,
+            )
     if "u_bc" in judged and "chunk_shift" in judged:
         (u_tests, u_val, u_level), (c_tests, c_val, c_level) = judged["u_bc"], judged["chunk_shift"]
-        keys = [[np.minimum(a / u_level, b / c_level) for a, b in zip(u, c, strict=True)]
+        u_scale, c_scale = key_scale(u_level, u_val, ok_val), key_scale(c_level, c_val, ok_val)
+        keys = [[np.minimum(a / u_scale, b / c_scale) for a, b in zip(u, c, strict=True)]
                 for u, c in ((u_tests, c_tests), (u_val, c_val))]  # fmt: skip
         out["two_key"] = (*keys, 1.0 if np.isfinite([u_level, c_level]).all() else float("inf"))
     return out
