@@ -113,3 +113,30 @@ def test_the_push_rows_move_to_the_full_power_table_once_its_command_wrote_resul
         )
         row = next(x for x in rows if x.startswith(f"| push, camera | {label}, γ = 0.8 |"))
         assert row.split(" | ")[5].startswith(f"{gap:+.1f} (")  # the AL − ZERO column
+
+
+def test_the_fresh_judge_table_shows_the_chosen_judge_paired_against_each_score_once_its_run_is_complete(
+    tmp_path,
+):
+    from lerobot_safari.experiments.headline import fresh_judge_table
+
+    root = tmp_path / "results"
+    folder = root / "judge_fresh" / "safari_fetch_pick_place"
+    folder.mkdir(parents=True)
+
+    def entry(auc):
+        return {"auroc_first_20": auc, "stop": {"in_time": 0.5, "false_stops": 0.1}}
+
+    seeds = [{"seed": 10 + k, "actors": {"actor": {"scores": {"u_band": entry(0.8 + 0.05 * k), "u_bc": entry(0.7),
+                                                             "knn": entry(0.75)}}}} for k in range(3)]  # fmt: skip
+    (folder / "results.md").write_text("#\n")
+    (folder / "results.json").write_text(json.dumps({"chosen": None, "seeds": seeds}))
+    assert fresh_judge_table(root) == []  # written before a choice existed: not the fresh test
+    (folder / "results.json").write_text(json.dumps({"chosen": "u_band", "seeds": seeds}))
+    rows = [line for line in fresh_judge_table(root) if line.startswith("| pick-place, ACT |")]
+    assert rows[0].startswith("| pick-place, ACT | u over its band (chosen) | 0.85 (")
+    # the chosen judge's AUROC minus u's, paired by seed: 0.10, 0.15, 0.20
+    assert (
+        "| u | 0.70 (0.70 .. 0.70) | +0.15 (" in rows[1]
+        and "| kNN distance | 0.75 (0.75 .. 0.75) | +0.10 (" in rows[2]
+    )
