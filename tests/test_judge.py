@@ -319,7 +319,13 @@ def test_a_rerun_reads_the_stored_traces_and_gives_the_same_report(study):
     assert json.dumps(again["seeds"], sort_keys=True) == json.dumps(summary["seeds"], sort_keys=True)
 
 
-STORED = sorted({p.parent for p in (REPO / "docs" / "results").glob("judge*/**/traces_seed*.npz")})
+STORED = sorted(  # every finished study (a run still in progress has traces and no results.md yet)
+    {
+        p.parent
+        for p in (REPO / "docs" / "results").glob("judge*/**/traces_seed*.npz")
+        if (p.parent / "results.md").is_file()
+    }
+)
 
 
 @pytest.mark.parametrize("folder", STORED, ids=[f"{p.parent.name}/{p.name}" for p in STORED])
