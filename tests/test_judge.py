@@ -231,6 +231,8 @@ def test_the_guards_one_default_pools_every_tasks_tuning_seeds(tmp_path):
         choice = choose_judge(seeds, 0.1)
         (tmp_path / name / "choice.json").write_text(json.dumps(choice))
     (tmp_path / "c").mkdir()  # a folder without a choice (an actor's tuning run) is not a task's pick
+    (tmp_path / "d").mkdir()  # nor one holding other runs' pooled choice (another actor's tuning runs)
+    (tmp_path / "d" / "choice.json").write_text(json.dumps(choose_judge(tasks["b"], 0.1)))
     pooled = pooled_choice(tmp_path, 0.1)
     # per task: a picks the band, b the learned predictor; pooled seed by seed, the band (0.833 vs 0.82)
     assert pooled["per_task"] == {"a": "u_band", "b": "learned"} and pooled["chosen"] == "u_band"

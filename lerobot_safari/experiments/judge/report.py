@@ -226,7 +226,13 @@ def pooled_choice(folder, false_stop_rate: float) -> dict:
     (its sub-folders with a choice.json), pooled seed by seed; with each task's own pick beside it."""
     from pathlib import Path
 
-    runs = sorted(p for p in Path(folder).iterdir() if (p / "choice.json").is_file())
+    runs = (
+        sorted(  # a task's tuning run: its choice and its seeds (not a folder of other runs' pooled choice)
+            p
+            for p in Path(folder).iterdir()
+            if (p / "choice.json").is_file() and (p / "results.json").is_file()
+        )
+    )
     seeds = [s for run in runs for s in json.loads((run / "results.json").read_text())["seeds"]]
     pooled = choose_judge(seeds, false_stop_rate)
     pooled["seeds"] = {run.name: json.loads((run / "choice.json").read_text())["seeds"] for run in runs}

@@ -58,13 +58,14 @@ def lerobot_eval(policy: Path, env_cfg, first_seed: int, episodes: int, out: Pat
 
 
 def guarded_through_lerobot(cfg, k: int, test_starts: list[int]) -> dict:
-    """safari-guard + lerobot-eval (ACT alone, guarded) for study seed k; the rates as LeRobot's commands give."""
+    """safari-guard + lerobot-eval (ACT alone, guarded) for study seed k; the rates as LeRobot's commands give.
+    The guard stops on one conformal u level (`--stop_rule=level`), the study's `u_bc` row it is checked against."""
     root = cfg.seed_work(k).resolve()
     guarded = root / "guarded"
     run(
         [cli("safari-guard"), f"--actor.path={root / 'actor'}", f"--judge.path={root / 'judge'}",
          f"--output_dir={guarded}", *env_cli_args(cfg.env), f"--validation_episodes={cfg.n_validation}",
-         f"--false_stop_rate={cfg.false_stop_rate}"], cwd=root,
+         f"--false_stop_rate={cfg.false_stop_rate}", "--stop_rule=level"], cwd=root,
     )  # fmt: skip
     threshold = json.loads((guarded / "config.json").read_text())["stop_threshold"]
     alone, _ = lerobot_eval(root / "actor", cfg.env, test_starts[0], len(test_starts), root / "eval_actor")
