@@ -133,8 +133,11 @@ def test_the_fresh_judge_table_shows_the_chosen_judge_paired_against_each_score_
     (folder / "results.json").write_text(json.dumps({"chosen": None, "seeds": seeds}))
     assert fresh_judge_table(root) == []  # written before a choice existed: not the fresh test
     (folder / "results.json").write_text(json.dumps({"chosen": "u_band", "seeds": seeds}))
-    rows = [line for line in fresh_judge_table(root) if line.startswith("| pick-place, ACT |")]
-    assert rows[0].startswith("| pick-place, ACT | u over its band (chosen) | 0.85 (")
+    rows = [line for line in fresh_judge_table(root) if line.startswith("| ")][1:]  # past the header
+    assert (
+        rows[0].startswith("| pick-place, ACT (3 seeds, [")
+        and "| u over its band (chosen) | 0.85 (" in rows[0]
+    )
     # the chosen judge's AUROC minus u's, paired by seed: 0.10, 0.15, 0.20
     assert (
         "| u | 0.70 (0.70 .. 0.70) | +0.15 (" in rows[1]

@@ -99,14 +99,15 @@ class SafariGuardCliConfig:
     # The actor's own recorded episodes to calibrate on, in place of --env.type (see the module docstring).
     episodes: RecordedEpisodes = field(default_factory=lambda: RecordedEpisodes())
     false_stop_rate: float = 0.1
-    # The stop's level from the calibration episodes: "band" (a level per step since reset, FAIL-Detect's
+    # The stop's level from the calibration episodes: "level" (one conformal level of the episode-max score: at
+    # most --false_stop_rate of the successes cross it) or "band" (a level per step since reset, FAIL-Detect's
     # functional conformal band on the successes, `calibration.conformal_band`: a phase where every episode's
-    # score runs high does not stop by itself) or "level" (one conformal level of the episode-max score: at most
-    # --false_stop_rate of the successes cross it; the guard's rule before issue #41). Too few successes for a
-    # band: the one level. The default is the judge chosen on tuning seeds by the rule committed before them
-    # (docs/results/judge_fresh_tune/choice.json: u over its band, AUROC over the first 20 steps 0.79 against
-    # u's 0.76 pooled over pick-place and the stack, false stops 0.08); the fresh test seeds say how it held.
-    stop_rule: str = "band"
+    # score runs high does not stop by itself; too few successes: the one level). The band was chosen on tuning
+    # seeds (docs/results/judge_fresh_tune/choice.json) and made the default, then on the fresh test seeds
+    # (docs/results/judge_fresh/) it stopped 17 % of the ACT's successes at a nominal 10 % (the one level: 10 %)
+    # and warned 88 % of the failures before their point of no return (the level: 93 %): the default follows
+    # that evidence back to the one level (its shape and its c come from the same successes: docs/guard.md).
+    stop_rule: str = "level"
     push_to_hub: bool = False
     repo_id: str | None = None
     private: bool = False

@@ -308,8 +308,8 @@ JUDGE_SCORES = (("u_bc", "u"), ("knn", "kNN distance"))  # every score: each tas
 
 # The fresh test of the judge (issue #41): its folders, by the actor that acts.
 FRESH_JUDGE = (("judge_fresh", "ACT"), ("judge_fresh/diffusion", "diffusion"))
-FRESH_SCORES = ("u_bc", "knn", "ensemble", "chunk_shift", "rnd")  # beside the chosen judge
-FRESH_NAMES = {"u_bc": "u", "u_band": "u over its band", "two_key": "two keys (u, chunk_shift)",
+FRESH_SCORES = ("u_bc", "knn", "chunk_shift", "rnd")  # beside the chosen judge (every score: results.md)
+FRESH_NAMES = {"u_bc": "u", "u_band": "u's band", "two_key": "two keys (u, chunk_shift)",
                "learned": "learned predictor", "knn": "kNN distance", "ensemble": "ensemble",
                "chunk_shift": "chunk_shift", "rnd": "RND"}  # fmt: skip
 
@@ -340,18 +340,18 @@ def fresh_judge_table(root: Path) -> list[str]:
                 p = paired_aurocs(seeds, chosen, score) if score != chosen else None
                 paired = "—" if p is None or p["n"] < 2 else (
                     f"{p['mean_diff']:+.2f} ({p['ci95_low']:+.2f} .. {p['ci95_high']:+.2f})")  # fmt: skip
+                where = (f"{TASK_NAMES[task]}, {actor_name}, {len(seeds)} seeds {LINKS.ref(folder / 'results.md')}"
+                         if score == chosen else "")  # fmt: skip
                 name = FRESH_NAMES[score] + (" (chosen)" if score == chosen else "")
                 rows.append(
-                    f"| {TASK_NAMES[task]}, {actor_name} | {name} | {mean_ci([e['auroc_first_20'] for e in entries])} "
+                    f"| {where} | {name} | {mean_ci([e['auroc_first_20'] for e in entries])} "
                     f"| {paired} | {mean_ci([e['stop']['in_time'] for e in entries], 100, 0)} | "
                     f"{mean_ci([e['stop']['false_stops'] for e in entries], 100, 0)} |"
                 )
-            rows.append(f"| | {len(seeds)} seeds: {LINKS.ref(folder / 'results.md')} | | | | |")
     if not rows:
         return []
     return [
-        "Fresh test seeds (10-19, never run before): the judge chosen on tuning seeds by a rule committed first",
-        "(`report.choose_judge`), beside the controls and the peers' scores, each calibrated on the same rollouts:",
+        "Fresh seeds 10-19: the judge chosen on tuning seeds by a committed rule beside the controls and the peers:",
         "",
         "| task, actor | score | AUROC, first 20 steps | chosen − this (paired) | % warned before no return | "
         "% false stops |",
