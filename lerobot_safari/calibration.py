@@ -242,7 +242,12 @@ def fit_logistic(features, failed, l2: float) -> dict:
         loss.backward()
         return loss
 
-    opt.step(closure)
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)  # the same reduction order in any process: the same model to the last bit
+    try:
+        opt.step(closure)
+    finally:
+        torch.set_num_threads(threads)
     return {
         "mean": mean.tolist(),
         "std": std.tolist(),
