@@ -104,8 +104,8 @@ class SafariGuardCliConfig:
     # functional conformal band on the successes, `calibration.conformal_band`: a phase where every episode's
     # score runs high does not stop by itself; too few successes: the one level). The band was chosen on tuning
     # seeds (docs/results/judge_fresh_tune/choice.json) and made the default, then on the fresh test seeds
-    # (docs/results/judge_fresh/) it stopped 17 % of the ACT's successes at a nominal 10 % (the one level: 10 %)
-    # and warned 88 % of the failures before their point of no return (the level: 93 %): the default follows
+    # (docs/results/judge_fresh/) it stopped 0.17 of the ACT's successes at a nominal 0.1 (the one level: 0.10)
+    # and warned 0.88 of the failures before their point of no return (the level: 0.93): the default follows
     # that evidence back to the one level (its shape and its c come from the same successes: docs/guard.md).
     stop_rule: str = "level"
     push_to_hub: bool = False
