@@ -53,7 +53,17 @@ def test_the_known_answer_scores():
     reference = torch.tensor([[3.0, 4.0], [0.0, 0.0]])
     torch.testing.assert_close(judge.knn(state, reference), torch.tensor([0.0, 1.0]))
     assert not judge.has_ensemble and judge.ensemble(state, chunk[:, 0]).isnan().all()  # absent, not zero
-    assert set(judge.scores(state, chunk=chunk, reference_states=reference)) == set(SCORES) - {"ensemble"}
+    assert set(judge.scores(state, chunk=chunk, reference_states=reference)) == set(SCORES) - {
+        "ensemble",
+        "rnd",
+    }
+    from lerobot_safari.judge import RandomNetworkDistillation
+
+    rnd = RandomNetworkDistillation(2, [8], 4, seed=0)  # rnd with its networks: their error, failing safe
+    torch.testing.assert_close(judge.score("rnd", state, rnd=rnd), rnd(state))
+    assert "rnd" in judge.scores(state, chunk=chunk, rnd=rnd)
+    with pytest.raises(ValueError, match="rnd=..."):
+        judge.score("rnd", state)
     with pytest.raises(ValueError, match="unknown score 'kNN'"):
         judge.score("kNN", state)
     with pytest.raises(ValueError, match="reference_states"):
@@ -119,7 +129,8 @@ def test_a_guard_stops_on_every_step_score_of_the_judge():
     from lerobot_safari.configuration_safari_guard import GUARD_SCORES
     from lerobot_safari.judge import STEP_SCORES
 
-    assert GUARD_SCORES == STEP_SCORES and set(STEP_SCORES) == set(SCORES) - {"knn"}
+    # knn and rnd need the judge's training states (or networks fit on them), which a guard folder lacks
+    assert GUARD_SCORES == STEP_SCORES and set(STEP_SCORES) == set(SCORES) - {"knn", "rnd"}
 
 
 def test_chunk_shift_compares_the_overlap_of_consecutive_chunks_in_normalized_units():
