@@ -8,6 +8,7 @@
 #   safari-experiment --config_path=configs/judge_fresh_diffusion_pick_place.yaml  # test seeds
 study: judge
 results_name: judge_fresh
+band_split: false  # the rule its stored results ran: the band's shape and c from the same successes
 output_dir: docs/results/judge_fresh/diffusion/safari_fetch_pick_place
 choice_path: docs/results/judge_fresh_tune/choice.json
 work_dir: outputs/judge_diffusion

@@ -6,6 +6,7 @@
 #   safari-experiment --config_path=configs/judge_fresh_pick_place.yaml              # test seeds
 study: judge
 results_name: judge_fresh
+band_split: false  # the rule its stored results ran: the band's shape and c from the same successes
 env:
   type: safari_fetch_pick_place
   perturb_steps: 10

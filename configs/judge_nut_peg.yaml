@@ -3,6 +3,7 @@
 #   safari-experiment --config_path=configs/judge_nut_peg.yaml --tune=true  # tuning seeds (judge_tune/) first
 #   safari-experiment --config_path=configs/judge_nut_peg.yaml              # test seeds
 study: judge
+band_split: false  # the rule its stored results ran: the band's shape and c from the same successes
 env:
   type: safari_sawyer_nut_peg
   perturb_steps: 10  # as Table I's nut-peg: demos and tests start after 10 random actions

@@ -3,6 +3,7 @@
 #   safari-experiment --config_path=configs/judge_pick_place.yaml              # test seeds
 #   safari-experiment --config_path=configs/judge_pick_place.yaml --tune=true  # tuning seeds (judge_tune/)
 study: judge
+band_split: false  # the rule its stored results ran: the band's shape and c from the same successes
 env:
   type: safari_fetch_pick_place
   perturb_steps: 10

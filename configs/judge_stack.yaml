@@ -3,6 +3,7 @@
 #   safari-experiment --config_path=configs/judge_stack.yaml              # test seeds
 #   safari-experiment --config_path=configs/judge_stack.yaml --tune=true  # tuning seeds (judge_tune/)
 study: judge
+band_split: false  # the rule its stored results ran: the band's shape and c from the same successes
 env:
   type: safari_fetch_stack
   perturb_steps: 0  # nominal starts, as Table I's stack (passive BC solves 0-4 % from perturbed ones)

@@ -156,18 +156,31 @@ def band_level(success_traces, statistics, alpha: float) -> float:
     return conformal_threshold([np.max(band_z(t, statistics)) for t in success_traces if len(t)], alpha)
 
 
-def conformal_band(success_traces, alpha: float, min_episodes: int = 5, floor: float = 0.05) -> np.ndarray:
+def split_successes(success_traces) -> tuple[list, list]:
+    """The successful episodes as (shape, level) halves, every other episode: the band's shape is fit on one
+    half and its c set on the other (FAIL-Detect's split), for a c set on the episodes the shape was fit on sits
+    inside them and runs low: that band stopped 0.17 of new successes at a nominal 0.1 (docs/guard.md)."""
+    traces = [t for t in success_traces if len(t)]
+    return traces[0::2], traces[1::2]
+
+
+def conformal_band(
+    success_traces, alpha: float, min_episodes: int = 5, floor: float = 0.05, split: bool = True
+) -> np.ndarray:
     """A time-varying stop level (FAIL-Detect's functional conformal band, on log u), one level per step (T,):
     exp(m_t + c s_t), m_t and s_t the mean and std (at least `floor`) of log u at step t over the successful
     episodes still running then (`band_statistics`), c the split-conformal level of each success's largest
     (log u - m_t) / s_t (`band_level`), so that a new successful episode crosses the band with probability <=
-    alpha. Steps where fewer than `min_episodes` successes still run keep the last band value; all inf (never
-    stop) when the successes are too few for the guarantee or for one step's statistics."""
-    statistics = band_statistics(success_traces, min_episodes, floor)
+    alpha. `split`: m, s from half the successes and c from the other half (`split_successes`; false: both from
+    all, the first fresh test's rule). Steps where fewer than `min_episodes` successes still run keep the last
+    band value; all inf (never stop) when the successes are too few for the guarantee or for one step's
+    statistics."""
+    shape, calibration = split_successes(success_traces) if split else (success_traces, success_traces)
+    statistics = band_statistics(shape, min_episodes, floor)
     horizon = max((len(t) for t in success_traces), default=0)
     if statistics is None:
         return np.full(max(horizon, 1), np.inf)
-    c = band_level(success_traces, statistics, alpha)
+    c = band_level(calibration, statistics, alpha)
     mean, std = statistics
     return np.exp(mean + c * std) if np.isfinite(c) else np.full(len(mean), np.inf)
 

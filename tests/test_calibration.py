@@ -27,20 +27,56 @@ def test_conformal_threshold_keeps_false_stops_at_most_alpha():
 
 def test_the_conformal_band_follows_the_successes_step_by_step():
     steps = np.arange(6)
-    # ten successes whose u grows with the step, k (1 + t) for k = 1..10: with alpha 0.1 the band is the
-    # highest of them at every step, 10 (1 + t) (the 10th of 10 z-scores, ceil(11 x 0.9) = 10)
-    successes = [k * (1.0 + steps) for k in range(1, 11)]
-    band = conformal_band(successes, alpha=0.1)
-    np.testing.assert_allclose(band, 10.0 * (1.0 + steps), rtol=1e-9)
-    # a constant level (the episode-max rule) at 60 would miss a failure at 30 on step 0; the band sees it
-    assert conformal_threshold([t.max() for t in successes], 0.1) == 60.0 and band[0] < 30.0
+    # twenty successes whose u grows with the step, k (1 + t) for k = 1..20; split=False: the shape and c from
+    # all of them, with alpha 0.1 the band is the 19th highest at every step, 19 (1 + t) (ceil(21 x 0.9) = 19)
+    successes = [k * (1.0 + steps) for k in range(1, 21)]
+    band = conformal_band(successes, alpha=0.1, split=False)
+    np.testing.assert_allclose(band, 19.0 * (1.0 + steps), rtol=1e-9)
+    # split (the default): the shape from k = 1, 3, .., 19 and c from k = 2, 4, .., 20 (n = 10, the 10th of 10):
+    # still proportional to (1 + t), at the largest calibration episode, 20 (1 + t)
+    np.testing.assert_allclose(conformal_band(successes, alpha=0.1), 20.0 * (1.0 + steps), rtol=1e-9)
+    # a constant level (the episode-max rule) at 114 would miss a failure at 30 on step 0; the band sees it
+    assert conformal_threshold([t.max() for t in successes], 0.1) == 114.0 and band[0] < 30.0
     # shorter successes: steps where fewer than min_episodes still run keep the last band value
-    short = [k * (1.0 + steps[: 3 if k > 4 else 6]) for k in range(1, 11)]
+    short = [k * (1.0 + steps[: 3 if k > 8 else 6]) for k in range(1, 21)]
     band = conformal_band(short, alpha=0.1, min_episodes=5)
     assert band[3] == band[4] == band[5] == band[2]
-    # too few successes for the guarantee (k > n) or for a step's statistics: never stop
-    assert np.isinf(conformal_band(successes[:5], alpha=0.1)).all()
-    assert np.isinf(conformal_band(successes[:4], alpha=0.5)).all()
+    # too few successes for the guarantee (k > n) or for a step's statistics: never stop; split, the guarantee
+    # needs 9 in the calibration half
+    assert np.isinf(conformal_band(successes[:5], alpha=0.1, split=False)).all()
+    assert np.isinf(conformal_band(successes[:4], alpha=0.5, split=False)).all()
+    assert np.isinf(conformal_band(successes[:17], alpha=0.1)).all()
+    assert np.isfinite(conformal_band(successes[:18], alpha=0.1)).all()
+
+
+def test_the_split_band_sets_its_level_on_successes_its_shape_never_saw():
+    from lerobot_safari.calibration import split_successes
+
+    steps = np.arange(4)
+    successes = [k * (1.0 + steps) for k in range(1, 21)]
+    shape, level = split_successes([*successes[:3], np.array([]), *successes[3:]])  # empty episodes dropped
+    assert [t[0] for t in shape] == list(range(1, 21, 2)) and [t[0] for t in level] == list(range(2, 21, 2))
+    # the calibration half's largest success raised to 30 (1 + t): the split band's c is its z, the band 30 (1 + t);
+    # fit on all of them, the shape widens with it and c is the 19th of 20 z-scores, the band 19 (1 + t)
+    high = [*successes[:19], 30.0 * (1.0 + steps)]
+    np.testing.assert_allclose(conformal_band(high, 0.1), 30.0 * (1.0 + steps), rtol=1e-9)
+    np.testing.assert_allclose(conformal_band(high, 0.1, split=False), 19.0 * (1.0 + steps), rtol=1e-9)
+
+
+def test_the_split_band_keeps_new_successes_crossing_at_most_alpha():
+    rng = np.random.default_rng(0)
+    trials, alpha, n, horizon = 300, 0.1, 40, 12
+    crossed = 0
+    for _ in range(trials):
+        # exchangeable episodes: a random level, a random slope and step noise in log u
+        level, slope = rng.normal(size=(n + 1, 1)), rng.normal(0, 0.1, size=(n + 1, 1))
+        logs = level + slope * np.arange(horizon) + rng.normal(0, 0.3, size=(n + 1, horizon))
+        band = conformal_band(list(np.exp(logs[:-1])), alpha)
+        crossed += bool(np.any(np.exp(logs[-1]) > band))
+    rate = crossed / trials
+    # split conformal over the 20 calibration successes: P(cross) <= 1 - ceil(21 x 0.9) / 21 = 2/21; 3 SE
+    assert rate <= 2 / 21 + 3 * np.sqrt(0.1 * 0.9 / trials)
+    assert rate > 0.02  # and it is not needlessly loose
 
 
 def test_per_step_reference_is_the_held_out_quantile_over_its_window():

@@ -115,7 +115,7 @@ def test_fipers_two_keys_stop_only_where_both_scores_cross_their_levels():
     ok = np.ones(10, dtype=bool)  # ten successful validation episodes: each level is their largest max
     validation_u = [np.full(5, float(k)) for k in range(1, 11)]  # u level 10
     validation_shift = [np.full(5, 0.1 * k) for k in range(1, 11)]  # chunk_shift level 1.0
-    test_u = [np.array([1.0, 1.0, 20.0, 20.0, 20.0, 1.0]), np.array([20.0] * 6)]
+    test_u = [np.array([1.0, 1.0, 30.0, 30.0, 30.0, 1.0]), np.array([30.0] * 6)]
     test_shift = [np.array([0.0, 0.0, 0.0, 0.0, 3.0, 3.0]), np.array([0.5] * 6)]
     judged = {"u_bc": (test_u, validation_u, 10.0), "chunk_shift": (test_shift, validation_shift, 1.0)}
     rules = derived_rules(judged, ok, alpha=0.1)
@@ -124,16 +124,22 @@ def test_fipers_two_keys_stop_only_where_both_scores_cross_their_levels():
     # action side never crosses, so however high its u, no stop
     assert [first_crossing(t, level) for t in tests] == [4, None] and level == 1.0
     assert all(first_crossing(v, 1.0) is None for v in validation)  # no success crosses its own levels
-    band_tests, band_validation, band_level = rules["u_band"]
     # the band's trace is z against the successes' per-step log-u statistics, its level the conformal c: z
-    # crosses c exactly where u crosses the band exp(m + c s)
-    band = conformal_band(validation_u, 0.1)
-    assert (
-        [first_crossing(t, band_level) for t in band_tests]
-        == [first_crossing(t, band) for t in test_u]
-        == [2, 0]
-    )
-    assert all(first_crossing(v, band_level) is None for v in band_validation)
+    # crosses c exactly where u crosses the band exp(m + c s); its shape from one half of the successes and c
+    # from the other (20 successes: 10 each), or both from all of them (band_split=False)
+    validation_20 = [np.full(5, float(k)) for k in range(1, 21)]
+    for split in (True, False):
+        band_tests, band_validation, band_level = derived_rules(
+            {"u_bc": (test_u, validation_20, 19.0)}, np.ones(20, dtype=bool), alpha=0.1, band_split=split
+        )["u_band"]
+        band = conformal_band(validation_20, 0.1, split=split)
+        assert (
+            [first_crossing(t, band_level) for t in band_tests]
+            == [first_crossing(t, band) for t in test_u]
+            == [2, 0]
+        )
+        crossed = sum(first_crossing(v, band_level) is not None for v in band_validation)
+        assert crossed == (0 if split else 1)  # same-fit: the 19th of 20 is the level, the 20th crosses it
     few = np.arange(10) < 3  # three successes: no 0.1 level for u (or its band), neither rule can stop
     judged["u_bc"] = test_u, validation_u, float("inf")
     rules = derived_rules(judged, few, alpha=0.1)

@@ -7,6 +7,7 @@ from lerobot_safari.envs.configs import TEST_SEED_START, SafariFetchPickPlaceEnv
 from lerobot_safari.envs.experts import make_expert
 from lerobot_safari.envs.factory import make_env
 from lerobot_safari.record.loop import EPISODE_SEED, DurableRecorder, record_expert_episodes
+from lerobot_safari.seeds import SECOND_TEST_SEED_START
 from tests.conftest import REPO_ID
 
 
@@ -35,6 +36,10 @@ def test_recording_refuses_test_seeds(tmp_path):
     with pytest.raises(ValueError, match="reserved for testing"):
         record_expert_episodes(
             env_cfg, recorder, make_expert(env_cfg.type), 3, range(TEST_SEED_START - 1, 2000), task="t"
+        )
+    with pytest.raises(ValueError, match="reserved for testing"):  # the second reserved block too
+        record_expert_episodes(
+            env_cfg, recorder, make_expert(env_cfg.type), 3, iter([SECOND_TEST_SEED_START]), task="t"
         )
     recorder.close()
     # The episode recorded before the refusal is kept and readable.

@@ -35,7 +35,6 @@ from lerobot.utils.constants import OBS_ENV_STATE, OBS_STATE
 from tqdm import tqdm
 
 from lerobot_safari.configuration_safari import SafariConfig
-from lerobot_safari.envs.configs import TEST_SEEDS
 from lerobot_safari.envs.factory import nominal_starts
 from lerobot_safari.quiet import say
 from lerobot_safari.record.active_config import ACTORS, DEMO_FROM, PREFIXES, ActiveConfig  # noqa: F401
@@ -70,7 +69,7 @@ from lerobot_safari.record.roles import BCHeadActor, make_roles  # noqa: F401  (
 
 # The policy's own reference episodes (active.step_reference_episodes) start at seed + REFERENCE_SEED_OFFSET: far
 # from the demo, active and test starts of every experiment seed.
-from lerobot_safari.seeds import REFERENCE_SEED_OFFSET
+from lerobot_safari.seeds import REFERENCE_SEED_OFFSET, SECOND_TEST_SEEDS, TEST_SEEDS, is_test_seed
 
 
 def policies_schedule(n_initial: int, demos_added: int, retrain_every: int) -> int:
@@ -289,7 +288,13 @@ def try_seeds(start: int, n: int) -> list[int]:
     """The seeds of the next `n` active episodes from `start` on (the reserved test seeds skipped)."""
     seeds, seed = [], start
     while len(seeds) < n:
-        seed = seed if seed not in TEST_SEEDS else TEST_SEEDS.stop
+        seed = (
+            SECOND_TEST_SEEDS.stop
+            if seed in SECOND_TEST_SEEDS
+            else TEST_SEEDS.stop
+            if seed in TEST_SEEDS
+            else seed
+        )
         seeds.append(seed)
         seed += 1
     return seeds
@@ -393,7 +398,7 @@ def policy_step_reference(s: ActiveSession, bundle: SafariBundle) -> list[float]
         )
     policy, first = bundle.policy, s.seed + REFERENCE_SEED_OFFSET
     seeds = list(range(first, first + s.active.step_reference_episodes))
-    if set(seeds) & set(TEST_SEEDS):
+    if any(is_test_seed(s) for s in seeds):
         raise ValueError(f"the reference episodes' seeds {seeds[0]}..{seeds[-1]} overlap the test seeds")
     beta = 0.0 if s.active.actor == "bc" else None  # the BC head alone, as it acts in the phase
     results = validation_rollouts(policy, bundle.preprocessor, bundle.postprocessor, s.env_cfg, seeds, beta)

@@ -23,7 +23,6 @@ from lerobot.envs.configs import EnvConfig
 from lerobot.utils.constants import ACTION
 from tqdm import tqdm
 
-from lerobot_safari.envs.configs import TEST_SEEDS
 from lerobot_safari.evaluation import lockstep_rollouts
 from lerobot_safari.record.durable import DurableRecorder, recover_dataset  # noqa: F401  (the recording API)
 from lerobot_safari.record.features import (  # noqa: F401  (re-exported: the recording API in one place)
@@ -40,6 +39,7 @@ from lerobot_safari.record.features import (  # noqa: F401  (re-exported: the re
 from lerobot_safari.record.gates import Gate, StepContext, ZeroGate
 from lerobot_safari.record.roles import Actor, BCHeadActor, Judge  # noqa: F401
 from lerobot_safari.record.sim_devices import action_dict, action_vector, make_sim_devices
+from lerobot_safari.seeds import SECOND_TEST_SEEDS, TEST_SEEDS, is_test_seed
 
 Expert = Callable[[np.ndarray], np.ndarray]
 RECORD_MODES = ("passive", "dart")
@@ -312,7 +312,7 @@ def record_expert_episodes(
 
     The stored action is always the clean expert action; with `mode="dart"` the executed one is noisy.
     Failed expert episodes are discarded unless `keep_failures`, and the next seed is tried. Seeds in
-    `TEST_SEEDS` are refused. A LeRobotDataset is committed episode by episode (`DurableRecorder`) unless
+    `TEST_SEEDS` and `SECOND_TEST_SEEDS` are refused. A LeRobotDataset is committed episode by episode (`DurableRecorder`) unless
     `durable=False`: then its episodes are saved as LeRobot saves them, for the caller to `finalize()` once
     (throw-away datasets, e.g. the quickstart's: a commit costs ~0.8 s, mostly reloading the metadata).
     """
@@ -329,9 +329,10 @@ def record_expert_episodes(
         with tqdm(total=num_episodes, desc=f"recording ({mode})", unit="episode") as bar:
             while summary.saved < num_episodes:
                 seed = next(seeds)
-                if seed in TEST_SEEDS:
+                if is_test_seed(seed):
                     raise ValueError(
-                        f"seed {seed} is reserved for testing ({TEST_SEEDS}); choose --seed outside it"
+                        f"seed {seed} is reserved for testing ({TEST_SEEDS}, {SECOND_TEST_SEEDS}); choose --seed "
+                        "outside them"
                     )
                 noise = dart_noise_std if mode == "dart" else 0.0
                 episode = run_episode(devices, ZeroGate(), seed, expert_noise_std=noise)

@@ -9,10 +9,13 @@ from lerobot.configs import FeatureType
 from lerobot.envs.configs import EnvConfig
 
 from lerobot_safari.configuration_safari import SafariConfig
-from lerobot_safari.envs.configs import TEST_SEED_COUNT, SafariFetchPickPlaceEnv
+from lerobot_safari.envs.configs import SafariFetchPickPlaceEnv
 from lerobot_safari.experiments.launch import SubmititConfig, check_launcher
 from lerobot_safari.seeds import TUNING_SEED_OFFSET as TUNING_OFFSET  # noqa: F401  (--tune=true)
-from lerobot_safari.seeds import VALIDATION_SEED_START  # noqa: F401
+from lerobot_safari.seeds import (
+    VALIDATION_SEED_START,  # noqa: F401
+    experiment_test_starts,
+)
 
 # The actor: LeRobot's ACT sized for 2 CPU cores (the default ACT costs ~6.5 s per update here), trained as
 # chosen on tuning seeds (the highest mean success, ties to fewer steps:
@@ -78,8 +81,10 @@ class ActorStudyConfig:
                 f"actor_type={self.actor_type!r} needs observation.environment_state, which env type "
                 f"{self.env.type!r} does not observe (SAFARI's sims: set env.obs_layout=split)"
             )
-        if (self.first_seed + self.n_seeds) * self.n_test > TEST_SEED_COUNT:
-            raise ValueError("first_seed + n_seeds x n_test exceed the reserved test seeds")
+        for (
+            k
+        ) in self.seeds():  # each seed's own starts in a reserved block (a clear error where they run out)
+            experiment_test_starts(k, self.n_test)
         for name in ("n_seeds", "n_demos", "n_heldout", "n_test", "actor_steps", "judge_steps"):
             if getattr(self, name) < 1:
                 raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
@@ -114,6 +119,11 @@ class JudgeStudyConfig(ActorStudyConfig):
     rnd_lr: float = 1e-3
     # At most this share of the successful validation episodes crosses the conformal stop threshold.
     false_stop_rate: float = 0.1
+    # The u_band rule's shape (per-step mean and std of log u) and its conformal c from the two halves of the
+    # successful validation episodes (`calibration.split_successes`, FAIL-Detect's split); false: both from all
+    # of them, the rule the first fresh test (docs/results/judge_fresh/) and every earlier study ran, whose c sat
+    # inside the episodes it was fit on (0.17 of the test successes stopped at a nominal 0.1).
+    band_split: bool = True
     # Matched horizons: scores over the first k steps, among the episodes still running at step k.
     matched_horizons: list[int] = field(default_factory=lambda: [10, 20, 30])
     # The expert's budget when it takes over (the point of no return: the first handover from which it

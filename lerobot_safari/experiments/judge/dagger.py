@@ -34,7 +34,6 @@ from lerobot.envs.configs import EnvConfig
 from tqdm import tqdm
 
 from lerobot_safari.calibration import frames_threshold, traces_step_reference
-from lerobot_safari.envs.configs import TEST_SEED_START
 from lerobot_safari.envs.factory import nominal_starts, perturb_steps
 from lerobot_safari.experiments.judge.actor import train_lerobot_policy
 from lerobot_safari.experiments.judge.config import VALIDATION_SEED_START, ActorStudyConfig
@@ -46,6 +45,7 @@ from lerobot_safari.experiments.stats import paired_summary, t_interval
 from lerobot_safari.experiments.workers import cpu_kernels, init_worker
 from lerobot_safari.hub import write_policy_folder
 from lerobot_safari.record.roles import Actor
+from lerobot_safari.seeds import experiment_test_starts
 from lerobot_safari.training import load_frames
 
 REPO_ID = "local/safari_dagger"
@@ -119,8 +119,7 @@ class DaggerStudyConfig(ActorStudyConfig):
                 raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
 
     def test_starts(self, k: int) -> list[int]:
-        first = self.offset + TEST_SEED_START + k * self.n_test
-        return list(range(first, first + self.n_test))
+        return experiment_test_starts(k, self.n_test, self.offset)
 
     def validation_starts(self, k: int) -> list[int]:
         first = self.offset + VALIDATION_SEED_START + k * self.n_validation

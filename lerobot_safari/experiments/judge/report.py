@@ -24,6 +24,7 @@ from lerobot_safari.calibration import (
     conformal_threshold,
     cross_fit_failure_logits,
     score_features,
+    split_successes,
 )
 from lerobot_safari.envs.factory import perturb_steps
 from lerobot_safari.experiments.judge.scores import SCORES
@@ -120,7 +121,7 @@ def analyze_seed(cfg, k: int, traces: dict) -> dict:
             level = conformal_threshold([v.max() for v, s in zip(validation, ok_val, strict=True) if s],
                                         cfg.false_stop_rate)  # fmt: skip
             judged[score] = tests, validation, level
-        judged.update(derived_rules(judged, ok_val, cfg.false_stop_rate))
+        judged.update(derived_rules(judged, ok_val, cfg.false_stop_rate, cfg.band_split))
         for score, (tests, _, threshold) in judged.items():
             entry = {"auroc_max": auroc([t.max() for t in tests], failed)}
             for h in cfg.matched_horizons:
@@ -146,11 +147,13 @@ def key_scale(level: float, validation: list[np.ndarray], ok_val: np.ndarray) ->
     return max(peaks) if peaks and max(peaks) > 0 else 1.0
 
 
-def derived_rules(judged: dict, ok_val: np.ndarray, alpha: float) -> dict:
+def derived_rules(judged: dict, ok_val: np.ndarray, alpha: float, band_split: bool = True) -> dict:
     """The stop rules built from the judge's scores (`judged`: score -> (test, validation traces, level)), each
     as (test, validation) traces with its own level: u_band (FAIL-Detect's rule, `calibration.conformal_band`:
     the trace is z_t = (log u_t - m_t) / s_t against the successes' per-step statistics, the level the band's
-    conformal c, so z_t > c where u crosses the band; without statistics, too few successes, log u and no level),
+    conformal c, so z_t > c where u crosses the band; its shape and c from the two halves of the successes,
+    `calibration.split_successes`, unless not `band_split`; without statistics, too few successes, log u and no
+    level),
     two_key (FIPER's rule: u and the action side, chunk_shift, each over its own conformal level, must both
     cross: the smaller of the two ratios, level 1, inf where a key has no level: `key_scale` keeps it ranking),
     and learned (a logistic failure predictor on every score's `score_features`, fit on the validation episodes
@@ -167,7 +170,8 @@ def derived_rules(judged: dict, ok_val: np.ndarray, alpha: float) -> dict:
     if "u_bc" in judged:
         tests, validation, _ = judged["u_bc"]
         successes = [v for v, s in zip(validation, ok_val, strict=True) if s]
-        statistics = band_statistics(successes)
+        shape, calibration = split_successes(successes) if band_split else (successes, successes)
+        statistics = band_statistics(shape)
         if statistics is None:
             z = (
                 [np.log(np.maximum(t, 1e-12)) for t in tests],
@@ -175,7 +179,7 @@ def derived_rules(judged: dict, ok_val: np.ndarray, alpha: float) -> dict:
             )
             out["u_band"] = (*z, float("inf"))
         else:
-            c = band_level(successes, statistics, alpha)
+            c = band_level(calibration, statistics, alpha)
             out["u_band"] = (
                 [band_z(t, statistics) for t in tests],
                 [band_z(v, statistics) for v in validation],

@@ -11,7 +11,6 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
-from lerobot_safari.envs.configs import TEST_SEED_START
 from lerobot_safari.envs.experts import make_expert
 from lerobot_safari.envs.factory import make_env
 from lerobot_safari.experiments.judge.actor import train_lerobot_policy
@@ -39,6 +38,7 @@ from lerobot_safari.experiments.workers import cpu_kernels, init_worker
 from lerobot_safari.hub import write_policy_folder
 from lerobot_safari.judge import RandomNetworkDistillation
 from lerobot_safari.record.roles import Actor, BCHeadActor
+from lerobot_safari.seeds import experiment_test_starts
 from lerobot_safari.training import load_frames
 
 REPO_ID = "local/safari_judge"
@@ -46,9 +46,10 @@ REPO_ID = "local/safari_judge"
 
 def starts(cfg: JudgeStudyConfig, k: int) -> tuple[list[int], list[int]]:
     """Seed k's own test starts and validation starts (the conformal stop's rollouts)."""
-    test = cfg.offset + TEST_SEED_START + k * cfg.n_test
     validation = cfg.offset + VALIDATION_SEED_START + k * cfg.n_validation
-    return list(range(test, test + cfg.n_test)), list(range(validation, validation + cfg.n_validation))
+    return experiment_test_starts(k, cfg.n_test, cfg.offset), list(
+        range(validation, validation + cfg.n_validation)
+    )
 
 
 def padded(rows: list[list[float]]) -> np.ndarray:
