@@ -221,14 +221,43 @@ def test_the_committed_rule_picks_the_best_auroc_among_judges_that_keep_their_fa
     assert choose_judge(seeds, false_stop_rate=0.1)["chosen"] == "u_bc"
 
 
+def test_the_stop_rule_warns_the_most_failures_in_time_among_rules_that_keep_their_false_stops():
+    from lerobot_safari.experiments.judge.report import choose_stop_rule, tuning_choice
+
+    def seed(k, level, band):
+        return {"seed": k, "actors": {"actor": {"scores": {
+            name: {"auroc_first_20": 0.8, "stop": {"in_time": t, "false_stops": f}}
+            for name, (t, f) in (("u_bc", level), ("u_band", band))}}}}  # fmt: skip
+
+    seeds = [seed(0, (0.80, 0.10), (0.90, 0.10)), seed(1, (0.80, 0.10), (0.90, 0.12))]
+    choice = choose_stop_rule(seeds, 0.1)
+    assert choice["chosen"] == "band" and choice["rules"]["band"] == pytest.approx(
+        {"in_time": 0.9, "false_stops": 0.11}
+    )
+    seeds[1]["actors"]["actor"]["scores"]["u_band"]["stop"]["false_stops"] = (
+        0.30  # band's mean 0.20 > 0.15: out
+    )
+    assert choose_stop_rule(seeds, 0.1)["chosen"] == "level"
+    seeds = [seed(0, (0.80, 0.10), (0.805, 0.02)), seed(1, (0.80, 0.10), (0.81, 0.02))]  # 0.0075 ahead: a tie
+    assert choose_stop_rule(seeds, 0.1)["chosen"] == "level"
+    seeds[0]["actors"]["actor"]["scores"]["u_bc"]["stop"]["in_time"] = float(
+        "nan"
+    )  # no failure reached no return
+    assert (
+        choose_stop_rule(seeds, 0.1)["rules"]["level"]["in_time"] == 0.8
+    )  # the mean over the seeds with one
+    assert tuning_choice(seeds, 0.1)["stop_rule"] == choose_stop_rule(seeds, 0.1)
+    assert tuning_choice(seeds, 0.1)["chosen"] == choose_judge(seeds, 0.1)["chosen"]
+
+
 def test_the_guards_one_default_pools_every_tasks_tuning_seeds(tmp_path):
     from lerobot_safari.experiments.judge.report import pooled_choice
 
     def seed(k, band, learned):
         return {"seed": k, "actors": {"actor": {"scores": {
-            "u_bc": {"auroc_first_20": 0.7, "stop": {"false_stops": 0.1}},
-            "u_band": {"auroc_first_20": band, "stop": {"false_stops": 0.1}},
-            "learned": {"auroc_first_20": learned, "stop": {"false_stops": 0.1}}}}}}  # fmt: skip
+            "u_bc": {"auroc_first_20": 0.7, "stop": {"false_stops": 0.1, "in_time": 0.8}},
+            "u_band": {"auroc_first_20": band, "stop": {"false_stops": 0.1, "in_time": 0.7}},
+            "learned": {"auroc_first_20": learned, "stop": {"false_stops": 0.1, "in_time": 0.9}}}}}}  # fmt: skip
 
     tasks = {"a": [seed(0, 0.90, 0.80), seed(1, 0.90, 0.80)], "b": [seed(0, 0.70, 0.86)]}
     for name, seeds in tasks.items():
@@ -244,6 +273,7 @@ def test_the_guards_one_default_pools_every_tasks_tuning_seeds(tmp_path):
     assert pooled["per_task"] == {"a": "u_band", "b": "learned"} and pooled["chosen"] == "u_band"
     assert pooled["candidates"]["u_band"]["auroc"] == pytest.approx((0.9 + 0.9 + 0.7) / 3)
     assert pooled["seeds"] == {"a": [0, 1], "b": [0]}
+    assert pooled["stop_rule"]["chosen"] == "level"  # the one level warns more in time (0.8 vs 0.7)
 
 
 @pytest.fixture(scope="module")

@@ -225,6 +225,37 @@ def choose_judge(seeds: list[dict], false_stop_rate: float, actor: str = "actor"
                     f"{CHOICE_FALSE_STOP_SLACK}, ties within {CHOICE_TIE} to the earlier of {JUDGE_CANDIDATES}"}  # fmt: skip
 
 
+# The guard's stop rule, chosen apart from the score (its job is the stop, not the ranking): of the two rules
+# `safari-guard --stop_rule` runs on u, the one whose successes stopped stay within CHOICE_FALSE_STOP_SLACK of the
+# nominal rate and that warns the most failures before their point of no return (mean over the tuning seeds),
+# within CHOICE_TIE of it to the one level. Committed before the tuning seeds of judge_fresh2 were read.
+STOP_RULES = {"level": "u_bc", "band": "u_band"}  # safari-guard --stop_rule -> the study's name of that rule
+
+
+def choose_stop_rule(seeds: list[dict], false_stop_rate: float, actor: str = "actor") -> dict:
+    """The committed rule (see STOP_RULES) on the tuning seeds' `analyze_seed` results: the chosen
+    `--stop_rule` and each rule's mean in-time share and false stops ("level" when none is eligible)."""
+    table = {}
+    for rule, name in STOP_RULES.items():
+        entries = [s["actors"][actor]["scores"].get(name) for s in seeds]
+        if entries and all(e is not None for e in entries):
+            table[rule] = {
+                "in_time": defined_mean([e["stop"]["in_time"] for e in entries]),
+                "false_stops": defined_mean([e["stop"]["false_stops"] for e in entries]),
+            }
+    eligible = [r for r, t in table.items() if t["false_stops"] <= false_stop_rate + CHOICE_FALSE_STOP_SLACK]
+    best = max((table[r]["in_time"] for r in eligible), default=float("nan"))
+    chosen = next((r for r in eligible if table[r]["in_time"] >= best - CHOICE_TIE), "level")
+    return {"chosen": chosen, "rules": table,
+            "rule": f"max mean share warned before no return, false stops <= {false_stop_rate} + "
+                    f"{CHOICE_FALSE_STOP_SLACK}, ties within {CHOICE_TIE} to the earlier of {tuple(STOP_RULES)}"}  # fmt: skip
+
+
+def tuning_choice(seeds: list[dict], false_stop_rate: float) -> dict:
+    """A tuning run's choice.json: the judge (`choose_judge`) and the guard's stop rule (`choose_stop_rule`)."""
+    return {**choose_judge(seeds, false_stop_rate), "stop_rule": choose_stop_rule(seeds, false_stop_rate)}
+
+
 def pooled_choice(folder, false_stop_rate: float) -> dict:
     """The guard's one default across tasks: `choose_judge` on the tuning seeds of every task's run in `folder`
     (its sub-folders with a choice.json), pooled seed by seed; with each task's own pick beside it."""
@@ -238,7 +269,7 @@ def pooled_choice(folder, false_stop_rate: float) -> dict:
         )
     )
     seeds = [s for run in runs for s in json.loads((run / "results.json").read_text())["seeds"]]
-    pooled = choose_judge(seeds, false_stop_rate)
+    pooled = tuning_choice(seeds, false_stop_rate)
     pooled["seeds"] = {run.name: json.loads((run / "choice.json").read_text())["seeds"] for run in runs}
     pooled["per_task"] = {run.name: json.loads((run / "choice.json").read_text())["chosen"] for run in runs}
     return pooled

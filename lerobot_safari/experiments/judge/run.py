@@ -17,8 +17,8 @@ from lerobot_safari.experiments.judge.actor import train_lerobot_policy
 from lerobot_safari.experiments.judge.config import VALIDATION_SEED_START, JudgeStudyConfig
 from lerobot_safari.experiments.judge.report import (
     analyze_seed,
-    choose_judge,
     pooled_choice,
+    tuning_choice,
     tuning_summary,
     write_report,
 )
@@ -200,8 +200,10 @@ def run_judge_study(cfg: JudgeStudyConfig) -> dict:
             path.write_text(json.dumps(guarded_through_lerobot(cfg, k, starts(cfg, k)[0]), indent=2))
         through.append(json.loads(path.read_text()))
     summary = write_report(cfg, seeds, made_by(), cpu_kernels(), through)
-    if cfg.tune and "actor" in cfg.actors:  # the committed rule's pick among SAFARI's judges (`choose_judge`)
-        choice = choose_judge(seeds, cfg.false_stop_rate)
+    if (
+        cfg.tune and "actor" in cfg.actors
+    ):  # the committed rules: the judge and the stop rule (`tuning_choice`)
+        choice = tuning_choice(seeds, cfg.false_stop_rate)
         (cfg.output_dir / "choice.json").write_text(json.dumps(choice, indent=2))
         pooled = pooled_choice(cfg.output_dir.parent, cfg.false_stop_rate)  # every task's tuning run so far
         (cfg.output_dir.parent / "choice.json").write_text(json.dumps(pooled, indent=2))
