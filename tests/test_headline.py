@@ -134,7 +134,9 @@ def test_the_fresh_judge_table_shows_the_chosen_judge_paired_against_each_score_
     assert fresh_judge_table(root) == []  # written before a choice existed: not the fresh test
     (folder / "results.json").write_text(json.dumps({"chosen": "u_band", "seeds": seeds}))
     rows = [line for line in fresh_judge_table(root) if line.startswith("| ")][1:]  # past the header
-    assert rows[0].startswith("| pick-place, ACT, 3 seeds [") and "| u's band (chosen) | 0.85 (" in rows[0]
+    assert (
+        rows[0].startswith("| pick-place, ACT, 3 seeds 10-12 [") and "| u's band (chosen) | 0.85 (" in rows[0]
+    )
     # the chosen judge's AUROC minus u's, paired by seed: 0.10, 0.15, 0.20
     assert (
         "| u | 0.70 (0.70 .. 0.70) | +0.15 (" in rows[1]

@@ -426,3 +426,9 @@ def test_the_goal_lines_pair_the_chosen_judge_with_each_peer_by_seed_and_say_how
     assert "goal ≥ 0.90: short by 0.10" in text and "goal ≤ 0.10: met" in text
     assert "AUROC over the first 20 steps: 0.85 (" in text and "short by 0.05" in text
     assert "| `u_band` − `knn`" in text and "| 2 | +0.125" in text
+    from lerobot_safari.experiments.judge.report import stop_rule_lines
+
+    line = stop_rule_lines(Cfg, seeds, "band")[0]  # the band's stop: 0.80 in time, 0.10 false stops
+    assert "--stop_rule=band" in line and "0.80 (" in line and "short by 0.10" in line and ": met)" in line
+    seeds[1]["actors"]["actor"]["scores"]["u_band"]["stop"]["false_stops"] = 0.30  # mean 0.15: 0.05 over
+    assert "goal ≤ 0.10: short by 0.05" in stop_rule_lines(Cfg, seeds, "band")[0]

@@ -307,7 +307,9 @@ JUDGE_SCORES = (("u_bc", "u"), ("knn", "kNN distance"))  # every score: each tas
 
 
 # The fresh test of the judge (issue #41): its folders, by the actor that acts.
-FRESH_JUDGE = (("judge_fresh", "ACT"), ("judge_fresh/diffusion", "diffusion"))
+# The fresh tests: judge_fresh (seeds 10-19, the band fit on the same successes), judge_fresh2 (seeds 20-29, the
+# band's shape and c from the two halves of the successes, `JudgeStudyConfig.band_split`).
+FRESH_JUDGE = (("judge_fresh", "ACT"), ("judge_fresh/diffusion", "diffusion"), ("judge_fresh2", "ACT"))
 FRESH_SCORES = ("u_bc", "knn", "chunk_shift", "rnd")  # beside the chosen judge (every score: results.md)
 FRESH_NAMES = {"u_bc": "u", "u_band": "u's band", "two_key": "two keys (u, chunk_shift)",
                "learned": "learned predictor", "knn": "kNN distance", "ensemble": "ensemble",
@@ -340,8 +342,9 @@ def fresh_judge_table(root: Path) -> list[str]:
                 p = paired_aurocs(seeds, chosen, score) if score != chosen else None
                 paired = "—" if p is None or p["n"] < 2 else (
                     f"{p['mean_diff']:+.2f} ({p['ci95_low']:+.2f} .. {p['ci95_high']:+.2f})")  # fmt: skip
-                where = (f"{TASK_NAMES[task]}, {actor_name}, {len(seeds)} seeds {LINKS.ref(folder / 'results.md')}"
-                         if score == chosen else "")  # fmt: skip
+                ks = [s["seed"] for s in seeds]
+                where = (f"{TASK_NAMES[task]}, {actor_name}, {len(seeds)} seeds {min(ks)}-{max(ks)} "
+                         f"{LINKS.ref(folder / 'results.md')}" if score == chosen else "")  # fmt: skip
                 name = FRESH_NAMES[score] + (" (chosen)" if score == chosen else "")
                 rows.append(
                     f"| {where} | {name} | {mean_ci([e['auroc_first_20'] for e in entries])} "
@@ -351,7 +354,8 @@ def fresh_judge_table(root: Path) -> list[str]:
     if not rows:
         return []
     return [
-        "Fresh seeds 10-19: the judge chosen on tuning seeds by a committed rule beside the controls and the peers:",
+        "Fresh test seeds: the judge chosen on tuning seeds by a committed rule beside the controls and the peers",
+        "(seeds 20-29: the band's shape and level from two halves of the successes; 10-19: from the same ones):",
         "",
         "| task, actor | score | AUROC, first 20 steps | chosen − this (paired) | % warned before no return | "
         "% false stops |",

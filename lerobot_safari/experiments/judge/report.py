@@ -292,6 +292,30 @@ def chosen_default(cfg) -> str | None:
     return json.loads(cfg.choice_path.read_text())["chosen"]
 
 
+def chosen_stop_rule(cfg) -> str | None:
+    """The guard's stop rule chosen on tuning seeds for this study's test run (`choose_stop_rule`, in
+    `cfg.choice_path`; None for a tuning run, or a choice made before the stop rule was chosen)."""
+    if cfg.tune or not cfg.choice_path.is_file():
+        return None
+    return json.loads(cfg.choice_path.read_text()).get("stop_rule", {}).get("chosen")
+
+
+def stop_rule_lines(cfg, seeds: list[dict], rule: str, actor: str = "actor") -> list[str]:
+    """The guard's stop rule chosen on tuning seeds against issue #41's stop goal on these seeds."""
+    stops = [s["actors"][actor]["scores"][STOP_RULES[rule]]["stop"] for s in seeds]
+    in_time, false = [e["in_time"] for e in stops], [e["false_stops"] for e in stops]
+    goal = GOAL_IN_TIME.get(cfg.env.type, 0.9)
+    short_in, short_false = goal - defined_mean(in_time), defined_mean(false) - GOAL_FALSE_STOPS
+    return [
+        f"- the guard's stop rule chosen on tuning seeds (`choose_stop_rule`): `safari-guard --stop_rule={rule}` "
+        f"(`{STOP_RULES[rule]}`): warned before no return {ci(in_time)} (goal ≥ {goal:.2f}: "
+        + ("met" if short_in <= 1e-9 else f"short by {short_in:.2f}")
+        + f"), successes stopped {ci(false)} (goal ≤ {GOAL_FALSE_STOPS:.2f}: "
+        + ("met" if short_false <= 1e-9 else f"short by {short_false:.2f}")
+        + ")"
+    ]
+
+
 def paired_aurocs(
     seeds: list[dict], a: str, b: str, horizon: int = CHOICE_HORIZON, actor: str = "actor"
 ) -> dict:
@@ -413,6 +437,9 @@ def write_report(
     chosen = chosen_default(cfg)
     if chosen is not None and "actor" in cfg.actors:
         lines += ["", *goal_lines(cfg, seeds, chosen)]
+    stop_rule = chosen_stop_rule(cfg)
+    if stop_rule is not None and "actor" in cfg.actors:
+        lines += ["", *stop_rule_lines(cfg, seeds, stop_rule)]
     for t in through or []:
         study = next(s for s in seeds if s["seed"] == t["seed"])["actors"]["actor"]["scores"]["u_bc"]["stop"]
         lines += [
@@ -449,6 +476,7 @@ def write_report(
     (cfg.output_dir / "results.md").write_text(md)
     summary = {
         "chosen": chosen,
+        "stop_rule": stop_rule,
         "through_lerobot": through or [],
         "command": command, "cpu_kernels": kernels, "n_seeds": len(seeds),
         "actor": {"type": cfg.actor_type, "fields": cfg.actor_fields, "steps": cfg.actor_steps,
