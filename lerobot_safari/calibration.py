@@ -124,11 +124,16 @@ def conformal_threshold(max_u_successes, alpha: float) -> float:
     return scores[k - 1] if 0 < k <= len(scores) else float("inf")
 
 
+def log_score(x, dtype=np.float64) -> np.ndarray:
+    """log of a non-negative score, floored at 1e-12 (a zero score stays finite), as `dtype` (None: x's own)."""
+    return np.log(np.maximum(np.asarray(x, dtype=dtype), 1e-12))
+
+
 def band_statistics(success_traces, min_episodes: int = 5, floor: float = 0.05):
     """Per step t the mean m_t and std s_t (at least `floor`) of log u over the successful episodes still running
     then (`conformal_band`'s shape), each (T,): steps where fewer than `min_episodes` still run keep the last
     values; None when the successes are too few for one step's statistics."""
-    logs = [np.log(np.maximum(np.asarray(t, dtype=float), 1e-12)) for t in success_traces if len(t)]
+    logs = [log_score(t) for t in success_traces if len(t)]
     horizon = max((len(t) for t in logs), default=0)
     if len(logs) < min_episodes:
         return None
@@ -145,7 +150,7 @@ def band_statistics(success_traces, min_episodes: int = 5, floor: float = 0.05):
 def band_z(trace, statistics) -> np.ndarray:
     """A trace's per-step z = (log u_t - m_t) / s_t against `band_statistics` (its last values past their end)."""
     mean, std = statistics
-    log = np.log(np.maximum(np.asarray(trace, dtype=float), 1e-12))
+    log = log_score(trace)
     pad = max(0, len(log) - len(mean))
     mean, std = np.concatenate([mean, np.full(pad, mean[-1])]), np.concatenate([std, np.full(pad, std[-1])])
     return (log - mean[: len(log)]) / std[: len(log)]
@@ -206,7 +211,7 @@ FAILURE_FEATURES = ("log_u", "running_max_log_u", "running_mean_log_u", "step")
 def failure_features(u, columns: tuple[str, ...] = FAILURE_FEATURES):
     """The features at every step of one episode's u trace, (steps, len(columns)); each uses u_0..u_t only,
     so the predictor can run online."""
-    log_u = np.log(np.maximum(np.asarray(u, dtype=np.float64), 1e-12))
+    log_u = log_score(u)
     step = np.arange(len(log_u), dtype=np.float64)
     every = {
         "log_u": log_u,

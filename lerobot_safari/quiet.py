@@ -39,9 +39,27 @@ def say(message: str) -> None:
         tqdm.write(message)
 
 
+def die_with_parent() -> None:
+    """A pool worker's initializer: the kernel ends this process when the one that spawned it dies (Linux's
+    PR_SET_PDEATHSIG), so that a study killed mid-run leaves no worker simulating on (and sharing the cores with
+    the next run) until its seed ends. Elsewhere a no-op."""
+    import ctypes
+    import os
+    import signal
+    import sys
+
+    if not sys.platform.startswith("linux"):
+        return
+    parent = os.getppid()
+    ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGTERM)  # 1: PR_SET_PDEATHSIG
+    if os.getppid() != parent:  # the parent died before the request took effect
+        os._exit(1)
+
+
 def worker_pool(workers: int):
     """A pool of `workers` spawned processes whose progress bars and lines are off (tqdm reads TQDM_DISABLE when
-    a process imports it: the workers start with it set, this process keeps its own bars)."""
+    a process imports it: the workers start with it set, this process keeps its own bars), each ended with this
+    process (`die_with_parent`)."""
     import os
     from concurrent.futures import ProcessPoolExecutor
     from multiprocessing import get_context
@@ -51,7 +69,7 @@ def worker_pool(workers: int):
     saved = {k: os.environ.get(k) for k in WORKER_ENV}
     os.environ.update(WORKER_ENV)
     try:
-        pool = ProcessPoolExecutor(workers, mp_context=get_context("spawn"))
+        pool = ProcessPoolExecutor(workers, mp_context=get_context("spawn"), initializer=die_with_parent)
         # spawn the workers now, with the environment set (they start lazily on the first submit otherwise)
         for future in [pool.submit(os.getpid) for _ in range(workers)]:
             future.result()

@@ -71,3 +71,34 @@ def test_two_seeds_through_submitits_local_executor_equal_the_process_pool(tmp_p
 def test_bad_launcher_settings_name_the_field(make, message):
     with pytest.raises(ValueError, match=message.replace("[", r"\[").replace("]", r"\]")):
         make()
+
+
+def test_a_killed_study_leaves_no_worker_running():
+    import signal
+    import time
+
+    # a study's parent with a pool of one worker busy on a long job, killed without a chance to clean up
+    script = (
+        "import os, time\n"
+        "from lerobot_safari.quiet import worker_pool\n"
+        "pool = worker_pool(1)\n"
+        "print(pool.submit(os.getpid).result(), flush=True)\n"
+        "pool.submit(time.sleep, 600)\n"
+        "time.sleep(600)\n"
+    )
+    parent = subprocess.Popen([sys.executable, "-c", script], cwd=REPO, stdout=subprocess.PIPE, text=True)
+    worker = int(parent.stdout.readline())
+    os.kill(worker, 0)  # the worker runs
+    parent.send_signal(signal.SIGKILL)
+    parent.wait(timeout=30)
+    deadline = time.monotonic() + 30
+    while time.monotonic() < deadline:
+        try:
+            with open(f"/proc/{worker}/stat") as stat:  # a zombie awaiting its reaper has ended too
+                if stat.read().split(") ", 1)[1].startswith("Z"):
+                    return
+        except FileNotFoundError:
+            return
+        time.sleep(0.2)
+    os.kill(worker, signal.SIGKILL)  # not left running past the test
+    pytest.fail(f"worker {worker} still runs 30 s after its parent was killed")

@@ -23,6 +23,7 @@ from lerobot_safari.calibration import (
     band_z,
     conformal_threshold,
     cross_fit_failure_logits,
+    log_score,
     score_features,
     split_successes,
 )
@@ -174,8 +175,8 @@ def derived_rules(judged: dict, ok_val: np.ndarray, alpha: float, band_split: bo
         statistics = band_statistics(shape)
         if statistics is None:
             z = (
-                [np.log(np.maximum(t, 1e-12)) for t in tests],
-                [np.log(np.maximum(v, 1e-12)) for v in validation],
+                [log_score(t, dtype=None) for t in tests],
+                [log_score(v, dtype=None) for v in validation],
             )
             out["u_band"] = (*z, float("inf"))
         else:
