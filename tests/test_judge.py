@@ -2,6 +2,7 @@
 measured as predictors of the actor's failure (traces stored, resumable, every score reported)."""
 
 import json
+import os
 from pathlib import Path
 
 import numpy as np
@@ -366,30 +367,54 @@ STORED = sorted(  # every finished study (a run still in progress has traces and
 )
 
 
+# The recorded command's analysis of a stored folder, run in a process of its own under the CPU kernels the
+# results were computed with (`kernels.PINNED_KERNELS`, stored as cpu_kernels: they take effect only before torch
+# is imported, and the learned predictor's level moves in its last bits with them): each seed's metrics as JSON.
+RECOMPUTE = """
+import json, shlex, sys
+from pathlib import Path
+
+import draccus
+import numpy as np
+import torch
+
+from lerobot_safari.experiments.judge.config import JudgeStudyConfig
+from lerobot_safari.experiments.judge.report import analyze_seed
+
+folder = Path(sys.argv[1])
+line = next(x for x in (folder / "results.md").read_text().splitlines() if x.startswith("Made by: `"))
+args = shlex.split(line.removeprefix("Made by: `").removesuffix("`"))[1:]
+config = next(a.split("=", 1)[1] for a in args if a.startswith("--config_path="))
+cfg = draccus.parse(JudgeStudyConfig, config, args=[a for a in args if not a.startswith("--config_path=")])
+seeds = {}
+for k in cfg.seeds():
+    with np.load(folder / f"traces_seed{k}.npz") as traces:
+        seeds[k] = json.dumps(analyze_seed(cfg, k, dict(traces)), sort_keys=True)
+print(json.dumps({"output_dir": str(cfg.output_dir.resolve()), "n_seeds": len(cfg.seeds()),
+                  "actor_fields": cfg.actor_fields, "torch": torch.backends.cpu.get_cpu_capability(),
+                  "seeds": seeds}))
+"""
+
+
 @pytest.mark.parametrize("folder", STORED, ids=[f"{p.parent.name}/{p.name}" for p in STORED])
-def test_every_stored_judge_result_is_what_its_recorded_command_reads_from_its_traces(folder, monkeypatch):
-    import shlex
+def test_every_stored_judge_result_is_what_its_recorded_command_reads_from_its_traces(folder):
+    import subprocess
+    import sys
 
-    import draccus
-
-    from lerobot_safari.experiments.judge.report import analyze_seed
-
-    monkeypatch.chdir(REPO)
-    line = next(x for x in (folder / "results.md").read_text().splitlines() if x.startswith("Made by: `"))
-    args = shlex.split(line.removeprefix("Made by: `").removesuffix("`"))[1:]
-    config = next(a.split("=", 1)[1] for a in args if a.startswith("--config_path="))
-    cfg = draccus.parse(
-        JudgeStudyConfig, config, args=[a for a in args if not a.startswith("--config_path=")]
-    )
-    assert cfg.output_dir.resolve() == folder.resolve()
     stored = json.loads((folder / "results.json").read_text())
-    assert stored["n_seeds"] == len(cfg.seeds()) and stored["actor"]["fields"] == cfg.actor_fields
-    for k in cfg.seeds():  # a rerun of the command simulates nothing and recomputes the same metrics
-        with np.load(folder / f"traces_seed{k}.npz") as traces:
-            again = analyze_seed(cfg, k, dict(traces))
-        assert json.dumps(again, sort_keys=True) == json.dumps(
-            json.loads((folder / f"seed{k}.json").read_text()), sort_keys=True
-        )
+    kernels = {k: v for k, v in stored["cpu_kernels"].items() if k != "torch" and v is not None}
+    env = {k: v for k, v in os.environ.items() if k not in kernels and k != "SAFARI_NATIVE_KERNELS"}
+    done = subprocess.run(
+        [sys.executable, "-c", RECOMPUTE, str(folder)], cwd=REPO, env={**env, **kernels},
+        capture_output=True, text=True, timeout=1200,
+    )  # fmt: skip
+    assert done.returncode == 0, done.stderr[-3000:]
+    again = json.loads(done.stdout.strip().splitlines()[-1])
+    assert again["torch"] == stored["cpu_kernels"]["torch"]  # the kernels the results were computed with
+    assert again["output_dir"] == str(folder.resolve())
+    assert stored["n_seeds"] == again["n_seeds"] and stored["actor"]["fields"] == again["actor_fields"]
+    for k, metrics in again["seeds"].items():  # a rerun of the command simulates nothing: the same metrics
+        assert metrics == json.dumps(json.loads((folder / f"seed{k}.json").read_text()), sort_keys=True), k
 
 
 def test_the_study_validates_on_the_starts_safari_guard_calibrates_on():

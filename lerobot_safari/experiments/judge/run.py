@@ -200,9 +200,8 @@ def run_judge_study(cfg: JudgeStudyConfig) -> dict:
             path.write_text(json.dumps(guarded_through_lerobot(cfg, k, starts(cfg, k)[0]), indent=2))
         through.append(json.loads(path.read_text()))
     summary = write_report(cfg, seeds, made_by(), cpu_kernels(), through)
-    if (
-        cfg.tune and "actor" in cfg.actors
-    ):  # the committed rules: the judge and the stop rule (`tuning_choice`)
+    # a tuning run: the committed rules' picks, the judge and the stop rule (`tuning_choice`)
+    if cfg.tune and "actor" in cfg.actors:
         choice = tuning_choice(seeds, cfg.false_stop_rate)
         (cfg.output_dir / "choice.json").write_text(json.dumps(choice, indent=2))
         pooled = pooled_choice(cfg.output_dir.parent, cfg.false_stop_rate)  # every task's tuning run so far
