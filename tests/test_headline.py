@@ -142,3 +142,25 @@ def test_the_fresh_judge_table_shows_the_chosen_judge_paired_against_each_score_
         "| u | 0.70 (0.70 .. 0.70) | +0.15 (" in rows[1]
         and "| kNN distance | 0.75 (0.75 .. 0.75) | +0.10 (" in rows[2]
     )
+
+
+def test_the_fresh_dagger_rows_name_their_seeds_and_set_the_judges_false_alarms_beside_randoms(tmp_path):
+    from lerobot_safari.experiments import headline
+
+    folder = tmp_path / "judge_fresh" / "dagger" / "safari_fetch_pick_place"
+    folder.mkdir(parents=True)
+
+    def arm(success, alarms):
+        return {"success": success, "false_alarms_per_100_episodes": alarms}
+
+    for k, (judge, random) in enumerate(((0.70, 0.60), (0.80, 0.60), (0.60, 0.60)), start=10):
+        seed = {"seed": k, "arms": {"judge": arm(judge, 4.0 + k), "random": arm(random, 20.0)}}
+        (folder / f"seed{k}.json").write_text(json.dumps(seed))
+    assert headline.dagger_rows(tmp_path) == ([], [])  # no report written yet: a run in progress
+    (folder / "results.md").write_text("#\n")
+    headline.LINKS = headline.Links()
+    rows, notes = headline.dagger_rows(tmp_path)
+    # judge - random by seed: +10, +20, 0 points
+    assert rows[0].startswith("| judge (fresh seeds 10-12) − random takeovers | pick-place | 3 | +10.0 (")
+    assert notes == ["False alarms per 100 episodes, pick-place (fresh seeds 10-12): judge 15.0 (12.5 .. 17.5),",
+                     "random takeovers 20.0 (20.0 .. 20.0) (the goal: the judge at most half of random's)."]  # fmt: skip

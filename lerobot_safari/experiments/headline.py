@@ -249,31 +249,43 @@ def table2_rows(root: Path) -> list[str]:
 
 
 def dagger_rows(root: Path) -> tuple[list[str], list[str]]:
-    """Robot-gated DAgger for a LeRobot ACT (docs/results/judge/dagger/<task>/): the ACT fine-tuned on the
-    judge's takeovers against each other arm, at equal expert frames, paired by seed; a folder
-    <task>_<gate_threshold> holds an earlier test attempt with that query threshold rule. A run still in progress
-    (seed files, no report yet) is not shown until its command has written results.md."""
+    """Robot-gated DAgger for a LeRobot ACT (docs/results/judge/dagger/<task>/, and the fresh test seeds'
+    docs/results/judge_fresh/dagger/<task>/): the ACT fine-tuned on the judge's takeovers against each other arm,
+    at equal expert frames, paired by seed; a folder <task>_<gate_threshold> holds an earlier test attempt with
+    that query threshold rule. A run still in progress (seed files, no report yet) is not shown until its
+    command has written results.md. The fresh runs' notes: the judge's false alarms per 100 episodes beside
+    random takeovers' (issue #41's goal: at most half)."""
     rows, notes = [], []
-    folders = sorted(f for f in (root / "judge" / "dagger").glob("*") if (f / "results.md").exists())
-    for task, folder in [(t, f) for t in TASK_NAMES for f in folders if f.name.startswith(t)]:
-        rule = folder.name.removeprefix(task).removeprefix("_")
-        seeds = [s for s in seed_files(folder) if "judge" in s["arms"]]
-        if rule:
-            seeds = [s for s in seeds if s["arms"]["judge"].get("gate_threshold") == rule]
-        short = sum(bool(s["arms"]["judge"].get("incomplete")) for s in seeds)
-        mark = "*" * (len(notes) + 1) if short else ""
-        if short:
-            notes.append(
-                f"{mark} counted as run: {short} seed(s) whose judge fell short of the frame budget "
-                f"({TASK_NAMES[task]}{f', `{rule}`' if rule else ''})."
-            )
-        for other, name in (("random", "random takeovers"), ("zero", "ZERO"), ("pl", "PL")):
-            pairs = [(100 * s["arms"]["judge"]["success"], 100 * s["arms"][other]["success"])
-                     for s in seeds if other in s["arms"]]  # fmt: skip
-            if pairs:
-                xs, ys = zip(*pairs, strict=True)
-                label = f"judge{f' (`{rule}`, earlier)' if rule else ''} − {name}"
-                rows.append(paired_row(label, TASK_NAMES[task], xs, ys, folder / "results.md", mark))
+    for sub, fresh in (("judge/dagger", False), ("judge_fresh/dagger", True)):
+        folders = sorted(f for f in (root / sub).glob("*") if (f / "results.md").exists())
+        for task, folder in [(t, f) for t in TASK_NAMES for f in folders if f.name.startswith(t)]:
+            rule = folder.name.removeprefix(task).removeprefix("_")
+            seeds = [s for s in seed_files(folder) if "judge" in s["arms"]]
+            if rule:
+                seeds = [s for s in seeds if s["arms"]["judge"].get("gate_threshold") == rule]
+            ks = [s["seed"] for s in seeds]
+            tag = f" (fresh seeds {min(ks)}-{max(ks)})" if fresh and ks else ""
+            short = sum(bool(s["arms"]["judge"].get("incomplete")) for s in seeds)
+            mark = "*" * (len(notes) + 1) if short else ""
+            if short:
+                notes.append(
+                    f"{mark} counted as run: {short} seed(s) whose judge fell short of the frame budget "
+                    f"({TASK_NAMES[task]}{f', `{rule}`' if rule else ''}{tag})."
+                )
+            for other, name in (("random", "random takeovers"), ("zero", "ZERO"), ("pl", "PL")):
+                pairs = [(100 * s["arms"]["judge"]["success"], 100 * s["arms"][other]["success"])
+                         for s in seeds if other in s["arms"]]  # fmt: skip
+                if pairs:
+                    xs, ys = zip(*pairs, strict=True)
+                    label = f"judge{f' (`{rule}`, earlier)' if rule else ''}{tag} − {name}"
+                    rows.append(paired_row(label, TASK_NAMES[task], xs, ys, folder / "results.md", mark))
+            alarms = {arm: [s["arms"][arm]["false_alarms_per_100_episodes"] for s in seeds if arm in s["arms"]]
+                      for arm in ("judge", "random")}  # fmt: skip
+            if fresh and all(alarms.values()):
+                notes += [
+                    f"False alarms per 100 episodes, {TASK_NAMES[task]}{tag}: judge {mean_ci(alarms['judge'], 1, 1)},",
+                    f"random takeovers {mean_ci(alarms['random'], 1, 1)} (the goal: the judge at most half of random's).",
+                ]
     return rows, notes
 
 
