@@ -135,13 +135,25 @@ def test_the_fresh_judge_table_shows_the_chosen_judge_paired_against_each_score_
     (folder / "results.json").write_text(json.dumps({"chosen": "u_band", "seeds": seeds}))
     rows = [line for line in fresh_judge_table(root) if line.startswith("| ")][1:]  # past the header
     assert (
-        rows[0].startswith("| pick-place, ACT, 3 seeds 10-12 [") and "| u's band (chosen) | 0.85 (" in rows[0]
+        rows[0].startswith("| pick-place, ACT, seeds 10-12 [") and "| u's band (chosen) | 0.85 (" in rows[0]
     )
     # the chosen judge's AUROC minus u's, paired by seed: 0.10, 0.15, 0.20
     assert (
         "| u | 0.70 (0.70 .. 0.70) | +0.15 (" in rows[1]
         and "| kNN distance | 0.75 (0.75 .. 0.75) | +0.10 (" in rows[2]
     )
+    # its successor run complete (judge_fresh2): the first attempt is shown beside the table, not in it
+    successor = root / "judge_fresh2" / "safari_fetch_pick_place"
+    successor.mkdir(parents=True)
+    (successor / "results.md").write_text("#\n")
+    later = [{**s, "seed": s["seed"] + 10} for s in seeds]
+    (successor / "results.json").write_text(json.dumps({"chosen": "u_bc", "seeds": later}))
+    table = fresh_judge_table(root)
+    rows = [line for line in table if line.startswith("| ")][1:]
+    assert rows[0].startswith("| pick-place, ACT, seeds 20-22 [") and "| u (chosen) | 0.70 (" in rows[0]
+    assert not any("seeds 10-12" in row for row in rows)
+    superseded = next(line for line in table if line.startswith("Superseded: pick-place, ACT, seeds 10-12 ["))
+    assert "warned before no return 50 (50 .. 50) %," in superseded
 
 
 def test_the_fresh_dagger_rows_name_their_seeds_and_set_the_judges_false_alarms_beside_randoms(tmp_path):

@@ -272,7 +272,13 @@ def dagger_rows(root: Path) -> tuple[list[str], list[str]]:
                     f"{mark} counted as run: {short} seed(s) whose judge fell short of the frame budget "
                     f"({TASK_NAMES[task]}{f', `{rule}`' if rule else ''}{tag})."
                 )
-            for other, name in (("random", "random takeovers"), ("zero", "ZERO"), ("pl", "PL")):
+            # the fresh runs: the goal's comparison (every arm: their results.md)
+            others = (
+                (("random", "random takeovers"),)
+                if fresh
+                else (("random", "random takeovers"), ("zero", "ZERO"), ("pl", "PL"))
+            )
+            for other, name in others:
                 pairs = [(100 * s["arms"]["judge"]["success"], 100 * s["arms"][other]["success"])
                          for s in seeds if other in s["arms"]]  # fmt: skip
                 if pairs:
@@ -321,7 +327,12 @@ JUDGE_SCORES = (("u_bc", "u"), ("knn", "kNN distance"))  # every score: each tas
 # The fresh test of the judge (issue #41): its folders, by the actor that acts.
 # The fresh tests: judge_fresh (seeds 10-19, the band fit on the same successes), judge_fresh2 (seeds 20-29, the
 # band's shape and c from the two halves of the successes, `JudgeStudyConfig.band_split`).
-FRESH_JUDGE = (("judge_fresh", "ACT"), ("judge_fresh/diffusion", "diffusion"), ("judge_fresh2", "ACT"))
+# A run whose successor (third field) is complete is shown beside the table, not in it (an attempt superseded).
+FRESH_JUDGE = (
+    ("judge_fresh2", "ACT", None),
+    ("judge_fresh/diffusion", "diffusion", None),
+    ("judge_fresh", "ACT", "judge_fresh2"),
+)
 FRESH_SCORES = ("u_bc", "knn", "chunk_shift", "rnd")  # beside the chosen judge (every score: results.md)
 FRESH_NAMES = {"u_bc": "u", "u_band": "u's band", "two_key": "two keys (u, chunk_shift)",
                "learned": "learned predictor", "knn": "kNN distance", "ensemble": "ensemble",
@@ -336,26 +347,38 @@ def fresh_judge_table(root: Path) -> list[str]:
     [] before a complete run."""
     from lerobot_safari.experiments.judge.report import paired_aurocs
 
-    rows = []
-    for folder_name, actor_name in FRESH_JUDGE:
+    def complete(folder: Path) -> dict | None:
+        path = folder / "results.json"
+        summary = json.loads(path.read_text()) if path.is_file() else None
+        return summary if summary and summary.get("chosen") else None  # None: before the choice, or running
+
+    rows, beside = [], []
+    for folder_name, actor_name, successor in FRESH_JUDGE:
         for task in TASK_NAMES:
             folder = root / folder_name / task
-            path = folder / "results.json"
-            if not path.is_file():
+            summary = complete(folder)
+            if summary is None:
                 continue
-            summary = json.loads(path.read_text())
-            chosen, seeds = summary.get("chosen"), summary["seeds"]
-            if chosen is None:  # a run written before the choice: not the fresh test
+            chosen, seeds = summary["chosen"], summary["seeds"]
+            if successor and complete(root / successor / task):
+                ks = [s["seed"] for s in seeds]
+                stop = [s["actors"]["actor"]["scores"][chosen]["stop"] for s in seeds]
+                beside += [
+                    f"Superseded: {TASK_NAMES[task]}, {actor_name}, seeds {min(ks)}-{max(ks)} "
+                    f"{LINKS.ref(folder / 'results.md')}, `{chosen}` with its band fit on the same successes: "
+                    f"warned before no return {mean_ci([e['in_time'] for e in stop], 100, 0)} %,",
+                    f"false stops {mean_ci([e['false_stops'] for e in stop], 100, 0)} % (nominal 10 %).",
+                ]
                 continue
             for score in (chosen, *[s for s in FRESH_SCORES if s != chosen]):
                 entries = [s["actors"]["actor"]["scores"].get(score) for s in seeds]
                 if any(e is None for e in entries):
                     continue
                 p = paired_aurocs(seeds, chosen, score) if score != chosen else None
-                paired = "—" if p is None or p["n"] < 2 else (
+                paired = "" if p is None or p["n"] < 2 else (
                     f"{p['mean_diff']:+.2f} ({p['ci95_low']:+.2f} .. {p['ci95_high']:+.2f})")  # fmt: skip
                 ks = [s["seed"] for s in seeds]
-                where = (f"{TASK_NAMES[task]}, {actor_name}, {len(seeds)} seeds {min(ks)}-{max(ks)} "
+                where = (f"{TASK_NAMES[task]}, {actor_name}, seeds {min(ks)}-{max(ks)} "
                          f"{LINKS.ref(folder / 'results.md')}" if score == chosen else "")  # fmt: skip
                 name = FRESH_NAMES[score] + (" (chosen)" if score == chosen else "")
                 rows.append(
@@ -373,6 +396,7 @@ def fresh_judge_table(root: Path) -> list[str]:
         "% false stops |",
         "|---|---|---|---|---|---|",
         *rows,
+        *([""] + beside if beside else []),
         "",
         f"The earlier study (seeds 0-9, before the peers' scores and with the expert's budget past the horizon): "
         f"{', '.join(LINKS.ref(root / 'judge' / t / 'results.md') for t in TASK_NAMES if (root / 'judge' / t / 'results.md').is_file())}.",
