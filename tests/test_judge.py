@@ -457,3 +457,12 @@ def test_the_goal_lines_pair_the_chosen_judge_with_each_peer_by_seed_and_say_how
     assert "--stop_rule=band" in line and "0.80 (" in line and "short by 0.10" in line and ": met)" in line
     seeds[1]["actors"]["actor"]["scores"]["u_band"]["stop"]["false_stops"] = 0.30  # mean 0.15: 0.05 over
     assert "goal ≤ 0.10: short by 0.05" in stop_rule_lines(Cfg, seeds, "band")[0]
+
+
+def test_the_guards_default_stop_rule_is_the_one_chosen_on_the_latest_tuning_seeds():
+    from lerobot_safari.cli.guard import SafariGuardCliConfig
+    from lerobot_safari.experiments.judge.report import STOP_RULES
+
+    choice = json.loads((REPO / "docs" / "results" / "judge_fresh2_tune" / "choice.json").read_text())
+    assert choice["stop_rule"]["chosen"] in STOP_RULES  # one of safari-guard's --stop_rule values
+    assert SafariGuardCliConfig.__dataclass_fields__["stop_rule"].default == choice["stop_rule"]["chosen"]

@@ -101,12 +101,13 @@ class SafariGuardCliConfig:
     false_stop_rate: float = 0.1
     # The stop's level from the calibration episodes: "level" (one conformal level of the episode-max score: at
     # most --false_stop_rate of the successes cross it) or "band" (a level per step since reset, FAIL-Detect's
-    # functional conformal band on the successes, `calibration.conformal_band`: a phase where every episode's
-    # score runs high does not stop by itself; too few successes: the one level). The band was chosen on tuning
-    # seeds (docs/results/judge_fresh_tune/choice.json) and made the default, then on the fresh test seeds
-    # (docs/results/judge_fresh/) it stopped 0.17 of the ACT's successes at a nominal 0.1 (the one level: 0.10)
-    # and warned 0.88 of the failures before their point of no return (the level: 0.93): the default follows
-    # that evidence back to the one level (its shape and its c come from the same successes: docs/guard.md).
+    # functional conformal band, `calibration.conformal_band`: its shape from half the successes and its c from
+    # the other half; a phase where every episode's score runs high does not stop by itself; too few successes:
+    # the one level). The default is the rule chosen on tuning seeds by `report.choose_stop_rule` (the most
+    # failures warned before their point of no return among rules that keep their false stops):
+    # docs/results/judge_fresh2_tune/choice.json, the one level (0.95 warned in time at 0.085 false stops; the
+    # band 0.71 at 0.146). The first band, shape and c from the same successes, stopped 0.17 of the test
+    # successes at a nominal 0.1 (docs/results/judge_fresh/).
     stop_rule: str = "level"
     push_to_hub: bool = False
     repo_id: str | None = None
