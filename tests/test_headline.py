@@ -152,8 +152,10 @@ def test_the_fresh_judge_table_shows_the_chosen_judge_paired_against_each_score_
     rows = [line for line in table if line.startswith("| ")][1:]
     assert rows[0].startswith("| pick-place, ACT, seeds 20-22 [") and "| u (chosen) | 0.70 (" in rows[0]
     assert not any("seeds 10-12" in row for row in rows)
-    superseded = next(line for line in table if line.startswith("Superseded: pick-place, ACT, seeds 10-12 ["))
-    assert "warned before no return 50 (50 .. 50) %," in superseded
+    at = next(
+        i for i, line in enumerate(table) if line.startswith("Superseded: pick-place, ACT, seeds 10-12 [")
+    )
+    assert table[at + 1].startswith("warned before no return 50 (50 .. 50) %, false stops 10 (10 .. 10) %")
 
 
 def test_the_fresh_dagger_rows_name_their_seeds_and_set_the_judges_false_alarms_beside_randoms(tmp_path):

@@ -335,7 +335,7 @@ FRESH_JUDGE = (
 )
 FRESH_SCORES = ("u_bc", "knn", "chunk_shift", "rnd")  # beside the chosen judge (every score: results.md)
 FRESH_NAMES = {"u_bc": "u", "u_band": "u's band", "two_key": "two keys (u, chunk_shift)",
-               "learned": "learned predictor", "knn": "kNN distance", "ensemble": "ensemble",
+               "learned": "learned", "knn": "kNN distance", "ensemble": "ensemble",
                "chunk_shift": "chunk_shift", "rnd": "RND"}  # fmt: skip
 
 
@@ -365,8 +365,8 @@ def fresh_judge_table(root: Path) -> list[str]:
                 stop = [s["actors"]["actor"]["scores"][chosen]["stop"] for s in seeds]
                 beside += [
                     f"Superseded: {TASK_NAMES[task]}, {actor_name}, seeds {min(ks)}-{max(ks)} "
-                    f"{LINKS.ref(folder / 'results.md')}, `{chosen}` with its band fit on the same successes: "
-                    f"warned before no return {mean_ci([e['in_time'] for e in stop], 100, 0)} %,",
+                    f"{LINKS.ref(folder / 'results.md')}, `{chosen}` with its band fit on the same successes:",
+                    f"warned before no return {mean_ci([e['in_time'] for e in stop], 100, 0)} %, "
                     f"false stops {mean_ci([e['false_stops'] for e in stop], 100, 0)} % (nominal 10 %).",
                 ]
                 continue
@@ -390,7 +390,7 @@ def fresh_judge_table(root: Path) -> list[str]:
         return []
     return [
         "Fresh test seeds: the judge chosen on tuning seeds by a committed rule beside the controls and the peers",
-        "(seeds 20-29: the band's shape and level from two halves of the successes; 10-19: from the same ones):",
+        "(learned: a failure model on every score, fit on the actor's labelled validation rollouts; docs/guard.md):",
         "",
         "| task, actor | score | AUROC, first 20 steps | chosen − this (paired) | % warned before no return | "
         "% false stops |",
