@@ -6,7 +6,7 @@
 #   safari-experiment --config_path=configs/judge_fresh_nut_peg.yaml              # test seeds
 study: judge
 results_name: judge_fresh
-band_split: false  # the rule its stored results ran: the band's shape and c from the same successes
+band_split: false  # the first fresh test's rule: the band's shape and c from the same successes
 first_seed: 10
 n_seeds: 10
 lerobot_eval_seeds: []
