@@ -297,6 +297,46 @@ def score_features(traces: list[np.ndarray]) -> np.ndarray:
     return np.stack([*columns, np.arange(len(logs[0]), dtype=np.float64)], axis=1)
 
 
+def folds_fittable(failed, folds: int = FAILURE_PREDICTOR_FOLDS) -> bool:
+    """Whether every fold's complement (episode i in fold i mod `folds`) holds both outcomes: `fold_models` can
+    fit each fold's model."""
+    failed = np.asarray(failed, dtype=bool)
+    fold = np.arange(len(failed)) % folds
+    return all(len(set(failed[fold != f].tolist())) == 2 for f in range(folds))
+
+
+def fold_models(
+    validation: list[np.ndarray],
+    failed,
+    l2: float = FAILURE_PREDICTOR_L2,
+    folds: int = FAILURE_PREDICTOR_FOLDS,
+) -> list[dict] | None:
+    """The failure predictor's fold models on validation episodes (`score_features` arrays, outcomes `failed`):
+    episode i falls in fold i mod `folds`, and model f is `fit_logistic` on every episode outside fold f; None
+    when some fold's complement lacks an outcome (no model can be fit)."""
+    failed = np.asarray(failed, dtype=bool)
+    if len(failed) != len(validation):
+        raise ValueError(
+            f"need one outcome per episode, got {len(validation)} episodes and {len(failed)} outcomes"
+        )
+    if not folds_fittable(failed, folds):
+        return None
+    fold = np.arange(len(validation)) % folds
+    return [
+        fit_logistic([validation[i] for i in np.flatnonzero(fold != f)], failed[fold != f], l2)
+        for f in range(folds)
+    ]
+
+
+def mean_logits(models: list[dict], x: np.ndarray) -> np.ndarray:
+    """The fold models' mean log-odds of failure at every row of x (steps, F): the predictor of an episode that
+    none of them was fit on."""
+    out = np.zeros(len(x))
+    for model in models:
+        out += logistic_logits(model, x) / len(models)
+    return out
+
+
 def cross_fit_failure_logits(
     validation: list[np.ndarray],
     failed,
@@ -304,25 +344,16 @@ def cross_fit_failure_logits(
     l2: float = FAILURE_PREDICTOR_L2,
     folds: int = FAILURE_PREDICTOR_FOLDS,
 ) -> tuple[list[np.ndarray], list[np.ndarray]]:
-    """A failure predictor fit on validation episodes (`score_features` arrays, outcomes `failed`), scored on
-    episodes it was not fit on: episode i of the validation falls in fold i mod `folds`; each fold's logits come
-    from the model fit on the other folds (so a level set on them is a conformal level on unseen episodes), and
-    a test episode's logits are the mean of the fold models'. Returns (validation logits, test logits); all inf
-    (never a level) when some fold's complement lacks an outcome."""
-    failed = np.asarray(failed, dtype=bool)
-    fold = np.arange(len(validation)) % folds
-    val_out: list = [None] * len(validation)
-    test_out = [np.zeros(len(t)) for t in tests]
-    for f in range(folds):
-        fit = np.flatnonzero(fold != f)
-        if len(set(failed[fit].tolist())) < 2:
-            return [np.full(len(v), np.inf) for v in validation], [np.full(len(t), np.inf) for t in tests]
-        model = fit_logistic([validation[i] for i in fit], failed[fit], l2)
-        for i in np.flatnonzero(fold == f):
-            val_out[i] = logistic_logits(model, validation[i])
-        for j, t in enumerate(tests):
-            test_out[j] += logistic_logits(model, t) / folds
-    return val_out, test_out
+    """A failure predictor fit on validation episodes (`fold_models`), scored on episodes it was not fit on: each
+    validation episode's logits come from the model fit on the other folds (so a level set on them is a conformal
+    level on unseen episodes), and a test episode's logits are the fold models' mean (`mean_logits`). Returns
+    (validation logits, test logits); all inf (never a level) when some fold's complement lacks an outcome."""
+    models = fold_models(validation, failed, l2, folds)
+    if models is None:
+        return [np.full(len(v), np.inf) for v in validation], [np.full(len(t), np.inf) for t in tests]
+    return [logistic_logits(models[i % folds], v) for i, v in enumerate(validation)], [
+        mean_logits(models, t) for t in tests
+    ]
 
 
 def failure_logits(model: dict, u):

@@ -19,7 +19,8 @@ GUARD_SCORES = (
     "intent",
     "ensemble",
     "chunk_shift",
-)  # judge.STEP_SCORES (this module stays torch-free)
+    "learned",
+)  # judge.STEP_SCORES and judge.LEARNED (this module stays torch-free)
 
 
 @PreTrainedConfig.register_subclass("safari_guard")
@@ -34,7 +35,7 @@ class SafariGuardConfig(PreTrainedConfig):
     # observation.state). false: the guard only scores u and flags predicted failures.
     stop_on_failure: bool = True
     safe_action: str = "zero"
-    # The u level that predicts a failure: a conformal threshold from validation rollouts of this actor
+    # The score's level that predicts a failure (u's, or the failure log-odds of "learned"): a conformal threshold from validation rollouts of this actor
     # (`safari-guard --validation_episodes=50`), else the judge's own failure threshold.
     stop_threshold: float | None = None
     # A time-varying stop level instead: one level of the score per step since reset (FAIL-Detect's functional
@@ -48,8 +49,14 @@ class SafariGuardConfig(PreTrainedConfig):
     query_threshold: float | None = None
     # What the judge scores each step: "u" (u(s_t), imagined along the judge's own BC head) or "intent" (u along
     # the actor's own predicted action chunk imagined through the judge's dynamics; one more chunk prediction
-    # per step). The evidence for each: docs/results/judge/.
+    # per step), "u_now", "ensemble", "chunk_shift" (judge.STEP_SCORES), or "learned": the failure log-odds of
+    # SAFARI's learned judge (`judge.FailurePredictor`) from every score so far, fit on this actor's labelled
+    # calibration episodes (`failure_model`; its knn reference states and rnd networks in
+    # failure_predictor.safetensors). The evidence for each: docs/results/judge*/ and docs/guard.md.
     score: str = "u"
+    # score "learned": {"scores": the judge's scores it reads, "reference_states": [N, state_dim], "rnd":
+    # {"hidden_dims", "out_dim"}, "models": the logistic fold models (`calibration.fold_models`)}; else null.
+    failure_model: dict | None = None
     # The robot's dims of the flat layout's observation.state (safari-guard --obs_layout=flat), or None. Set, the guard reads
     # the task's whole state as one `observation.state` (the only state LeRobot 0.6.1's lerobot-rollout hands a
     # policy) and hands the actor and the judge their split layout: `observation.state` = the dims marked true,
@@ -78,7 +85,20 @@ class SafariGuardConfig(PreTrainedConfig):
             )
         if self.score not in GUARD_SCORES:
             raise ValueError(f"score must be one of {GUARD_SCORES}, got {self.score!r}")
-        if self.stop_threshold is not None and not self.stop_threshold >= 0:
+        if self.score == "learned":
+            missing = [
+                k
+                for k in ("scores", "reference_states", "rnd", "models")
+                if k not in (self.failure_model or {})
+            ]
+            if missing:
+                raise ValueError(
+                    f"score 'learned' needs failure_model with {missing} (safari-guard --score=learned writes it), "
+                    f"got {self.failure_model}"
+                )
+            if self.stop_threshold is not None and math.isnan(self.stop_threshold):
+                raise ValueError("stop_threshold must be a failure log-odds level (or null), got nan")
+        elif self.stop_threshold is not None and not self.stop_threshold >= 0:
             raise ValueError(f"stop_threshold must be a u level >= 0 (or null), got {self.stop_threshold}")
         if self.stop_band is not None and (
             not self.stop_band or not all(math.isfinite(x) and x > 0 for x in self.stop_band)

@@ -31,12 +31,25 @@ class EpisodeResult:
     uncertainty: list[float] = field(default_factory=list)
     # SAFARI states s_t (normalized) of every step, kept only with `rollout_policy(record_states=True)`.
     states: list[list[float]] | None = None
+    # Every score of every step, where the policy exposes them (`last_scores`: a guard of score "learned").
+    scores: dict[str, list[float]] | None = None
 
     def to_dict(self) -> dict:
         out = asdict(self)
-        if out["states"] is None:
-            out.pop("states")
+        for key in ("states", "scores"):
+            if out[key] is None:
+                out.pop(key)
         return out
+
+
+def record_scores(result: EpisodeResult, scores: dict | None, row: int) -> None:
+    """Append row `row` of a policy's `last_scores` (name -> (B,)) to the episode's score traces."""
+    if scores is None:
+        return
+    if result.scores is None:
+        result.scores = {name: [] for name in scores}
+    for name, value in scores.items():
+        result.scores[name].append(float(value[row]))
 
 
 @dataclass
@@ -152,11 +165,13 @@ def rollout_policy(
         batch = preprocessor(observation)
         action = postprocessor(policy.select_action(batch, **acting)).numpy()  # (B, A)
         uncertainty = policy.last_uncertainty.cpu().numpy()  # (B,)
+        scores = getattr(policy, "last_scores", None)
         states = policy.policy_state(batch).cpu().numpy() if record_states else None  # (B, state_dim)
         failed = policy.failure_predicted.cpu().numpy() if policy.is_calibrated else np.zeros_like(running)
         for i in np.flatnonzero(running):
             result = results[i]
             result.uncertainty.append(float(uncertainty[i]))
+            record_scores(result, scores, i)
             if live is not None:
                 log_live(live, policy, i, seeds[i], step, float(uncertainty[i]), observation, i)
             if record_states:

@@ -22,10 +22,11 @@ made by one of the two.
 
 import logging
 
+import numpy as np
 import torch
 from torch import Tensor, nn
 
-from lerobot_safari.calibration import level, reference_level
+from lerobot_safari.calibration import SCORE_FEATURE_CLIP, level, mean_logits, reference_level
 from lerobot_safari.imagination import (
     denoising_error,
     fail_safe,
@@ -36,8 +37,10 @@ from lerobot_safari.imagination import (
 from lerobot_safari.networks import mlp
 
 __all__ = [
+    "LEARNED",
     "SCORES",
     "STEP_SCORES",
+    "FailurePredictor",
     "RandomNetworkDistillation",
     "SafariJudge",
     "StickyStop",
@@ -47,8 +50,17 @@ __all__ = [
 
 SCORES = ("u", "u_now", "intent", "knn", "ensemble", "chunk_shift", "rnd")
 # The scores a guard can stop on at every step with nothing but the judge's folder and the actor's outputs
-# (knn needs the judge's training states and rnd a network fit on them, which a guard folder does not hold).
+# (knn needs the judge's training states and rnd a network fit on them: a guard holds them only for `learned`).
 STEP_SCORES = ("u", "u_now", "intent", "ensemble", "chunk_shift")
+# SAFARI's learned judge (`FailurePredictor`): the failure log-odds from every score so far.
+LEARNED = "learned"
+# The rnd score's networks and their fit (the studies' and safari-guard's): hidden dims, outputs, Adam steps,
+# batch size, learning rate.
+RND_HIDDEN_DIMS = (128, 128)
+RND_OUT_DIM = 32
+RND_STEPS = 2000
+RND_BATCH_SIZE = 256
+RND_LR = 1e-3
 SAFE_ACTIONS = ("zero", "hold")
 
 
@@ -120,6 +132,92 @@ class RandomNetworkDistillation(nn.Module):
     @torch.no_grad()
     def forward(self, state: Tensor) -> Tensor:
         return distillation_error(self.predictor, self.target, state)
+
+    @classmethod
+    def fit_on(cls, states: Tensor, seed: int) -> "RandomNetworkDistillation":
+        """Networks of the default size (RND_*) fit on training states (N, D) by the default fit."""
+        rnd = cls(states.shape[-1], list(RND_HIDDEN_DIMS), RND_OUT_DIM, seed=seed)
+        rnd.fit(states, RND_STEPS, RND_BATCH_SIZE, RND_LR, seed=seed)
+        return rnd
+
+
+class FailurePredictor(nn.Module):
+    """SAFARI's learned judge (`learned`): the log-odds that the actor's episode fails given every judge score so
+    far, the logistic fold models of `calibration.fold_models` on `calibration.score_features`, fit on the actor's
+    own labelled calibration episodes (validation rollouts or recorded episodes: `safari-guard --score=learned`).
+    It holds what two of its inputs need: the judge's training states (knn) and the rnd networks fit on them.
+
+    Per step: `inputs` (the named scores, each (B,)), then `step_features` (their logs and running maxima since
+    `reset()`, and the step: `score_features`'s row t, to the last bit), then `logits` (the fold models' mean).
+    """
+
+    def __init__(
+        self,
+        scores: list[str],
+        reference_states: Tensor,
+        rnd: RandomNetworkDistillation,
+        models: list[dict] | None = None,
+    ):
+        super().__init__()
+        unknown = sorted(set(scores) - set(SCORES))
+        if unknown or not scores:
+            raise ValueError(f"a failure predictor reads some of the judge's scores {SCORES}, got {scores}")
+        if reference_states.ndim != 2 or not len(reference_states):
+            raise ValueError(
+                f"reference_states must be the judge's training states (N, state_dim), got {tuple(reference_states.shape)}"
+            )
+        self.scores = list(scores)
+        self.register_buffer("reference_states", reference_states)
+        self.rnd = rnd
+        self.models = models
+        self.reset()
+
+    def reset(self) -> None:
+        self._running_max: np.ndarray | None = None
+        self._steps = 0
+
+    @torch.no_grad()
+    def inputs(
+        self,
+        judge: "SafariJudge",
+        state: Tensor,
+        action: Tensor,
+        chunk: Tensor | None,
+        previous: Tensor | None,
+    ) -> dict[str, Tensor]:
+        """Its scores at s_t, each (B,): `SafariJudge.score` with the actor's raw action and chunks."""
+        return {
+            name: judge.score(
+                name, state, action=action, chunk=chunk, reference_states=self.reference_states,
+                previous_chunk=previous, rnd=self.rnd,
+            )
+            for name in self.scores
+        }  # fmt: skip
+
+    def step_features(self, scores: dict[str, Tensor]) -> np.ndarray:
+        """This step's features (B, 2 x scores + 1): per score log x_t and its running max since `reset()`, then t."""
+        x = np.stack([scores[name].detach().cpu().numpy().astype(np.float64) for name in self.scores], axis=1)
+        logs = np.log(np.clip(x, *SCORE_FEATURE_CLIP))
+        if self._running_max is None or self._running_max.shape != logs.shape:
+            self._running_max = logs
+        else:
+            self._running_max = np.maximum(self._running_max, logs)
+        columns = [c for j in range(len(self.scores)) for c in (logs[:, j], self._running_max[:, j])]
+        out = np.stack([*columns, np.full(len(logs), float(self._steps))], axis=1)
+        self._steps += 1
+        return out
+
+    @property
+    def is_fit(self) -> bool:
+        return bool(self.models)
+
+    def logits(self, features: np.ndarray) -> Tensor:
+        """The failure log-odds of each row of `features` (B, F), (B,) float64."""
+        if not self.is_fit:
+            raise RuntimeError(
+                "this failure predictor has no fold models yet: safari-guard --score=learned fits them"
+            )
+        return torch.from_numpy(mean_logits(self.models, features))
 
 
 def ensemble_disagreement(members: list, batch: dict) -> Tensor:

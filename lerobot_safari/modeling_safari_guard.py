@@ -2,7 +2,8 @@
 
 Per step, on the raw observation batch that LeRobot's commands hand a policy:
     actor: its preprocessor -> select_action (its chunks, n_action_steps, temporal ensembling) -> postprocessor
-    judge: its preprocessor -> u(s_t) (imagined uncertainty) -> failure predicted when u > the stop level (one
+    judge: its preprocessor -> u(s_t) (imagined uncertainty), or another named score, or SAFARI's learned judge
+           (every score -> the failure log-odds) -> failure predicted when the score > the stop level (one
            conformal level, or a band: one level per step since reset)
     stop:  once predicted (sticky until reset), the safe action (raw zero, or hold the current position)
 """
@@ -15,7 +16,14 @@ from lerobot.utils.constants import ACTION, OBS_ENV_STATE, OBS_STATE
 from torch import Tensor
 
 from lerobot_safari.configuration_safari_guard import GUARD_SCORES, SafariGuardConfig
-from lerobot_safari.judge import StickyStop, check_hold, safe_action
+from lerobot_safari.judge import (
+    LEARNED,
+    FailurePredictor,
+    RandomNetworkDistillation,
+    StickyStop,
+    check_hold,
+    safe_action,
+)
 from lerobot_safari.modeling_safari import SafariPolicy
 from lerobot_safari.viewer import log_verdict
 
@@ -51,6 +59,18 @@ def load_part(folder: Path):
     policy = get_policy_class(config.type).from_pretrained(folder, config=config).eval()
     pre, post = make_pre_post_processors(policy.config, pretrained_path=str(folder))
     return policy, pre, post
+
+
+FAILURE_PREDICTOR_FILE = (
+    "failure_predictor.safetensors"  # score "learned": its knn reference and rnd networks
+)
+
+
+def failure_predictor_skeleton(model: dict) -> FailurePredictor:
+    """A `FailurePredictor` of a guard config's `failure_model`, its tensors zero until loaded."""
+    n, dim = model["reference_states"]
+    rnd = RandomNetworkDistillation(dim, list(model["rnd"]["hidden_dims"]), model["rnd"]["out_dim"], seed=0)
+    return FailurePredictor(model["scores"], torch.zeros(n, dim), rnd, model["models"])
 
 
 def check_flat_layout(config: SafariGuardConfig, parts: list) -> None:
@@ -96,7 +116,14 @@ class SafariGuardPolicy(PreTrainedPolicy):
     config_class = SafariGuardConfig
     name = "safari_guard"
 
-    def __init__(self, config: SafariGuardConfig, actor=None, judge=None, **kwargs):
+    def __init__(
+        self,
+        config: SafariGuardConfig,
+        actor=None,
+        judge=None,
+        failure_predictor: FailurePredictor | None = None,
+        **kwargs,
+    ):
         super().__init__(config)
         self.config = config
         if actor is None or judge is None:
@@ -114,6 +141,19 @@ class SafariGuardPolicy(PreTrainedPolicy):
                 "score 'ensemble' needs a judge trained with a dynamics ensemble (--policy.dynamics_ensemble_size "
                 f"> 1); this judge has one dynamics network: pick another of {GUARD_SCORES}"
             )
+        if config.score == LEARNED and failure_predictor is None:
+            failure_predictor = failure_predictor_skeleton(
+                config.failure_model
+            )  # its tensors: from_pretrained
+        if (
+            failure_predictor is not None
+            and "ensemble" in failure_predictor.scores
+            and not self.judge.judge.has_ensemble
+        ):
+            raise ValueError(
+                "the failure predictor reads 'ensemble', but this judge has one dynamics network"
+            )
+        self.failure_predictor = failure_predictor  # score "learned": SAFARI's learned judge, else None
         self._robot_dims = None if config.flat_robot_dims is None else torch.tensor(config.flat_robot_dims)
         if self._robot_dims is not None:
             check_flat_layout(config, [self.actor.config, self.judge.config])
@@ -138,6 +178,13 @@ class SafariGuardPolicy(PreTrainedPolicy):
 
         actor, judge = guard_parts(folder, config)
         policy = cls(config, actor=load_part(actor), judge=load_part(judge))
+        if policy.failure_predictor is not None:
+            from safetensors.torch import load_file
+
+            path = folder / FAILURE_PREDICTOR_FILE
+            if not path.is_file():
+                raise FileNotFoundError(f"a guard of score 'learned' needs {path} (safari-guard writes it)")
+            policy.failure_predictor.load_state_dict(load_file(path))
         return policy.to(config.device or "cpu").eval()
 
     def _save_pretrained(self, save_directory: Path, state_dict: dict | None = None) -> None:
@@ -152,6 +199,11 @@ class SafariGuardPolicy(PreTrainedPolicy):
             policy.save_pretrained(save_directory / name)
             pre.save_pretrained(save_directory / name)
             post.save_pretrained(save_directory / name)
+        if self.failure_predictor is not None:
+            from safetensors.torch import save_file
+
+            state = {k: v.detach().contiguous().cpu() for k, v in self.failure_predictor.state_dict().items()}
+            save_file(state, save_directory / FAILURE_PREDICTOR_FILE)
         self.config.actor_path, self.config.judge_path = "actor", "judge"
         self.config._save_pretrained(save_directory)
 
@@ -203,7 +255,10 @@ class SafariGuardPolicy(PreTrainedPolicy):
         self.actor.reset()
         self.judge.reset()
         self.stop.reset()
+        if self.failure_predictor is not None:
+            self.failure_predictor.reset()
         self.last_uncertainty: Tensor | None = None
+        self.last_scores: dict[str, Tensor] | None = None  # score "learned": its inputs at the last step
         self._previous_chunk: Tensor | None = None  # the actor's chunk of the step before (chunk_shift)
 
     def get_optim_params(self) -> list:
@@ -233,17 +288,29 @@ class SafariGuardPolicy(PreTrainedPolicy):
         u(s_t) (on a CPU, the numpy pass: the per-step cost on a robot's computer), u_now, u along the actor's own
         predicted chunk imagined through the judge's dynamics ("intent"), the dynamics ensemble's
         disagreement on the actor's raw action (B, A) ("ensemble"), or the actor's chunk against its chunk of
-        the step before ("chunk_shift": 0 at the first step after `reset()`)."""
+        the step before ("chunk_shift": 0 at the first step after `reset()`), or SAFARI's learned judge ("learned":
+        the failure log-odds from every score so far, `judge.FailurePredictor`; `last_scores` holds its inputs; not
+        fit yet, as while safari-guard calibrates it, u)."""
         batch = self.parts_batch(batch)
         judged = self.judge_pre({k: batch[k] for k in self.judge.config.input_features})
         state = self.judge.current_state(judged)
         if self.config.score == "u":
             return self.judge.judge.u(state, cpu=True)
         chunk, previous = None, None
-        if self.config.score in ("intent", "chunk_shift"):
+        if self.config.score in ("intent", "chunk_shift", LEARNED):
             chunk = self.actor_post(actor_intent(self.actor, self.actor_pre(dict(batch))))  # (B, H, A) raw
-        if self.config.score == "chunk_shift":
+        if self.config.score in ("chunk_shift", LEARNED):
             previous, self._previous_chunk = self._previous_chunk, chunk
+        if self.config.score == LEARNED:
+            predictor = self.failure_predictor
+            scores = predictor.inputs(
+                self.judge.judge, state, chunk[:, 0] if action is None else action, chunk, previous
+            )
+            self.last_scores = scores
+            features = predictor.step_features(scores)
+            if predictor.is_fit:
+                return predictor.logits(features)
+            return scores.get("u", next(iter(scores.values())))  # collecting its calibration episodes
         if self.config.score == "ensemble" and action is None:
             action = self.actor_post(self.actor.predict_action_chunk(self.actor_pre(dict(batch))))[:, 0]
         return self.judge.judge.score(

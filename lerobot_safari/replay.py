@@ -17,7 +17,7 @@ import torch
 from lerobot.datasets import LeRobotDataset
 from tqdm import tqdm
 
-from lerobot_safari.evaluation import EpisodeResult
+from lerobot_safari.evaluation import EpisodeResult, record_scores
 
 INTERVENTION = "intervention"  # LeRobot's DAgger column (TeleopEvents.IS_INTERVENTION), one bool per frame
 
@@ -104,12 +104,14 @@ def replay(
     for outcome in tqdm(outcomes, desc="replaying", unit="episode", leave=False, disable=not progress):
         policy.reset()
         end = outcome.trouble_step if outcome.trouble_step is not None else outcome.frames
-        trace = []
+        result = EpisodeResult(outcome.episode, bool(outcome.solved), 0, None, False)
         for row in rows[outcome.episode][:end]:
             batch = preprocessor(frame_batch(dataset[int(row)], keys))
             policy.select_action(batch, stop=False)
-            trace.append(float(policy.last_uncertainty[0]))
-        results.append(EpisodeResult(outcome.episode, bool(outcome.solved), len(trace), None, False, trace))
+            result.uncertainty.append(float(policy.last_uncertainty[0]))
+            record_scores(result, getattr(policy, "last_scores", None), 0)
+        result.length = len(result.uncertainty)
+        results.append(result)
     return results
 
 

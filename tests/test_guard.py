@@ -406,3 +406,138 @@ def test_judging_a_diffusion_policy_by_its_intent_leaves_its_sampling_untouched(
     torch.manual_seed(0)  # the actor alone on the same frames, from the same random stream
     alone = [actor_post(actor.select_action(actor_pre(dict(batch)))) for batch in batches]
     torch.testing.assert_close(torch.cat(ours), torch.cat(alone))
+
+
+# SAFARI's learned judge in the guard (score "learned"): the guard's demos replayed as the actor's recorded
+# episodes, four of them declared failed so that both folds' complements hold both outcomes.
+LEARNED_FAILED = [1, 3, 4, 6]
+
+
+@pytest.fixture(scope="module")
+def guarded_learned(guarded):
+    tmp = guarded["tmp"]
+    out = tmp / "guarded_learned"
+    proc = run(
+        "safari-guard", f"--actor.path={guarded['actor']}", f"--judge.path={guarded['judge']}", f"--output_dir={out}",
+        "--score=learned", "--reference.repo_id=local/guard_demos", f"--reference.root={tmp / 'demos'}",
+        "--reference.episodes=[0,1,2,3,4,5]", "--episodes.repo_id=local/guard_demos", f"--episodes.root={tmp / 'demos'}",
+        f"--episodes.failed={LEARNED_FAILED}", "--false_stop_rate=0.5", cwd=tmp,
+    )  # fmt: skip
+    return {"out": out, "stdout": proc.stdout}
+
+
+@pytest.mark.slow
+def test_the_learned_guard_stops_on_the_failure_log_odds_it_was_fit_to_and_reloads_to_the_same(
+    guarded, guarded_learned
+):
+    from lerobot.datasets import LeRobotDataset
+    from lerobot.policies.factory import make_pre_post_processors
+
+    from lerobot_safari.calibration import (
+        conformal_threshold,
+        cross_fit_failure_logits,
+        mean_logits,
+        score_features,
+    )
+    from lerobot_safari.modeling_safari_guard import SafariGuardPolicy
+    from lerobot_safari.replay import OutcomeSource, episode_rows, frame_batch, recorded_outcomes, replay
+
+    folder = guarded_learned["out"]
+    config = json.loads((folder / "config.json").read_text())
+    model = config["failure_model"]
+    assert config["score"] == "learned" and (folder / "failure_predictor.safetensors").is_file()
+    assert model["scores"] == [
+        "u",
+        "u_now",
+        "intent",
+        "knn",
+        "chunk_shift",
+        "rnd",
+    ]  # a judge of one dynamics net
+    assert len(model["models"]) == 2 and len(model["models"][0]["weights"]) == 2 * len(model["scores"]) + 1
+    assert config["query_threshold"] is None and config["calibration"]["validation_success"] == 0.5
+
+    guard = SafariGuardPolicy.from_pretrained(folder)
+    pre, _ = make_pre_post_processors(guard.config, pretrained_path=str(folder))
+    dataset = LeRobotDataset("local/guard_demos", root=guarded["tmp"] / "demos")
+    results = replay(
+        guard, pre, dataset, recorded_outcomes(dataset, OutcomeSource(LEARNED_FAILED)), progress=False
+    )
+    features = [score_features([r.scores[s] for s in model["scores"]]) for r in results]
+    # online (running maxima and the step since reset) the guard scores what the fold models give offline
+    for r, x in zip(results, features, strict=True):
+        np.testing.assert_allclose(r.uncertainty, mean_logits(model["models"], x), rtol=0, atol=1e-9)
+    # the reloaded guard's scores (its knn reference, its rnd networks) refit to the stored level: the conformal
+    # level of the successes' out-of-fold log-odds
+    failed = [not r.success for r in results]
+    assert failed == [i in LEARNED_FAILED for i in range(8)]
+    oof = cross_fit_failure_logits(features, failed, [])[0]
+    level = conformal_threshold([x.max() for x, f in zip(oof, failed, strict=True) if not f], 0.5)
+    assert level == pytest.approx(config["stop_threshold"], abs=1e-9)
+
+    # the stop fires at the first step whose log-odds is over the level, and stays
+    trace = np.asarray(results[0].uncertainty)
+    guard.config.stop_threshold = float(np.median(trace))
+    first = int(np.flatnonzero(trace > guard.config.stop_threshold)[0])
+    guard.reset()
+    for row in range(first + 2):
+        index = int(episode_rows(dataset)[0][row])
+        guard.select_action(pre(frame_batch(dataset[index], list(guard.config.input_features))))
+    assert guard.stop_steps == [first]
+
+
+@pytest.mark.slow
+def test_unpatched_lerobot_eval_runs_the_learned_guard(guarded, guarded_learned):
+    out = guarded["tmp"] / "eval_learned"
+    run(
+        "lerobot-eval", f"--policy.path={guarded_learned['out']}", "--env.type=safari_fetch_pick_place",
+        "--env.obs_layout=split", "--env.perturb_steps=10", "--eval.n_episodes=1", "--eval.batch_size=1",
+        f"--output_dir={out}", cwd=guarded["tmp"],
+    )  # fmt: skip
+    assert json.loads((out / "eval_info.json").read_text())["overall"]["n_episodes"] == 1
+
+
+def test_safari_guard_chooses_learned_where_it_can_be_fit_else_u(tmp_path):
+    from lerobot_safari.cli.guard import (
+        PartPath,
+        RecordedEpisodes,
+        ReferenceFrames,
+        SafariGuardCliConfig,
+        chosen_score,
+    )
+
+    judge = tmp_path / "judge"  # a folder without lerobot-train's train_config.json
+    judge.mkdir()
+
+    def cfg(**kw):
+        return SafariGuardCliConfig(
+            actor=PartPath("a"), judge=PartPath(str(judge)), output_dir=tmp_path, **kw
+        )
+
+    recorded = RecordedEpisodes(repo_id="me/runs", failed=[0])
+    reference = ReferenceFrames(repo_id="me/demos")
+    assert chosen_score(cfg())[0] == "u"  # nothing to fit on
+    assert chosen_score(cfg(episodes=recorded))[0] == "u"  # no training frames of the judge
+    assert chosen_score(cfg(episodes=recorded, reference=reference)) == ("learned", reference)
+    assert chosen_score(cfg(episodes=recorded, reference=reference, score="u"))[0] == "u"
+    with pytest.raises(ValueError, match="--score=learned is fit on labelled calibration episodes"):
+        cfg(score="learned")
+    with pytest.raises(ValueError, match="--score must be one of"):
+        cfg(score="knn")
+
+
+def test_the_learned_score_refuses_episodes_of_one_outcome():
+    from types import SimpleNamespace
+
+    from lerobot_safari.cli.guard import fit_learned, learnable
+    from lerobot_safari.evaluation import EpisodeResult
+
+    episodes = [
+        EpisodeResult(i, i != 2, 3, None, False, [1.0] * 3, scores={"u": [1.0] * 3}) for i in range(6)
+    ]
+    guard = SimpleNamespace(failure_predictor=SimpleNamespace(scores=["u"]))
+    assert not learnable(episodes)  # one failure: the fold holding it leaves a complement of successes only
+    with pytest.raises(ValueError, match="got 5 successes and 1 failures"):
+        fit_learned(guard, episodes, 0.1)
+    episodes[3].success = False
+    assert learnable(episodes)  # a failure in each fold

@@ -162,3 +162,30 @@ def test_safari_report_marks_where_the_guard_would_have_stopped_each_recorded_ep
     )
     assert (out / "u_traces.png").stat().st_size > 1000
     assert len(list((out / "episodes").glob("episode_*.png"))) == 8
+
+
+def test_the_default_learned_score_falls_back_to_u_on_recorded_episodes_of_one_outcome(
+    guard_and_runs, demo_root
+):
+    from lerobot_safari.cli.guard import ReferenceFrames
+    from tests.conftest import REPO_ID
+
+    folder, root = guard_and_runs["folder"], guard_and_runs["root"]
+    reference = ReferenceFrames(REPO_ID, demo_root, list(range(10)))
+    guard, pre, _ = build_guard(folder, folder, score="learned", reference=reference)
+    every_solved = RecordedEpisodes("local/runs", root, failed=[])
+    with pytest.raises(ValueError, match="fit on calibration episodes of both outcomes"):
+        calibrate_on_recorded(guard, pre, every_solved, alpha=0.5)  # --score=learned given: no fallback
+    stop, query, measured = calibrate_on_recorded(guard, pre, every_solved, alpha=0.5, fallback=True)
+    assert (
+        guard.config.score == "u" and guard.failure_predictor is None and guard.config.failure_model is None
+    )
+    u_guard, u_pre, _ = build_guard(folder, folder)
+    u_stop, u_query, _ = calibrate_on_recorded(u_guard, u_pre, every_solved, alpha=0.5)
+    assert stop == pytest.approx(u_stop, rel=1e-6) and query == pytest.approx(u_query, rel=1e-6)
+    # both outcomes: the learned judge is fit, its level in log-odds, no query level of its own
+    guard, pre, _ = build_guard(folder, folder, score="learned", reference=reference)
+    recorded = RecordedEpisodes("local/runs", root, success_key="next.success")
+    stop, query, measured = calibrate_on_recorded(guard, pre, recorded, alpha=0.5, fallback=True)
+    assert guard.config.score == "learned" and len(guard.config.failure_model["models"]) == 2
+    assert query is None and np.isfinite(stop) and guard.failure_predictor.is_fit

@@ -127,10 +127,11 @@ def test_select_action_takes_beta_and_stop_as_arguments_and_leaves_the_config_al
 
 def test_a_guard_stops_on_every_step_score_of_the_judge():
     from lerobot_safari.configuration_safari_guard import GUARD_SCORES
-    from lerobot_safari.judge import STEP_SCORES
+    from lerobot_safari.judge import LEARNED, STEP_SCORES
 
-    # knn and rnd need the judge's training states (or networks fit on them), which a guard folder lacks
-    assert GUARD_SCORES == STEP_SCORES and set(STEP_SCORES) == set(SCORES) - {"knn", "rnd"}
+    # knn and rnd need the judge's training states (or networks fit on them): a guard reads them only inside
+    # "learned", whose failure predictor carries those states and networks in its own file
+    assert GUARD_SCORES == (*STEP_SCORES, LEARNED) and set(STEP_SCORES) == set(SCORES) - {"knn", "rnd"}
 
 
 def test_chunk_shift_compares_the_overlap_of_consecutive_chunks_in_normalized_units():

@@ -21,7 +21,13 @@ safari-guard --actor.path=A --judge.path=J --output_dir=outputs/guarded \
     --episodes.failed='[3,7]']     # default outcome: LeRobot's per-frame `intervention` column
 
 The judge replays the recorded frames in order (`lerobot_safari.replay`); an episode a person took over counts as
-not solved alone. Without either, the judge's own failure threshold stops. --push_to_hub=true --repo_id=<hf_user>/<name> uploads the folder it wrote.
+not solved alone. Without either, the judge's own failure threshold stops.
+
+--score=learned (the default where it can be fit) stops on SAFARI's learned judge: the failure log-odds from every
+score of the judge so far (`judge.FailurePredictor`), fit on the calibration episodes of both outcomes (two folds,
+its level conformal on the successes' out-of-fold log-odds). Its knn and rnd inputs read the judge's training
+frames: --reference.repo_id/--reference.root/--reference.episodes, by default the dataset and training episodes of
+the judge's own lerobot-train run (its train_config.json). --push_to_hub=true --repo_id=<hf_user>/<name> uploads the folder it wrote.
 """
 
 import dataclasses
@@ -30,12 +36,22 @@ import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import numpy as np
 from lerobot.configs import FeatureType, PolicyFeature, parser
+from lerobot.datasets import LeRobotDatasetMetadata
 from lerobot.envs.configs import EnvConfig
 from lerobot.utils.constants import OBS_ENV_STATE, OBS_STATE
 
 from lerobot_safari.cli.common import run_cli
 from lerobot_safari.configuration_safari_guard import SafariGuardConfig
+from lerobot_safari.judge import (
+    LEARNED,
+    RND_HIDDEN_DIMS,
+    RND_OUT_DIM,
+    SCORES,
+    FailurePredictor,
+    RandomNetworkDistillation,
+)
 from lerobot_safari.modeling_safari_guard import SafariGuardPolicy, load_part, resolve_folder
 from lerobot_safari.seeds import VALIDATION_SEED_START, validation_seeds  # noqa: F401  (the starts it validates on)
 
@@ -46,6 +62,7 @@ SCORE_CARD = {
     "intent": "u along the actor's own predicted chunk",
     "ensemble": "the judge's dynamics ensemble disagreeing on the actor's action",
     "chunk_shift": "the actor's chunk against its chunk of the step before",
+    "learned": "the failure log-odds from every judge score so far, fit on this actor's labelled episodes",
 }
 
 
@@ -79,6 +96,15 @@ class RecordedEpisodes:
 
 
 @dataclass
+class ReferenceFrames:
+    # The judge's training frames (score "learned": knn's reference states, rnd's fit): a LeRobotDataset (Hub id or
+    # local name), its folder, its training episodes (default: every episode). Unset: the judge's train_config.json.
+    repo_id: str | None = None
+    root: Path | None = None
+    episodes: list[int] | None = None
+
+
+@dataclass
 class SafariGuardCliConfig:
     actor: PartPath = field(default_factory=PartPath)
     judge: PartPath = field(default_factory=PartPath)
@@ -88,8 +114,16 @@ class SafariGuardCliConfig:
     # The stop's score (SafariGuardConfig.score, judge.STEP_SCORES): "u" (u along the judge's BC head), "u_now"
     # (e(s_t) alone), "intent" (u along the actor's own predicted chunk), "ensemble" (the judge's dynamics
     # ensemble disagreeing on the actor's action; a judge trained with dynamics_ensemble_size > 1), "chunk_shift"
-    # (the actor's chunk against its chunk of the step before: the action side).
-    score: str = "u"
+    # (the actor's chunk against its chunk of the step before: the action side), "learned" (SAFARI's learned judge:
+    # the failure log-odds from all of them, knn and rnd too, fit on the calibration episodes; see the module
+    # docstring). Unset: "learned" where calibration episodes and the judge's training frames are at hand and the
+    # episodes hold both outcomes, else "u". The evidence: `report.choose_judge` chose it on tuning seeds
+    # (docs/results/judge_fresh2_tune/choice.json); on the fresh test seeds of docs/results/judge_fresh2/ it warns
+    # 0.94 of pick-place's failures before their point of no return at 0.05 false stops (u's level 0.87 at 0.11).
+    score: str | None = None
+    # The judge's training frames for score "learned", and the seed of its rnd networks.
+    reference: ReferenceFrames = field(default_factory=ReferenceFrames)
+    seed: int = 0
     # The observation layout the guard reads (the env types' --env.obs_layout): "flat" reads the task's whole state
     # as one observation.state and splits it for parts trained on the split layout (SafariGuardConfig
     # .flat_robot_dims); None: the layout its parts read.
@@ -134,6 +168,15 @@ class SafariGuardCliConfig:
             raise ValueError(f"--false_stop_rate must be in (0, 1), got {self.false_stop_rate}")
         if self.stop_rule not in STOP_RULES:
             raise ValueError(f"--stop_rule must be one of {STOP_RULES}, got {self.stop_rule!r}")
+        if self.score is not None and self.score not in SCORE_CARD:
+            raise ValueError(f"--score must be one of {list(SCORE_CARD)} (or unset), got {self.score!r}")
+        if self.score == LEARNED and not (self.validation_episodes or self.episodes.repo_id):
+            raise ValueError(
+                "--score=learned is fit on labelled calibration episodes: give --env.type with --validation_episodes, "
+                "or --episodes.repo_id (the actor's recorded episodes)"
+            )
+        if self.score == LEARNED and self.stop_rule == "band":
+            raise ValueError("--stop_rule=band is u's per-step band; --score=learned stops at one level")
         if self.push_to_hub and not self.repo_id:
             raise ValueError("--push_to_hub=true needs --repo_id=<hf_user>/<name>")
 
@@ -156,9 +199,13 @@ def build_guard(
     stop_on_failure: bool = True,
     score: str = "u",
     flat: tuple[list[bool], PolicyFeature] | None = None,
+    reference: ReferenceFrames | None = None,
+    seed: int = 0,
 ):
     """The guarded policy of an actor folder and a judge folder, with its own processors; `flat` (robot dims,
-    whole-state feature) makes it read the flat layout: one observation.state (SafariGuardConfig.flat_robot_dims)."""
+    whole-state feature) makes it read the flat layout: one observation.state (SafariGuardConfig.flat_robot_dims).
+    Score "learned": its failure predictor on the judge's training frames (`reference`, `failure_predictor`), not
+    fit yet (`fit_learned`)."""
     from lerobot_safari.processor_safari_guard import make_safari_guard_pre_post_processors
 
     actor = load_part(resolve_folder(actor_path))
@@ -173,36 +220,124 @@ def build_guard(
     if flat is not None:
         inputs = {k: v for k, v in inputs.items() if k not in (OBS_STATE, OBS_ENV_STATE)}
         inputs = {OBS_STATE: flat[1], **inputs}
+    predictor = failure_predictor(judge[0], judge[1], reference, seed) if score == LEARNED else None
     config = SafariGuardConfig(
         device="cpu", actor_type=actor[0].config.type, safe_action=safe_action, stop_on_failure=stop_on_failure, score=score,
         flat_robot_dims=None if flat is None else flat[0],
         input_features=inputs, output_features=dict(actor[0].config.output_features),
+        failure_model=None if predictor is None else {
+            "scores": predictor.scores, "reference_states": list(predictor.reference_states.shape),
+            "rnd": {"hidden_dims": list(RND_HIDDEN_DIMS), "out_dim": RND_OUT_DIM}, "models": None,
+        },
     )  # fmt: skip
-    guard = SafariGuardPolicy(config, actor=actor, judge=judge).eval()
+    guard = SafariGuardPolicy(config, actor=actor, judge=judge, failure_predictor=predictor).eval()
     pre, post = make_safari_guard_pre_post_processors(config)
     return guard, pre, post
 
 
-def calibrate_stop(
-    guard, pre, post, env_cfg: EnvConfig, episodes: int, alpha: float
+def reference_frames(reference: ReferenceFrames, judge_path) -> ReferenceFrames | None:
+    """The judge's training frames: as given, else its lerobot-train run's dataset and training episodes (the
+    judge folder's train_config.json), else None."""
+    if reference.repo_id:
+        return reference
+    from lerobot_safari.cli.calibrate import split_from_train_config
+
+    try:
+        repo_id, root, train_episodes, _ = split_from_train_config(resolve_folder(judge_path))
+    except (FileNotFoundError, ValueError):
+        return None
+    return ReferenceFrames(repo_id, root, train_episodes)
+
+
+def failure_predictor(judge, judge_pre, reference: ReferenceFrames | None, seed: int) -> FailurePredictor:
+    """SAFARI's learned judge before its fit: every score the judge has (ensemble with a dynamics ensemble), the
+    judge's states of its training frames (knn) and rnd networks fit on them (`RandomNetworkDistillation.fit_on`)."""
+    from lerobot_safari.training import load_frames
+
+    if reference is None or not reference.repo_id:
+        raise ValueError(
+            "--score=learned reads the judge's training frames (knn, rnd): give --reference.repo_id and "
+            "--reference.root (and --reference.episodes, its training episodes), or a judge folder with lerobot-train's "
+            "train_config.json"
+        )
+    dataset = LeRobotDatasetMetadata(reference.repo_id, root=reference.root)
+    episodes = list(range(dataset.total_episodes)) if reference.episodes is None else list(reference.episodes)
+    frames = load_frames(reference.repo_id, reference.root, episodes, judge.config, judge_pre)
+    states = judge.policy_state(frames).detach()
+    scores = [s for s in SCORES if s != "ensemble" or judge.judge.has_ensemble]
+    return FailurePredictor(scores, states, RandomNetworkDistillation.fit_on(states, seed))
+
+
+def fit_learned(guard, results, alpha: float) -> tuple[float, None, dict]:
+    """(stop level, no query level, what was measured) of score "learned" from calibration episodes run to their
+    end with no stop, each with every score of every step (`EpisodeResult.scores`): the fold models
+    (`calibration.fold_models` on `score_features`) set in the guard, and the stop level the conformal level of
+    the successes' out-of-fold log-odds (as the judge studies' `learned` rule). Raises where the episodes cannot
+    fit it (each fold's complement needs both outcomes)."""
+    from lerobot_safari.calibration import (
+        FAILURE_PREDICTOR_FOLDS,
+        conformal_threshold,
+        cross_fit_failure_logits,
+        fold_models,
+        score_features,
+    )
+
+    predictor = guard.failure_predictor
+    results = [r for r in results if r.scores]
+    features = [score_features([r.scores[name] for name in predictor.scores]) for r in results]
+    failed = [not r.success for r in results]
+    models = fold_models(features, failed)
+    if models is None:
+        raise ValueError(
+            f"--score=learned is fit on calibration episodes of both outcomes ({FAILURE_PREDICTOR_FOLDS} folds, each "
+            f"fit on the others: every fold's complement needs a success and a failure); got {failed.count(False)} "
+            f"successes and {failed.count(True)} failures: calibrate on more episodes, or give --score=u"
+        )
+    logits = cross_fit_failure_logits(features, failed, [])[0]  # each episode's, by the model not fit on it
+    threshold = conformal_threshold([x.max() for x, f in zip(logits, failed, strict=True) if not f], alpha)
+    predictor.models = models
+    guard.config.failure_model["models"] = models
+    over = [x.max() > threshold for x, f in zip(logits, failed, strict=True) if f]
+    measured = {
+        "validation_success": failed.count(False) / len(results), "false_stop_rate": alpha,
+        "validation_failures_over_threshold": sum(over) / len(over), "band": None,
+    }  # fmt: skip
+    return threshold, None, measured
+
+
+def calibrated_levels(
+    guard, results, alpha: float, fallback: bool = False
 ) -> tuple[float, float | None, dict]:
-    """(stop level, query level, what was measured) of this actor from `episodes` validation rollouts (no stop):
-    the stop is the conformal level of u over its successes; the query the active loop asks at with this guard
-    (`safari-record --guard.path`) is the judge's own rule over every frame of the successful rollouts (the
-    robot-gated DAgger study's evidence: docs/guard.md)."""
+    """(stop level, query level, what was measured) by the guard's score from episodes run to their end with no
+    stop: `fit_learned` for "learned" (with `fallback`, u's `levels` where the episodes cannot fit it: the guard
+    becomes a u guard, the episodes' traces being u while it collects), else `levels`."""
+    if guard.config.score == LEARNED and fallback and not learnable(results):
+        guard.config.score, guard.config.failure_model, guard.failure_predictor = "u", None, None
+    if guard.config.score == LEARNED:
+        return fit_learned(guard, results, alpha)
+    return levels(guard, results, alpha)
+
+
+def calibrate_stop(
+    guard, pre, post, env_cfg: EnvConfig, episodes: int, alpha: float, fallback: bool = False
+) -> tuple[float, float | None, dict]:
+    """(stop level, query level, what was measured) of this actor from `episodes` validation rollouts (no stop),
+    by `calibrated_levels`: for u, the stop is the conformal level of u over its successes, and the query the
+    active loop asks at with this guard (`safari-record --guard.path`) the judge's own rule over every frame of the
+    successful rollouts (the robot-gated DAgger study's evidence: docs/guard.md)."""
     from lerobot_safari.evaluation import validation_rollouts
 
     seeds = validation_seeds(episodes)
     results = validation_rollouts(guard, pre, post, env_cfg, seeds)
-    stop, query, measured = levels(guard, results, alpha)
+    stop, query, measured = calibrated_levels(guard, results, alpha, fallback)
     return stop, query, {"env": env_cfg.type, "validation_seeds": [seeds[0], seeds[-1]], **measured}
 
 
 def calibrate_on_recorded(
-    guard, pre, recorded: RecordedEpisodes, alpha: float
+    guard, pre, recorded: RecordedEpisodes, alpha: float, fallback: bool = False
 ) -> tuple[float, float | None, dict]:
     """`calibrate_stop` on the actor's recorded episodes (no sim): the judge replays them (`replay.replay`), and
-    the levels come from the same rule as from validation rollouts (`levels`)."""
+    the levels come from the same rules as from validation rollouts (`calibrated_levels`)."""
     from lerobot_safari.replay import recorded_outcomes, replay
 
     dataset = recorded.load()
@@ -213,7 +348,7 @@ def calibrate_on_recorded(
             "column): give --episodes.success_key=<per-frame success column> or --episodes.failed=[...]"
         )
     results = replay(guard, pre, dataset, outcomes)
-    stop, query, measured = levels(guard, results, alpha)
+    stop, query, measured = calibrated_levels(guard, results, alpha, fallback)
     return stop, query, {"episodes": recorded.repo_id, "recorded_episodes": len(outcomes), **measured}
 
 
@@ -222,8 +357,6 @@ def levels(guard, results, alpha: float) -> tuple[float, float | None, dict]:
     stop is the conformal level of u over the successes (`evaluation.validation_stop_threshold`), the query the
     judge's own rule over every frame of the successes (`calibration.frames_threshold`); `measured["band"]` the
     per-step conformal band of the successes (`calibration.conformal_band`; None when they are too few)."""
-    import numpy as np
-
     from lerobot_safari.calibration import conformal_band, frames_threshold
     from lerobot_safari.evaluation import validation_stop_threshold
 
@@ -240,6 +373,14 @@ def levels(guard, results, alpha: float) -> tuple[float, float | None, dict]:
         "band": band.tolist() if np.isfinite(band).all() else None,  # the per-step levels (stop_rule=band)
     }  # fmt: skip
     return threshold, (query if math.isfinite(query) else None), measured
+
+
+def learnable(results) -> bool:
+    """Whether calibration episodes can fit score "learned" (`calibration.fold_models`: both outcomes in every
+    fold's complement)."""
+    from lerobot_safari.calibration import folds_fittable
+
+    return folds_fittable([not r.success for r in results if r.scores])
 
 
 def guard_card(guard: SafariGuardPolicy, actor_path: str, judge_path: str) -> str:
@@ -285,19 +426,35 @@ def guard_card(guard: SafariGuardPolicy, actor_path: str, judge_path: str) -> st
     return "\n".join(lines) + "\n"
 
 
+def chosen_score(cfg: SafariGuardCliConfig) -> tuple[str, ReferenceFrames | None]:
+    """The guard's score and, for "learned", the judge's training frames: --score, else "learned" where it can be
+    fit (calibration episodes and the judge's training frames at hand), else "u"."""
+    calibrated = bool(cfg.validation_episodes or cfg.episodes.repo_id)
+    reference = (
+        reference_frames(cfg.reference, cfg.judge.path)
+        if cfg.score in (None, LEARNED) and calibrated
+        else None
+    )
+    if cfg.score is not None:
+        return cfg.score, reference
+    return (LEARNED, reference) if reference is not None else ("u", None)
+
+
 def guard(cfg: SafariGuardCliConfig) -> Path:
     env_cfg, flat = cfg.env, None
     if cfg.obs_layout == "flat":
         env_cfg, robot_dims, feature = flat_layout(cfg.env)
         flat = robot_dims, feature
+    score, reference = chosen_score(cfg)
     policy, pre, post = build_guard(
-        cfg.actor.path, cfg.judge.path, cfg.safe_action, cfg.stop_on_failure, cfg.score, flat
+        cfg.actor.path, cfg.judge.path, cfg.safe_action, cfg.stop_on_failure, score, flat, reference, cfg.seed
     )
     if cfg.validation_episodes or cfg.episodes.repo_id:
+        fallback = cfg.score is None  # the default score: u's level where learned cannot be fit
         stop, query, measured = (
-            calibrate_stop(policy, pre, post, env_cfg, cfg.validation_episodes, cfg.false_stop_rate)
+            calibrate_stop(policy, pre, post, env_cfg, cfg.validation_episodes, cfg.false_stop_rate, fallback)
             if cfg.validation_episodes
-            else calibrate_on_recorded(policy, pre, cfg.episodes, cfg.false_stop_rate)
+            else calibrate_on_recorded(policy, pre, cfg.episodes, cfg.false_stop_rate, fallback)
         )
         band = measured.pop("band")
         policy.config.calibration = {**measured, "stop_rule": cfg.stop_rule if band else "level"}
@@ -308,8 +465,8 @@ def guard(cfg: SafariGuardCliConfig) -> Path:
     pre.save_pretrained(out)
     post.save_pretrained(out)
     (out / "README.md").write_text(guard_card(policy, cfg.actor.path, cfg.judge.path))
-    summary = {"actor": cfg.actor.path, "judge": cfg.judge.path, "stop_threshold": policy.failure_threshold,
-               "calibration": policy.config.calibration}  # fmt: skip
+    summary = {"actor": cfg.actor.path, "judge": cfg.judge.path, "score": policy.config.score,
+               "stop_threshold": policy.failure_threshold, "calibration": policy.config.calibration}  # fmt: skip
     print(json.dumps(summary, indent=2, default=str))
     if cfg.push_to_hub:
         from lerobot_safari.hub import HUB_ALLOW_PATTERNS, upload_folder

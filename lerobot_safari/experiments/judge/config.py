@@ -11,6 +11,7 @@ from lerobot.envs.configs import EnvConfig
 from lerobot_safari.configuration_safari import SafariConfig
 from lerobot_safari.envs.configs import SafariFetchPickPlaceEnv
 from lerobot_safari.experiments.launch import SubmititConfig, check_launcher
+from lerobot_safari.judge import RND_BATCH_SIZE, RND_HIDDEN_DIMS, RND_LR, RND_OUT_DIM, RND_STEPS
 from lerobot_safari.seeds import TUNING_SEED_OFFSET as TUNING_OFFSET  # noqa: F401  (--tune=true)
 from lerobot_safari.seeds import (
     VALIDATION_SEED_START,  # noqa: F401
@@ -112,11 +113,11 @@ class JudgeStudyConfig(ActorStudyConfig):
     n_validation: int = 50
     # The rnd score's networks (a peer's observation-side novelty), fit on the judge-normalized training states
     # after the judge trains: a frozen random target and a predictor of the same shape.
-    rnd_hidden_dims: list[int] = field(default_factory=lambda: [128, 128])
-    rnd_out_dim: int = 32
-    rnd_steps: int = 2000
-    rnd_batch_size: int = 256
-    rnd_lr: float = 1e-3
+    rnd_hidden_dims: list[int] = field(default_factory=lambda: list(RND_HIDDEN_DIMS))
+    rnd_out_dim: int = RND_OUT_DIM
+    rnd_steps: int = RND_STEPS
+    rnd_batch_size: int = RND_BATCH_SIZE
+    rnd_lr: float = RND_LR
     # At most this share of the successful validation episodes crosses the conformal stop threshold.
     false_stop_rate: float = 0.1
     # The u_band rule's shape (per-step mean and std of log u) and its conformal c from the two halves of the
