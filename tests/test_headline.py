@@ -178,3 +178,13 @@ def test_the_fresh_dagger_rows_name_their_seeds_and_set_the_judges_false_alarms_
     assert rows[0].startswith("| judge (fresh seeds 10-12) − random takeovers | pick-place | 3 | +10.0 (")
     assert notes == ["False alarms per 100 episodes, pick-place (fresh seeds 10-12): judge 15.0 (12.5 .. 17.5),",
                      "random takeovers 20.0 (20.0 .. 20.0) (the goal: the judge at most half of random's)."]  # fmt: skip
+
+
+def test_mean_ci_shows_a_bound_that_rounds_to_zero_as_0_not_minus_0():
+    from lerobot_safari.experiments.headline import mean_ci
+
+    # 0.2 ± t(0.975, 2) · 0.1 / √3 = 0.2 ± 0.248: the low bound -0.048 rounds to 0 whole, shown "0", never "-0"
+    assert mean_ci([0.1, 0.2, 0.3], 1, 0) == "0 (0 .. 0)"
+    assert mean_ci([0.1, 0.2, 0.3], 1, 2) == "0.20 (-0.05 .. 0.45)"
+    assert mean_ci([0.04, 0.05, 0.06], 100, 0) == "5 (3 .. 7)"  # 5 ± 2.48
+    assert mean_ci([-0.002], 100, 0) == "0" and mean_ci([-0.001], 100, 1) == "-0.1"

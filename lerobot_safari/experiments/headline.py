@@ -298,10 +298,14 @@ def dagger_rows(root: Path) -> tuple[list[str], list[str]]:
 def mean_ci(x, scale: float = 1.0, digits: int = 2) -> str:
     """mean (95% t-CI) of the defined values of x, scaled."""
     x = [scale * v for v in x if v == v]
+
+    def shown(v: float) -> str:  # rounded first, so a value that rounds to zero shows as 0, never -0
+        return f"{round(float(v), digits) + 0.0:.{digits}f}"
+
     if len(x) < 2:
-        return f"{x[0]:.{digits}f}" if x else "n/a"
+        return shown(x[0]) if x else "n/a"
     low, high = t_interval(x)
-    return f"{np.mean(x):.{digits}f} ({low:.{digits}f} .. {high:.{digits}f})"
+    return f"{shown(np.mean(x))} ({shown(low)} .. {shown(high)})"
 
 
 def failure_prediction_lines(root: Path) -> list[str]:
