@@ -4,7 +4,10 @@ processors), batch 1, one CPU thread, interleaved rounds, medians of the thread 
     python scripts/bench_guard.py [--rounds 5 --calls 200] [--output docs/results/speed/guard.json]
 
 The ACT is the small one of tests/test_guard.py (untrained: speed does not depend on the weights); the judge
-is a SAFARI policy of the default sizes with imagination horizon T = 5, on pick-place's split layout.
+is a SAFARI policy of the default sizes with imagination horizon T = 5, on pick-place's split layout. The
+learned guard (`--score=learned`) reads every judge score with a kNN reference of `--reference` training states
+(pick-place's 80 demos are about 4 000 frames) and rnd networks fit on them, its fold models fit on random
+features of 20 episodes (the weights do not change its speed either).
 """
 
 import argparse
@@ -14,6 +17,7 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import torch
 from lerobot.configs import FeatureType, PolicyFeature
 from lerobot.policies.act.configuration_act import ACTConfig
@@ -22,8 +26,17 @@ from lerobot.policies.factory import make_pre_post_processors
 from lerobot.utils.constants import ACTION, OBS_ENV_STATE, OBS_STATE
 
 from lerobot_safari import SafariConfig, SafariPolicy
+from lerobot_safari.calibration import fold_models
 from lerobot_safari.configuration_safari_guard import SafariGuardConfig
 from lerobot_safari.imagination import imagined_uncertainty, imagined_uncertainty_cpu
+from lerobot_safari.judge import (
+    LEARNED,
+    RND_HIDDEN_DIMS,
+    RND_OUT_DIM,
+    SCORES,
+    FailurePredictor,
+    RandomNetworkDistillation,
+)
 from lerobot_safari.modeling_safari_guard import SafariGuardPolicy
 from lerobot_safari.processor_safari_guard import make_safari_guard_pre_post_processors
 
@@ -39,7 +52,7 @@ def stats(dims: dict) -> dict:
             for k, d in dims.items()}  # fmt: skip
 
 
-def build():
+def build(reference: int):
     dims = {OBS_STATE: 10, OBS_ENV_STATE: 18, ACTION: 4}
     act_cfg = ACTConfig(
         device="cpu", input_features=FEATURES, output_features=OUTPUT, dim_model=64, dim_feedforward=256,
@@ -58,7 +71,24 @@ def build():
         config, actor=(actor, actor_pre, actor_post), judge=(judge, judge_pre, judge_post)
     )
     guard_pre, guard_post = make_safari_guard_pre_post_processors(config)
-    return actor, actor_pre, actor_post, guard, guard_pre, guard_post
+    generator = torch.Generator().manual_seed(0)
+    states = torch.randn(reference, judge.config.state_dim, generator=generator)
+    scores = [s for s in SCORES if s != "ensemble"]
+    rng = np.random.default_rng(0)
+    features = [rng.normal(size=(50, 2 * len(scores) + 1)) for _ in range(20)]
+    models = fold_models(features, [k % 3 == 0 for k in range(20)])
+    predictor = FailurePredictor(scores, states, RandomNetworkDistillation.fit_on(states, 0), models)
+    failure_model = {"scores": scores, "reference_states": list(states.shape),
+                     "rnd": {"hidden_dims": list(RND_HIDDEN_DIMS), "out_dim": RND_OUT_DIM}, "models": models}  # fmt: skip
+    learned_config = SafariGuardConfig(
+        device="cpu", input_features=FEATURES, output_features=OUTPUT, actor_type="act", score=LEARNED,
+        failure_model=failure_model,
+    )  # fmt: skip
+    learned = SafariGuardPolicy(
+        learned_config, actor=(actor, actor_pre, actor_post), judge=(judge, judge_pre, judge_post),
+        failure_predictor=predictor,
+    )  # fmt: skip
+    return actor, actor_pre, actor_post, guard, guard_pre, guard_post, learned
 
 
 def per_call_ms(fn, calls: int) -> float:
@@ -76,12 +106,15 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--rounds", type=int, default=5)
     parser.add_argument("--calls", type=int, default=200)
+    parser.add_argument(
+        "--reference", type=int, default=4000, help="training states of the learned guard's kNN"
+    )
     parser.add_argument("--output", type=Path, default=None)
     args = parser.parse_args()
     torch.set_num_threads(1)
-    actor, actor_pre, actor_post, guard, guard_pre, guard_post = build()
+    actor, actor_pre, actor_post, guard, guard_pre, guard_post, learned = build(args.reference)
     raw = {OBS_STATE: torch.randn(10), OBS_ENV_STATE: torch.randn(18)}
-    guard.config.stop_threshold = float("inf")
+    guard.config.stop_threshold = learned.config.stop_threshold = float("inf")
 
     @torch.no_grad()
     def alone():
@@ -90,6 +123,10 @@ def main() -> None:
     @torch.no_grad()
     def guarded():
         return guard_post(guard.select_action(guard_pre(dict(raw))))
+
+    @torch.no_grad()
+    def guarded_learned():
+        return guard_post(learned.select_action(guard_pre(dict(raw))))
 
     # u(s_t) alone, as the guard computes it on the CPU (numpy) and as the torch pass computes it
     judge, horizon = guard.judge, guard.judge.config.imagination_horizon
@@ -106,7 +143,13 @@ def main() -> None:
     def u_numpy():
         return imagined_uncertainty_cpu(m.policy, m.dynamics, m.dae, state, horizon)
 
-    calls = {"act alone": alone, "guarded act": guarded, "u, torch pass": u_torch, "u, numpy pass": u_numpy}
+    calls = {
+        "act alone": alone,
+        "guarded act": guarded,
+        "guarded act, learned": guarded_learned,
+        "u, torch pass": u_torch,
+        "u, numpy pass": u_numpy,
+    }
     rounds = {k: [] for k in calls}
     for _ in range(args.rounds):
         for name, fn in calls.items():
@@ -116,6 +159,10 @@ def main() -> None:
         "command": " ".join(["python scripts/bench_guard.py", *sys.argv[1:]]),
         "ms_per_step": ms,
         "guard_overhead_ms": ms["guarded act"] - ms["act alone"],
+        "learned_guard_overhead_ms": ms["guarded act, learned"] - ms["act alone"],
+        "learned_over_u_guard_overhead": (ms["guarded act, learned"] - ms["act alone"])
+        / (ms["guarded act"] - ms["act alone"]),
+        "learned_reference_states": args.reference,
         "u_torch_over_numpy": ms["u, torch pass"] / ms["u, numpy pass"],
         "imagination_horizon": horizon,
     }
