@@ -19,6 +19,7 @@ GUARD_SCORES = (
     "intent",
     "ensemble",
     "chunk_shift",
+    "chunk_spread",
     "learned",
 )  # judge.STEP_SCORES and judge.LEARNED (this module stays torch-free)
 
@@ -49,7 +50,8 @@ class SafariGuardConfig(PreTrainedConfig):
     query_threshold: float | None = None
     # What the judge scores each step: "u" (u(s_t), imagined along the judge's own BC head) or "intent" (u along
     # the actor's own predicted action chunk imagined through the judge's dynamics; one more chunk prediction
-    # per step), "u_now", "ensemble", "chunk_shift" (judge.STEP_SCORES), or "learned": the failure log-odds of
+    # per step), "u_now", "ensemble", "chunk_shift", "chunk_spread" (the spread of `spread_samples` chunks the
+    # actor samples at s_t: a stochastic actor's, diffusion's; judge.STEP_SCORES), or "learned": the failure log-odds of
     # SAFARI's learned judge (`judge.FailurePredictor`) from every score so far, fit on this actor's labelled
     # calibration episodes (`failure_model`; its knn reference states and rnd networks in
     # failure_predictor.safetensors). The evidence for each: docs/results/judge*/ and docs/guard.md.
@@ -57,6 +59,10 @@ class SafariGuardConfig(PreTrainedConfig):
     # score "learned": {"scores": the judge's scores it reads, "reference_states": [N, state_dim], "rnd":
     # {"hidden_dims", "out_dim"}, "models": the logistic fold models (`calibration.fold_models`)}; else null.
     failure_model: dict | None = None
+    # score "chunk_spread": the chunks the actor samples each step (one batched pass, off its random stream,
+    # seeded by `spread_seed`; judge.SPREAD_SAMPLES).
+    spread_samples: int = 8
+    spread_seed: int = 0
     # The robot's dims of the flat layout's observation.state (safari-guard --obs_layout=flat), or None. Set, the guard reads
     # the task's whole state as one `observation.state` (the only state LeRobot 0.6.1's lerobot-rollout hands a
     # policy) and hands the actor and the judge their split layout: `observation.state` = the dims marked true,
@@ -85,6 +91,10 @@ class SafariGuardConfig(PreTrainedConfig):
             )
         if self.score not in GUARD_SCORES:
             raise ValueError(f"score must be one of {GUARD_SCORES}, got {self.score!r}")
+        if self.spread_samples < 2:
+            raise ValueError(
+                f"spread_samples must be >= 2 (a spread needs two chunks), got {self.spread_samples}"
+            )
         if self.score == "learned":
             missing = [
                 k

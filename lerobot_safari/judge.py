@@ -14,6 +14,9 @@ Scores of the current state s_t, each (B,) and NaN-free (an overflow is inf, the
               side: Sentinel's temporal consistency, FIPER's action key): a peer's score
     rnd       random network distillation on the judge-normalized s_t: a predictor fit to a frozen random
               network on the training states errs where states are novel (FIPER's observation key): a peer's score
+    chunk_spread  the spread of a stochastic actor's chunks sampled at s_t (diffusion: FIPER's action key, the
+              variance over samples in the judge's normalized action units): a peer's score; 0 for a
+              deterministic actor (ACT at inference)
 
 Levels: `level(factor, reference)` = factor x reference, the query (u_thr) and the paper's stop (failure_factor);
 the conformal stop is `calibration.conformal_threshold` of validation episodes. Every threshold in the project is
@@ -38,6 +41,7 @@ from lerobot_safari.networks import mlp
 
 __all__ = [
     "LEARNED",
+    "LEARNED_SCORES",
     "SCORES",
     "STEP_SCORES",
     "FailurePredictor",
@@ -48,10 +52,15 @@ __all__ = [
     "safe_action",
 ]
 
-SCORES = ("u", "u_now", "intent", "knn", "ensemble", "chunk_shift", "rnd")
+SCORES = ("u", "u_now", "intent", "knn", "ensemble", "chunk_shift", "rnd", "chunk_spread")
 # The scores a guard can stop on at every step with nothing but the judge's folder and the actor's outputs
 # (knn needs the judge's training states and rnd a network fit on them: a guard holds them only for `learned`).
-STEP_SCORES = ("u", "u_now", "intent", "ensemble", "chunk_shift")
+STEP_SCORES = ("u", "u_now", "intent", "ensemble", "chunk_shift", "chunk_spread")
+# The scores SAFARI's learned judge reads: those of the judge studies' `learned` rule, chosen on them on tuning
+# seeds (docs/results/judge_fresh2_tune/choice.json); chunk_spread came after and costs samples every step.
+LEARNED_SCORES = ("u", "u_now", "intent", "knn", "ensemble", "chunk_shift", "rnd")
+# chunk_spread's chunks sampled per step (the guard's default, `SafariGuardConfig.spread_samples`).
+SPREAD_SAMPLES = 8
 # SAFARI's learned judge (`FailurePredictor`): the failure log-odds from every score so far.
 LEARNED = "learned"
 # The rnd score's networks and their fit (the studies' and safari-guard's): hidden dims, outputs, Adam steps,
@@ -87,6 +96,14 @@ def chunk_shift(chunk: Tensor, previous: Tensor) -> Tensor:
     """The mean squared difference between an actor's action chunk predicted at t (B, H, A) and the one it
     predicted at t-1 (B, H, A) over their H-1 overlapping steps (a_t[j] against a_{t-1}[j+1]), (B,)."""
     return ((chunk[:, :-1] - previous[:, 1:]) ** 2).mean(dim=(1, 2))
+
+
+def chunk_spread(samples: Tensor) -> Tensor:
+    """The spread of K action chunks sampled at one state (K, B, H, A): the variance over the samples of every
+    step and action dim, averaged over steps and dims, (B,)."""
+    if samples.ndim != 4 or samples.shape[0] < 2:
+        raise ValueError(f"chunk_spread needs K >= 2 sampled chunks (K, B, H, A), got {tuple(samples.shape)}")
+    return samples.var(dim=0, unbiased=False).mean(dim=(-2, -1))
 
 
 def nearest_distance(states: Tensor, reference: Tensor, chunk: int = 4096) -> Tensor:
@@ -338,6 +355,12 @@ class SafariJudge:
         return fail_safe(chunk_shift(n(chunk), n(previous_chunk)))
 
     @torch.no_grad()
+    def chunk_spread(self, samples: Tensor) -> Tensor:
+        """`chunk_spread` of an actor's raw chunks sampled at s_t (K, B, H, A) in the judge's normalized action
+        units, (B,)."""
+        return fail_safe(chunk_spread(self._owner.normalized_action(samples)))
+
+    @torch.no_grad()
     def rnd(self, state: Tensor, rnd: RandomNetworkDistillation) -> Tensor:
         """The rnd score of s_t (B, state_dim) by networks fit on the judge's training states, (B,)."""
         return fail_safe(rnd(state))
@@ -352,11 +375,13 @@ class SafariJudge:
         reference_states: Tensor | None = None,
         previous_chunk: Tensor | None = None,
         rnd: RandomNetworkDistillation | None = None,
+        samples: Tensor | None = None,
     ) -> Tensor:
         """One named score of `SCORES` at s_t, (B,). `action` / `chunk` (raw) are the actor's: `ensemble` needs the
         action, `intent` the chunk (None: the judge's own BC head acts, and intent is u), `chunk_shift` the chunk
         and the one before (`previous_chunk`, None at an episode's first step); `knn` needs the reference
-        states, `rnd` its networks fit on them (`RandomNetworkDistillation`)."""
+        states, `rnd` its networks fit on them (`RandomNetworkDistillation`); `chunk_spread` the actor's chunks
+        sampled at s_t (`samples`, raw (K, B, H, A): `modeling_safari_guard.sampled_chunks`)."""
         if name == "u":
             return self.u(state)
         if name == "u_now":
@@ -379,11 +404,15 @@ class SafariJudge:
             if rnd is None:
                 raise ValueError("the rnd score needs networks fit on the judge's training states (rnd=...)")
             return self.rnd(state, rnd)
+        if name == "chunk_spread":
+            if samples is None:
+                raise ValueError("the chunk_spread score needs the actor's sampled chunks (samples=...)")
+            return self.chunk_spread(samples)
         raise ValueError(f"unknown score {name!r}; the judge's scores: {SCORES}")
 
     def scores(self, state: Tensor, **inputs) -> dict[str, Tensor]:
         """Every score of `SCORES` at s_t (knn only with reference_states, ensemble only with action, chunk_shift
-        only with chunk, rnd only with rnd)."""
+        only with chunk, rnd only with rnd, chunk_spread only with samples)."""
         names = [
             n
             for n in SCORES
@@ -391,6 +420,7 @@ class SafariJudge:
             and (n != "ensemble" or inputs.get("action") is not None)
             and (n != "chunk_shift" or inputs.get("chunk") is not None)
             and (n != "rnd" or inputs.get("rnd") is not None)
+            and (n != "chunk_spread" or inputs.get("samples") is not None)
         ]
         return {n: self.score(n, state, **inputs) for n in names}
 

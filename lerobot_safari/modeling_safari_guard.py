@@ -8,6 +8,7 @@ Per step, on the raw observation batch that LeRobot's commands hand a policy:
     stop:  once predicted (sticky until reset), the safe action (raw zero, or hold the current position)
 """
 
+from collections import deque
 from pathlib import Path
 
 import torch
@@ -104,6 +105,31 @@ def actor_intent(actor, normalized: dict) -> Tensor:
     normalized = {k: v for k, v in normalized.items() if k != ACTION}
     with torch.random.fork_rng():  # the CPU stream and every CUDA device's
         return actor.predict_action_chunk(normalized)
+
+
+def sampled_chunks(actor, normalized: dict, samples: int, seed: int) -> Tensor:
+    """`samples` chunks the actor samples for this step, (K, B, H, A) normalized, in one batched pass and without
+    touching its random stream (seeded: the same step, the same samples). Call it after the step's
+    `select_action`: the batch is repeated K times, and so are the observation queues of an actor that predicts
+    from them (diffusion's `_queues`), restored after."""
+    normalized = {k: v for k, v in normalized.items() if k != ACTION}
+    repeated = {
+        k: v.repeat_interleave(samples, 0) if isinstance(v, Tensor) else v for k, v in normalized.items()
+    }
+    queues = getattr(actor, "_queues", None)
+    with torch.random.fork_rng():
+        torch.manual_seed(seed)
+        try:
+            if isinstance(queues, dict):
+                actor._queues = {
+                    k: deque((x.repeat_interleave(samples, 0) for x in q), maxlen=q.maxlen)
+                    for k, q in queues.items()
+                }
+            chunks = actor.predict_action_chunk(repeated)  # (B K, H, A), each element's K samples in a row
+        finally:
+            if isinstance(queues, dict):
+                actor._queues = queues
+    return chunks.reshape(-1, samples, *chunks.shape[1:]).transpose(0, 1)
 
 
 class SafariGuardPolicy(PreTrainedPolicy):
@@ -288,7 +314,8 @@ class SafariGuardPolicy(PreTrainedPolicy):
         u(s_t) (on a CPU, the numpy pass: the per-step cost on a robot's computer), u_now, u along the actor's own
         predicted chunk imagined through the judge's dynamics ("intent"), the dynamics ensemble's
         disagreement on the actor's raw action (B, A) ("ensemble"), or the actor's chunk against its chunk of
-        the step before ("chunk_shift": 0 at the first step after `reset()`), or SAFARI's learned judge ("learned":
+        the step before ("chunk_shift": 0 at the first step after `reset()`), the spread of the chunks a
+        stochastic actor samples at s_t ("chunk_spread", `sampled_chunks`), or SAFARI's learned judge ("learned":
         the failure log-odds from every score so far, `judge.FailurePredictor`; `last_scores` holds its inputs; not
         fit yet, as while safari-guard calibrates it, u)."""
         batch = self.parts_batch(batch)
@@ -311,6 +338,11 @@ class SafariGuardPolicy(PreTrainedPolicy):
             if predictor.is_fit:
                 return predictor.logits(features)
             return scores.get("u", next(iter(scores.values())))  # collecting its calibration episodes
+        if self.config.score == "chunk_spread":
+            k = self.config.spread_samples
+            drawn = sampled_chunks(self.actor, self.actor_pre(dict(batch)), k, self.config.spread_seed)
+            samples = self.actor_post(drawn.flatten(0, 1)).reshape(drawn.shape)  # (K, B, H, A) raw
+            return self.judge.judge.score("chunk_spread", state, samples=samples)
         if self.config.score == "ensemble" and action is None:
             action = self.actor_post(self.actor.predict_action_chunk(self.actor_pre(dict(batch))))[:, 0]
         return self.judge.judge.score(

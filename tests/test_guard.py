@@ -2,6 +2,7 @@
 
 import dataclasses
 import json
+import math
 
 import numpy as np
 import pytest
@@ -406,6 +407,63 @@ def test_judging_a_diffusion_policy_by_its_intent_leaves_its_sampling_untouched(
     torch.manual_seed(0)  # the actor alone on the same frames, from the same random stream
     alone = [actor_post(actor.select_action(actor_pre(dict(batch)))) for batch in batches]
     torch.testing.assert_close(torch.cat(ours), torch.cat(alone))
+
+
+@pytest.mark.slow
+def test_chunk_spread_samples_a_diffusion_policys_chunks_in_one_pass_off_its_random_stream(
+    guarded_diffusion, guarded
+):
+    from lerobot.envs.utils import preprocess_observation
+    from lerobot.policies.factory import make_pre_post_processors
+
+    from lerobot_safari.envs.factory import make_env
+    from lerobot_safari.modeling_safari_guard import SafariGuardPolicy, load_part, sampled_chunks
+
+    folder = guarded_diffusion["out"]
+    guard = SafariGuardPolicy.from_pretrained(folder)
+    pre, post = make_pre_post_processors(guard.config, pretrained_path=str(folder))
+    actor, actor_pre, actor_post = load_part(guarded_diffusion["actor"])
+    guard.config.score, guard.config.spread_samples = "chunk_spread", 4
+    guard.config.stop_threshold = float("inf")  # never stops: every action is the actor's own
+    guard.reset()
+    actor.reset()
+    env = make_env(SPLIT)
+    obs, _ = env.reset(seed=1003)
+    batches, ours, spreads = [], [], []
+    torch.manual_seed(0)
+    for _ in range(4):
+        batches.append(pre(preprocess_observation({k: v[None] for k, v in obs.items()})))
+        ours.append(post(guard.select_action(batches[-1])))
+        spreads.append(float(guard.last_uncertainty))
+        obs, *_ = env.step(ours[-1][0].numpy())
+    env.close()
+    torch.manual_seed(0)  # the actor alone on the same frames, from the same random stream
+    alone = [actor_post(actor.select_action(actor_pre(dict(batch)))) for batch in batches]
+    torch.testing.assert_close(torch.cat(ours), torch.cat(alone))
+    assert all(math.isfinite(x) and x > 0 for x in spreads)  # diffusion samples its noise: its chunks differ
+    # the samples, by hand: the same seed gives the same 4 chunks, its queues are left as they were, and the
+    # score is their variance in the judge's normalized units
+    queues = {k: [x.clone() for x in q] for k, q in guard.actor._queues.items()}
+    normalized = guard.actor_pre(dict(batches[-1]))
+    drawn = sampled_chunks(guard.actor, normalized, 4, seed=0)
+    assert drawn.shape[:2] == (4, 1) and torch.equal(
+        drawn, sampled_chunks(guard.actor, normalized, 4, seed=0)
+    )
+    assert not torch.equal(drawn[0], drawn[1])
+    assert {k: len(q) for k, q in guard.actor._queues.items()} == {k: len(q) for k, q in queues.items()}
+    assert all(
+        torch.equal(a, b) for k, q in queues.items() for a, b in zip(q, guard.actor._queues[k], strict=True)
+    )
+    raw = guard.actor_post(drawn.flatten(0, 1)).reshape(drawn.shape)
+    normalized_samples = guard.judge.normalized_action(raw)
+    expected = normalized_samples.var(dim=0, unbiased=False).mean(dim=(-2, -1))
+    judge = guard.judge
+    state = judge.current_state(guard.judge_pre({k: batches[-1][k] for k in judge.config.input_features}))
+    torch.testing.assert_close(judge.judge.score("chunk_spread", state, samples=raw), expected)
+    # ACT at inference (no VAE sampling) is deterministic: its chunks do not spread
+    act_guard = SafariGuardPolicy.from_pretrained(guarded["out"])
+    act_guard.config.score = "chunk_spread"
+    assert act_guard.judge_uncertainty(batches[0]).tolist() == [0.0]
 
 
 # SAFARI's learned judge in the guard (score "learned"): the guard's demos replayed as the actor's recorded

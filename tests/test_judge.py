@@ -283,6 +283,7 @@ def study(tmp_path_factory):
     cfg = JudgeStudyConfig(
         env=SPLIT, actor_fields=dict(TINY_ACT), actor_steps=30, judge_steps=200, n_seeds=1, n_demos=6,
         n_heldout=2, n_test=8, n_validation=8, workers=1, tune=True, output_dir=tmp / "out", work_dir=tmp / "work",
+        spread_samples=2,
     )  # fmt: skip
     summary = run_judge_study(cfg)
     return cfg, summary
@@ -295,9 +296,10 @@ def test_the_study_scores_act_and_the_bc_head_with_every_score(study):
     for name in ("actor", "bc"):
         actor = seed["actors"][name]
         # the judge has a dynamics ensemble: every score and rule exists, but the BC head predicts no chunk to
-        # shift (so it has no second key either)
+        # shift or sample (so it has no second key either)
         expected = set(SCORES) | {"u_band", "two_key", "learned"}
-        assert set(actor["scores"]) == expected - ({"chunk_shift", "two_key"} if name == "bc" else set())
+        bc_lacks = {"chunk_shift", "two_key", "chunk_spread"}
+        assert set(actor["scores"]) == expected - (bc_lacks if name == "bc" else set())
         traces = np.load(cfg.output_dir / "traces_seed0.npz")
         failed = ~traces[f"{name}_test_success"].astype(bool)
         no_return, length = traces[f"{name}_test_no_return"], traces[f"{name}_test_length"]
@@ -322,6 +324,9 @@ def test_the_study_scores_act_and_the_bc_head_with_every_score(study):
     assert actor.type == "act" and actor.normalization_mapping["ENV"] is NormalizationMode.MEAN_STD
     shift = traces["actor_test_chunk_shift"]  # 0 at each episode's first step (no chunk before), then moving
     assert (shift[:, 0] == 0).all() and np.nanmax(shift) > 0 and np.isnan(traces["bc_test_chunk_shift"]).all()
+    spread = traces["actor_test_chunk_spread"]  # ACT without its VAE at inference: its sampled chunks agree
+    running = np.isfinite(traces["actor_test_u_bc"])
+    assert (spread[running] == 0).all() and np.isnan(traces["bc_test_chunk_spread"]).all()
     assert traces["actor_test_u_bc"].shape[0] == 8 and np.isfinite(traces["actor_loss"]).all()
     assert set(np.unique(traces["actor_test_no_return"])) <= {-2, -1, *range(0, 51)}
     assert (traces["actor_test_no_return"][traces["actor_test_success"]] == -1).all()

@@ -131,7 +131,27 @@ def test_a_guard_stops_on_every_step_score_of_the_judge():
 
     # knn and rnd need the judge's training states (or networks fit on them): a guard reads them only inside
     # "learned", whose failure predictor carries those states and networks in its own file
-    assert GUARD_SCORES == (*STEP_SCORES, LEARNED) and set(STEP_SCORES) == set(SCORES) - {"knn", "rnd"}
+    assert (*STEP_SCORES, LEARNED) == GUARD_SCORES and set(STEP_SCORES) == set(SCORES) - {"knn", "rnd"}
+
+
+def test_chunk_spread_is_the_variance_over_sampled_chunks_in_normalized_units():
+    policy = known_answer_policy(2)
+    policy.action_shift.fill_(1.0)
+    policy.action_scale.fill_(2.0)
+    judge, state = policy.judge, torch.zeros(2, 2)
+    # K = 2 samples, B = 2, H = 2, A = 2. Element 0: the samples agree. Element 1: at its first step the first
+    # dim differs by 2 raw, 1 normalized: variance (1/2)^2 = 0.25 over the 2 samples; the mean over 2 steps x
+    # 2 dims 0.25 / 4
+    first = torch.tensor([[[1.0, 1.0], [5.0, 5.0]], [[1.0, 1.0], [5.0, 5.0]]])
+    second = torch.tensor([[[1.0, 1.0], [5.0, 5.0]], [[3.0, 1.0], [5.0, 5.0]]])
+    spread = judge.score("chunk_spread", state, samples=torch.stack([first, second]))
+    torch.testing.assert_close(spread, torch.tensor([0.0, 0.25 / 4]))
+    with pytest.raises(ValueError, match="chunk_spread needs K >= 2 sampled chunks"):
+        judge.score("chunk_spread", state, samples=first[None])
+    with pytest.raises(ValueError, match="chunk_spread score needs the actor's sampled chunks"):
+        judge.score("chunk_spread", state)
+    assert "chunk_spread" not in judge.scores(state, chunk=first)  # only with samples
+    assert "chunk_spread" in judge.scores(state, samples=torch.stack([first, second]))
 
 
 def test_chunk_shift_compares_the_overlap_of_consecutive_chunks_in_normalized_units():

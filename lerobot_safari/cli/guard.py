@@ -46,9 +46,10 @@ from lerobot_safari.cli.common import run_cli
 from lerobot_safari.configuration_safari_guard import SafariGuardConfig
 from lerobot_safari.judge import (
     LEARNED,
+    LEARNED_SCORES,
     RND_HIDDEN_DIMS,
     RND_OUT_DIM,
-    SCORES,
+    SPREAD_SAMPLES,
     FailurePredictor,
     RandomNetworkDistillation,
 )
@@ -62,6 +63,7 @@ SCORE_CARD = {
     "intent": "u along the actor's own predicted chunk",
     "ensemble": "the judge's dynamics ensemble disagreeing on the actor's action",
     "chunk_shift": "the actor's chunk against its chunk of the step before",
+    "chunk_spread": "the spread of the chunks the actor samples at each step (a stochastic actor: diffusion)",
     "learned": "the failure log-odds from every judge score so far, fit on this actor's labelled episodes",
 }
 
@@ -114,16 +116,19 @@ class SafariGuardCliConfig:
     # The stop's score (SafariGuardConfig.score, judge.STEP_SCORES): "u" (u along the judge's BC head), "u_now"
     # (e(s_t) alone), "intent" (u along the actor's own predicted chunk), "ensemble" (the judge's dynamics
     # ensemble disagreeing on the actor's action; a judge trained with dynamics_ensemble_size > 1), "chunk_shift"
-    # (the actor's chunk against its chunk of the step before: the action side), "learned" (SAFARI's learned judge:
+    # (the actor's chunk against its chunk of the step before: the action side), "chunk_spread" (the spread of
+    # the chunks a stochastic actor, diffusion, samples at each step: `spread_samples` of them), "learned" (SAFARI's learned judge:
     # the failure log-odds from all of them, knn and rnd too, fit on the calibration episodes; see the module
     # docstring). Unset: "learned" where calibration episodes and the judge's training frames are at hand and the
     # episodes hold both outcomes, else "u". The evidence: `report.choose_judge` chose it on tuning seeds
     # (docs/results/judge_fresh2_tune/choice.json); on the fresh test seeds of docs/results/judge_fresh2/ it warns
     # 0.94 of pick-place's failures before their point of no return at 0.05 false stops (u's level 0.87 at 0.11).
     score: str | None = None
-    # The judge's training frames for score "learned", and the seed of its rnd networks.
+    # The judge's training frames for score "learned"; the seed of its rnd networks and of chunk_spread's samples.
     reference: ReferenceFrames = field(default_factory=ReferenceFrames)
     seed: int = 0
+    # Score "chunk_spread": the chunks sampled per step (one batched pass of the actor).
+    spread_samples: int = SPREAD_SAMPLES
     # The observation layout the guard reads (the env types' --env.obs_layout): "flat" reads the task's whole state
     # as one observation.state and splits it for parts trained on the split layout (SafariGuardConfig
     # .flat_robot_dims); None: the layout its parts read.
@@ -201,6 +206,7 @@ def build_guard(
     flat: tuple[list[bool], PolicyFeature] | None = None,
     reference: ReferenceFrames | None = None,
     seed: int = 0,
+    spread_samples: int = SPREAD_SAMPLES,
 ):
     """The guarded policy of an actor folder and a judge folder, with its own processors; `flat` (robot dims,
     whole-state feature) makes it read the flat layout: one observation.state (SafariGuardConfig.flat_robot_dims).
@@ -223,7 +229,7 @@ def build_guard(
     predictor = failure_predictor(judge[0], judge[1], reference, seed) if score == LEARNED else None
     config = SafariGuardConfig(
         device="cpu", actor_type=actor[0].config.type, safe_action=safe_action, stop_on_failure=stop_on_failure, score=score,
-        flat_robot_dims=None if flat is None else flat[0],
+        flat_robot_dims=None if flat is None else flat[0], spread_samples=spread_samples, spread_seed=seed,
         input_features=inputs, output_features=dict(actor[0].config.output_features),
         failure_model=None if predictor is None else {
             "scores": predictor.scores, "reference_states": list(predictor.reference_states.shape),
@@ -264,7 +270,7 @@ def failure_predictor(judge, judge_pre, reference: ReferenceFrames | None, seed:
     episodes = list(range(dataset.total_episodes)) if reference.episodes is None else list(reference.episodes)
     frames = load_frames(reference.repo_id, reference.root, episodes, judge.config, judge_pre)
     states = judge.policy_state(frames).detach()
-    scores = [s for s in SCORES if s != "ensemble" or judge.judge.has_ensemble]
+    scores = [s for s in LEARNED_SCORES if s != "ensemble" or judge.judge.has_ensemble]
     return FailurePredictor(scores, states, RandomNetworkDistillation.fit_on(states, seed))
 
 
@@ -447,7 +453,15 @@ def guard(cfg: SafariGuardCliConfig) -> Path:
         flat = robot_dims, feature
     score, reference = chosen_score(cfg)
     policy, pre, post = build_guard(
-        cfg.actor.path, cfg.judge.path, cfg.safe_action, cfg.stop_on_failure, score, flat, reference, cfg.seed
+        cfg.actor.path,
+        cfg.judge.path,
+        cfg.safe_action,
+        cfg.stop_on_failure,
+        score,
+        flat,
+        reference,
+        cfg.seed,
+        cfg.spread_samples,
     )
     if cfg.validation_episodes or cfg.episodes.repo_id:
         fallback = cfg.score is None  # the default score: u's level where learned cannot be fit

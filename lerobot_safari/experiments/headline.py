@@ -337,10 +337,11 @@ FRESH_JUDGE = (
     ("judge_fresh/diffusion", "diffusion", None),
     ("judge_fresh", "ACT", "judge_fresh2"),
 )
-FRESH_SCORES = ("u_bc", "knn", "chunk_shift", "rnd")  # beside the chosen judge (every score: results.md)
+# beside the chosen judge, where its runs stored them (every score: results.md)
+FRESH_SCORES = ("u_bc", "knn", "chunk_shift", "rnd", "chunk_spread")
 FRESH_NAMES = {"u_bc": "u", "u_band": "u's band", "two_key": "two keys (u, chunk_shift)",
                "learned": "learned", "knn": "kNN distance", "ensemble": "ensemble",
-               "chunk_shift": "chunk_shift", "rnd": "RND"}  # fmt: skip
+               "chunk_shift": "chunk_shift", "rnd": "RND", "chunk_spread": "chunk_spread"}  # fmt: skip
 
 
 def fresh_judge_table(root: Path) -> list[str]:

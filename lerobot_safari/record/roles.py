@@ -13,7 +13,7 @@ import torch
 
 from lerobot_safari.judge import ensemble_disagreement
 from lerobot_safari.modeling_safari import SAFARI_STATE
-from lerobot_safari.modeling_safari_guard import actor_intent
+from lerobot_safari.modeling_safari_guard import actor_intent, sampled_chunks
 from lerobot_safari.record.features import policy_batch
 
 
@@ -102,6 +102,13 @@ class Actor(Role):
         action = self.postprocessor(self.policy.select_action(normalized))  # (B, A)
         return action, self.postprocessor(actor_intent(self.policy, normalized))  # (B, H, A)
 
+    @torch.no_grad()
+    def sample_chunks(self, batch: dict, samples: int, seed: int) -> torch.Tensor | None:
+        """`samples` chunks it samples at this step, raw (K, B, H, A) (`modeling_safari_guard.sampled_chunks`: off
+        its random stream); after the step's `act_batch`."""
+        drawn = sampled_chunks(self.policy, self.preprocessor(dict(batch)), samples, seed)
+        return self.postprocessor(drawn.flatten(0, 1)).reshape(drawn.shape)
+
 
 class BCHeadActor(Actor):
     """SAFARI's behaviour-cloning head f(s) alone (no planning)."""
@@ -115,6 +122,10 @@ class BCHeadActor(Actor):
     def act_batch(self, batch: dict, state: torch.Tensor) -> tuple[torch.Tensor, None]:
         """f(s_t) of the judge's states (B, state_dim), raw; no intent: it is what u imagines already."""
         return self.postprocessor(self.policy.model.policy(state)), None
+
+    def sample_chunks(self, batch: dict, samples: int, seed: int) -> None:
+        """None: the BC head is deterministic and predicts no chunk."""
+        return None
 
 
 @dataclass

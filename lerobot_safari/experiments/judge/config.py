@@ -118,6 +118,9 @@ class JudgeStudyConfig(ActorStudyConfig):
     rnd_steps: int = RND_STEPS
     rnd_batch_size: int = RND_BATCH_SIZE
     rnd_lr: float = RND_LR
+    # The chunks the actor samples per step for the chunk_spread score (a stochastic actor's: diffusion, FIPER's
+    # action key); 0: none (chunk_spread NaN; ACT at inference is deterministic, its spread 0).
+    spread_samples: int = 0
     # At most this share of the successful validation episodes crosses the conformal stop threshold.
     false_stop_rate: float = 0.1
     # The u_band rule's shape (per-step mean and std of log u) and its conformal c from the two halves of the

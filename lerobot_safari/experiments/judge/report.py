@@ -28,7 +28,7 @@ from lerobot_safari.calibration import (
     split_successes,
 )
 from lerobot_safari.envs.factory import perturb_steps
-from lerobot_safari.experiments.judge.scores import SCORES
+from lerobot_safari.experiments.judge.scores import LEARNED_INPUTS, SCORES
 from lerobot_safari.experiments.stats import auroc, defined_mean, mean_and_se, paired_summary, t_interval
 from lerobot_safari.replay import first_crossing
 
@@ -42,7 +42,8 @@ SCORE_TITLES = {
     "u_band": "u over its time-varying conformal band (FAIL-Detect's rule)",
     "two_key": "u and chunk_shift both over their levels (FIPER's rule)",
     "rnd": "random network distillation on the judge's state (observation side)",
-    "learned": "a failure predictor learned from the actor's labelled validation rollouts (every score)",
+    "chunk_spread": "the spread of the actor's sampled chunks (action side, a stochastic actor)",
+    "learned": "a failure predictor learned from the actor's labelled validation rollouts (every score but the spread)",
 }
 DERIVED_RULES = ("u_band", "two_key", "learned")  # stop rules built from the scores (`derived_rules`)
 ACTOR_TITLES = {"actor": "the LeRobot actor", "bc": "SAFARI's BC head (reference)"}
@@ -161,7 +162,7 @@ def derived_rules(judged: dict, ok_val: np.ndarray, alpha: float, band_split: bo
     of both outcomes and scored on episodes it was not fit on, `calibration.cross_fit_failure_logits`: its level
     conformal on the successes' out-of-fold logits). Every level is set on the validation episodes."""
     out = {}
-    base = [score for score in SCORES if score in judged]
+    base = [score for score in LEARNED_INPUTS if score in judged]
     if base:
         features = [[score_features([judged[s][split][i] for s in base]) for i in range(len(judged[base[0]][split]))]
                     for split in (0, 1)]  # fmt: skip

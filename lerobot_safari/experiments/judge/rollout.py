@@ -31,11 +31,14 @@ def scored_rollouts(
     seeds: list[int],
     envs: list | None = None,
     rnd=None,
+    spread_samples: int = 0,
 ) -> list[dict]:
     """One episode per seed (`evaluation.lockstep_rollouts`): success, length, the executed raw actions and every
     score of every step (none without a judge: the actor alone). `actor`: a `record.roles` actor (`act_batch`);
     `envs`: envs of `env_cfg` to reuse (at least one per seed; the caller closes them), else made here; `rnd`:
-    the rnd score's networks (`judge.RandomNetworkDistillation`; None: rnd is NaN)."""
+    the rnd score's networks (`judge.RandomNetworkDistillation`; None: rnd is NaN); `spread_samples`: the chunks
+    the actor samples per step for chunk_spread (`Actor.sample_chunks`, seeded by the step; 0: chunk_spread is
+    NaN)."""
     own = envs is None
     envs = [make_env(env_cfg) for _ in seeds] if own else envs[: len(seeds)]
     results = [
@@ -52,7 +55,10 @@ def scored_rollouts(
             state = judge.current_state(judge_pre({k: batch[k] for k in judge.config.input_features}))
         action, intent = actor.act_batch(batch, state)
         if judge is not None:
-            scored = judge_scores(judge, state, action, intent, train_states, previous["intent"], rnd)
+            samples = actor.sample_chunks(batch, spread_samples, step) if spread_samples else None
+            scored = judge_scores(
+                judge, state, action, intent, train_states, previous["intent"], rnd, samples
+            )
             scores = {k: v.numpy() for k, v in scored.items()}
         previous["intent"] = intent
         action = action.numpy()

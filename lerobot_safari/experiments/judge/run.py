@@ -144,7 +144,9 @@ def simulate_seed(cfg: JudgeStudyConfig, k: int) -> dict[str, np.ndarray]:
     try:
         for name, actor in actors.items():
             for split, seeds in (("test", test_starts), ("validation", validation_starts)):
-                results = scored_rollouts(actor, judge, judge_pre, train_states, cfg.env, seeds, envs, rnd)
+                results = scored_rollouts(
+                    actor, judge, judge_pre, train_states, cfg.env, seeds, envs, rnd, cfg.spread_samples
+                )
                 out.update(episode_traces(f"{name}_{split}", results))
                 if split == "test":
                     out.update(failure_traces(cfg, name, results, replay))
