@@ -395,8 +395,8 @@ def guard_card(guard: SafariGuardPolicy, actor_path: str, judge_path: str) -> st
         "---", "library_name: lerobot", "tags: [lerobot, safari, safari_guard, robotics]", "---", "",
         "# A guarded LeRobot policy (SAFARI)", "",
         f"The actor, a LeRobot `{guard.config.actor_type}` policy (`actor/`, from `{actor_path}`), acts as LeRobot runs "
-        f"it; a SAFARI policy (`judge/`, from `{judge_path}`) scores the imagined uncertainty u of every state and, "
-        f"when u crosses the stop threshold, the guard sends the safe action (`{guard.config.safe_action}`) until "
+        f"it; a SAFARI policy (`judge/`, from `{judge_path}`) scores every state (the score below) and, when the "
+        f"score crosses the stop threshold, the guard sends the safe action (`{guard.config.safe_action}`) until "
         "the episode is reset. Run it with LeRobot's own commands: `lerobot-eval --policy.path=<this folder>` or "
         "`lerobot-rollout --policy.path=<this folder>` (with `pip install lerobot_policy_safari`).", "",
         f"- stop on a predicted failure: {guard.config.stop_on_failure}",
