@@ -56,7 +56,8 @@ def test_the_known_answer_scores():
     assert set(judge.scores(state, chunk=chunk, reference_states=reference)) == set(SCORES) - {
         "ensemble",
         "rnd",
-    }
+        "chunk_spread",
+    }  # those need the actor's action, rnd's networks and sampled chunks
     from lerobot_safari.judge import RandomNetworkDistillation
 
     rnd = RandomNetworkDistillation(2, [8], 4, seed=0)  # rnd with its networks: their error, failing safe
