@@ -545,6 +545,25 @@ def test_the_learned_guard_stops_on_the_failure_log_odds_it_was_fit_to_and_reloa
 
 
 @pytest.mark.slow
+def test_safari_report_plots_the_learned_guards_log_odds_and_stops_where_they_cross(guarded, guarded_learned):
+    from lerobot_safari.replay import first_crossing
+
+    tmp, out = guarded["tmp"], guarded["tmp"] / "report_learned"
+    run(
+        "safari-report", f"--guard.path={guarded_learned['out']}", "--episodes.repo_id=local/guard_demos",
+        f"--episodes.root={tmp / 'demos'}", f"--episodes.failed={LEARNED_FAILED}", f"--output_dir={out}", cwd=tmp,
+    )  # fmt: skip
+    report = json.loads((out / "report.json").read_text())
+    stop = json.loads((guarded_learned["out"] / "config.json").read_text())["stop_threshold"]
+    assert report["score"] == "learned" and report["summary"]["stop_level"] == pytest.approx(stop)
+    traces = [e["u"] for e in report["episodes"]]
+    assert min(min(t) for t in traces) < 0  # log-odds, not u: a log axis would drop them
+    assert [e["stop_step"] for e in report["episodes"]] == [first_crossing(t, stop) for t in traces]
+    assert [e["solved"] for e in report["episodes"]] == [i not in LEARNED_FAILED for i in range(8)]
+    assert (out / "u_traces.png").stat().st_size > 1000
+
+
+@pytest.mark.slow
 def test_unpatched_lerobot_eval_runs_the_learned_guard(guarded, guarded_learned):
     out = guarded["tmp"] / "eval_learned"
     run(

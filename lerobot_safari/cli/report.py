@@ -8,7 +8,8 @@
 The guard's judge replays every recorded episode in order (`lerobot_safari.replay`; outcomes as safari-guard reads
 them: a success column, a list of failed episodes, or LeRobot's `intervention` column, where a takeover marks the
 episode as not solved alone and the replay ends at it). Written to --output_dir: `u_traces.png` (every episode's u
-with the query and stop levels), `episodes/episode_<i>.png` (one per episode, the stop marked), and `report.json`
+with the query and stop levels; the guard's own score where it stops on another, as the learned judge's failure
+log-odds: report.json's `score` names it, its `u` and `max_u` hold it), `episodes/episode_<i>.png` (one per episode, the stop marked), and `report.json`
 (per episode the step the guard would have stopped and asked; with outcomes, failures caught and successes stopped
 with 95 % t-intervals over episodes). In a sim (`--env.type`, any LeRobot env type) the actor runs alone, never
 stopped, on `--n_episodes` starts from `--seed` (1000: lerobot-eval's): the report says what the stop would have
@@ -80,11 +81,24 @@ def summarize(episodes: list[dict], stop: float, query: float | None) -> dict:
     }  # fmt: skip
 
 
+SCORE_AXES = {
+    "u": "u (judge's imagined uncertainty)",
+    "learned": "failure log-odds (SAFARI's learned judge)",
+}
+
+
 def plot_traces(
-    episodes: list[dict], stop: float, query: float | None, path: Path, title: str, band: list | None = None
+    episodes: list[dict],
+    stop: float,
+    query: float | None,
+    path: Path,
+    title: str,
+    band: list | None = None,
+    score: str = "u",
 ) -> None:
-    """Episodes' u traces (failures red, successes green, unknown grey), the levels dashed (the stop's band, one
-    level per step, where the guard has one), stops as crosses."""
+    """Episodes' traces of the guard's score (failures red, successes green, unknown grey), the levels dashed
+    (the stop's band, one level per step, where the guard has one), stops as crosses; a log axis where every
+    value is positive (u and the other scores; not the learned judge's log-odds)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -108,8 +122,10 @@ def plot_traces(
     names = ((False, "failed"), (True, "solved"), (None, "outcome unknown"))
     handles = [plt.Line2D([], [], color=colors[k], label=n) for k, n in names if k in present]
     ax.legend(handles=[*ax.get_legend_handles_labels()[0], *handles], fontsize=7, loc="upper left")
-    ax.set(xlabel="step", ylabel="u (judge's imagined uncertainty)", title=title)
-    ax.set_yscale("log")
+    ax.set(xlabel="step", ylabel=SCORE_AXES.get(score, f"{score} (the guard's score)"), title=title)
+    values = [x for e in episodes for x in e["u"]]
+    if values and min(values) > 0:
+        ax.set_yscale("log")
     fig.tight_layout()
     fig.savefig(path)
     plt.close(fig)
@@ -148,13 +164,17 @@ def report(cfg: ReportConfig) -> dict:
     out = Path(cfg.output_dir)
     (out / "episodes").mkdir(parents=True, exist_ok=True)
     band = policy.config.stop_band
-    plot_traces(episodes, stop, query, out / "u_traces.png", f"{source}: {len(episodes)} episodes", band)
+    score = getattr(policy.config, "score", "u")  # a SAFARI policy judging itself: u
+    plot_traces(
+        episodes, stop, query, out / "u_traces.png", f"{source}: {len(episodes)} episodes", band, score
+    )
     for e in episodes:
         name = {True: "solved", False: "failed", None: "outcome unknown"}[e["solved"]]
         plot_traces([e], stop, query, out / "episodes" / f"episode_{e['episode']:04d}.png",
-                    f"episode {e['episode']} ({name})", band)  # fmt: skip
+                    f"episode {e['episode']} ({name})", band, score)  # fmt: skip
     summary = {**summarize(episodes, stop, query), "stop_band": band}
-    data = {"guard": cfg.guard.path, "episodes_from": source, "summary": summary, "episodes": episodes}
+    data = {"guard": cfg.guard.path, "score": score, "episodes_from": source, "summary": summary,
+            "episodes": episodes}  # fmt: skip
     (out / "report.json").write_text(json.dumps(data, indent=1))
     level = f"stop band {min(band):.4g} .. {max(band):.4g}" if band else f"stop level {stop:.4g}"
     lines = [f"{summary['would_stop']}/{len(episodes)} episodes would have been stopped ({level})"]
