@@ -364,7 +364,9 @@ class SafariGuardPolicy(PreTrainedPolicy):
         self.last_uncertainty = uncertainty
         level = self.stop_level(self.stop.steps_taken)  # this step's (a band's) or the one level
         newly = self.stop.update(uncertainty > level)
-        log_verdict(uncertainty, self.query_threshold, level, self.stop.flags)  # LeRobot's viewer
+        log_verdict(
+            uncertainty, self.query_threshold, level, self.stop.flags, self.config.score
+        )  # LeRobot's viewer
         if newly and stop:
             self.stop.warn(newly, uncertainty, level, self.config.safe_action)
         if stop and self.stop.any:

@@ -74,3 +74,28 @@ def test_rollout_logs_u_and_failure_events(tmp_path, trained):
     assert rows["/safari/u"] == sum(len(r.uncertainty) for r in results)
     predicted = [r for r in results if r.failure_step is not None]
     assert len([e for e in events if "failure predicted" in e]) == len(predicted)
+
+
+def test_log_verdict_logs_the_guards_score_under_its_own_name(tmp_path):
+    import rerun as rr
+    import torch
+
+    from lerobot_safari.viewer import log_verdict
+
+    path = tmp_path / "verdict.rrd"
+    recording = rr.RecordingStream(
+        "verdict_test"
+    )  # this thread's, for this block only: no global left behind
+    recording.save(str(path))
+    flags, pair = torch.tensor([False]), torch.tensor([False, False])
+    with recording:
+        assert log_verdict(torch.tensor([-1.5]), float("inf"), -0.4, flags, score="learned")
+        assert log_verdict(torch.tensor([0.2]), 0.3, 0.5, flags)  # a u guard: safari/u, as before
+        assert not log_verdict(torch.tensor([0.1, 0.2]), 0.3, 0.5, pair)  # a batch of episodes: no viewer
+    recording.flush()
+    recording.disconnect()
+    assert not log_verdict(torch.tensor([0.2]), 0.3, 0.5, flags)  # no recording: nothing logged
+    rows, _ = read_recording(path)
+    # the learned judge's log-odds never go to safari/u; an infinite query level is left out
+    assert rows["/safari/learned"] == 1 and rows["/safari/u"] == 1
+    assert rows["/safari/stop_level"] == 2 and rows["/safari/query_level"] == 1 and rows["/safari/stop"] == 2
