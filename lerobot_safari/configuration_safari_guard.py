@@ -22,6 +22,9 @@ GUARD_SCORES = (
     "chunk_spread",
     "learned",
 )  # judge.STEP_SCORES and judge.LEARNED (this module stays torch-free)
+# The scores in u's own units (the denoising error over states), where the judge's own query and failure levels
+# apply when the guard has no calibrated level of its own; every other score needs one (safari-guard calibrates).
+U_LEVEL_SCORES = ("u", "u_now", "intent")
 
 
 @PreTrainedConfig.register_subclass("safari_guard")

@@ -16,7 +16,7 @@ from lerobot.policies.pretrained import PreTrainedPolicy
 from lerobot.utils.constants import ACTION, OBS_ENV_STATE, OBS_STATE
 from torch import Tensor
 
-from lerobot_safari.configuration_safari_guard import GUARD_SCORES, SafariGuardConfig
+from lerobot_safari.configuration_safari_guard import GUARD_SCORES, U_LEVEL_SCORES, SafariGuardConfig
 from lerobot_safari.judge import (
     LEARNED,
     FailurePredictor,
@@ -244,10 +244,12 @@ class SafariGuardPolicy(PreTrainedPolicy):
 
     @property
     def failure_threshold(self) -> float:
-        """u above which the judge predicts the actor's failure."""
+        """The score's level above which the guard predicts the actor's failure: the calibrated one (safari-guard),
+        else, for a score in u's units (`U_LEVEL_SCORES`), the judge's own; another score without a calibrated
+        level never stops (its scale is not u's)."""
         if self.config.stop_threshold is not None:
             return float(self.config.stop_threshold)
-        return self.judge.failure_threshold
+        return self.judge.failure_threshold if self.config.score in U_LEVEL_SCORES else float("inf")
 
     def stop_level(self, step: int) -> float:
         """The stop's level at `step` since reset: the calibrated band's (its last value past its end), else the
@@ -261,10 +263,11 @@ class SafariGuardPolicy(PreTrainedPolicy):
 
     @property
     def query_threshold(self) -> float:
-        """The u level to ask for the expert at: the calibrated one (safari-guard), else the judge's own."""
+        """The level to ask for the expert at: the calibrated u level (safari-guard), else, for a score in u's
+        units, the judge's own; another score asks at its stop level (the learned judge's log-odds are no u)."""
         if self.config.query_threshold is not None:
             return float(self.config.query_threshold)
-        return self.judge.query_threshold
+        return self.judge.query_threshold if self.config.score in U_LEVEL_SCORES else self.failure_threshold
 
     @property
     def failure_predicted(self) -> Tensor:

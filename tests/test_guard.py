@@ -237,7 +237,14 @@ def test_the_intent_score_imagines_the_actors_own_chunk_through_the_judge(guarde
     expected = judge.judge.score("chunk_shift", state2, chunk=chunk2, previous_chunk=actor_chunk)
     torch.testing.assert_close(guard.judge_uncertainty(batch2), expected)
     assert float(expected) > 0
+    # uncalibrated, a score outside u's units has no level (the judge's are u levels): it never stops
+    guard.config.stop_threshold = guard.config.query_threshold = None
+    assert guard.failure_threshold == guard.query_threshold == math.inf
     guard.config.score = "u"
+    assert (guard.failure_threshold, guard.query_threshold) == (
+        judge.failure_threshold,
+        judge.query_threshold,
+    )
     parts = {
         "actor": (guard.actor, guard.actor_pre, guard.actor_post),
         "judge": (judge, guard.judge_pre, None),
@@ -516,6 +523,8 @@ def test_the_learned_guard_stops_on_the_failure_log_odds_it_was_fit_to_and_reloa
     assert config["query_threshold"] is None and config["calibration"]["validation_success"] == 0.5
 
     guard = SafariGuardPolicy.from_pretrained(folder)
+    # no query level of its own: it asks at its stop, never at the judge's u level (another scale)
+    assert guard.query_threshold == guard.failure_threshold == config["stop_threshold"]
     pre, _ = make_pre_post_processors(guard.config, pretrained_path=str(folder))
     dataset = LeRobotDataset("local/guard_demos", root=guarded["tmp"] / "demos")
     results = replay(
@@ -601,6 +610,13 @@ def test_safari_guard_chooses_learned_where_it_can_be_fit_else_u(tmp_path):
         cfg(score="learned")
     with pytest.raises(ValueError, match="--score must be one of"):
         cfg(score="knn")
+    # a score outside u's units has no level of the judge's own: it must be calibrated
+    with pytest.raises(ValueError, match="--score=chunk_shift is not in u's units"):
+        cfg(score="chunk_shift")
+    assert (
+        cfg(score="intent").score == "intent"
+        and cfg(score="chunk_shift", episodes=recorded).score == "chunk_shift"
+    )
 
 
 def test_the_learned_score_refuses_episodes_of_one_outcome():

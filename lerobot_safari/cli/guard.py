@@ -43,7 +43,7 @@ from lerobot.envs.configs import EnvConfig
 from lerobot.utils.constants import OBS_ENV_STATE, OBS_STATE
 
 from lerobot_safari.cli.common import run_cli
-from lerobot_safari.configuration_safari_guard import SafariGuardConfig
+from lerobot_safari.configuration_safari_guard import U_LEVEL_SCORES, SafariGuardConfig
 from lerobot_safari.judge import (
     LEARNED,
     LEARNED_SCORES,
@@ -179,6 +179,13 @@ class SafariGuardCliConfig:
             raise ValueError(
                 "--score=learned is fit on labelled calibration episodes: give --env.type with --validation_episodes, "
                 "or --episodes.repo_id (the actor's recorded episodes)"
+            )
+        if self.score not in (None, *U_LEVEL_SCORES) and not (
+            self.validation_episodes or self.episodes.repo_id
+        ):
+            raise ValueError(
+                f"--score={self.score} is not in u's units, so the judge's own levels do not apply: calibrate its "
+                "level on the actor's episodes (--env.type with --validation_episodes, or --episodes.repo_id)"
             )
         if self.score == LEARNED and self.stop_rule == "band":
             raise ValueError("--stop_rule=band is u's per-step band; --score=learned stops at one level")
@@ -403,7 +410,8 @@ def guard_card(guard: SafariGuardPolicy, actor_path: str, judge_path: str) -> st
         f"- score: `{guard.config.score}` ({SCORE_CARD[guard.config.score]})",
         f"- stop threshold: {guard.failure_threshold:.4g} ("
         + ("conformal, from validation rollouts of this actor" if guard.config.stop_threshold is not None
-           else "the judge's own failure threshold") + ")"
+           else "the judge's own failure threshold" if guard.config.score in U_LEVEL_SCORES
+           else "none: this score has no level until calibrated, the guard never stops") + ")"
         + (f"; the stop follows a per-step band instead ({len(guard.config.stop_band)} steps, "
            f"{min(guard.config.stop_band):.4g} .. {max(guard.config.stop_band):.4g})" if guard.config.stop_band
            else ""),
