@@ -351,9 +351,12 @@ def cross_fit_failure_logits(
     models = fold_models(validation, failed, l2, folds)
     if models is None:
         return [np.full(len(v), np.inf) for v in validation], [np.full(len(t), np.inf) for t in tests]
-    return [logistic_logits(models[i % folds], v) for i, v in enumerate(validation)], [
-        mean_logits(models, t) for t in tests
-    ]
+    return out_of_fold_logits(models, validation), [mean_logits(models, t) for t in tests]
+
+
+def out_of_fold_logits(models: list[dict], validation: list[np.ndarray]) -> list[np.ndarray]:
+    """Each validation episode's log-odds by the fold model not fit on it (episode i in fold i mod len(models))."""
+    return [logistic_logits(models[i % len(models)], v) for i, v in enumerate(validation)]
 
 
 def failure_logits(model: dict, u):

@@ -25,6 +25,7 @@ GUARD_SCORES = (
 # The scores in u's own units (the denoising error over states), where the judge's own query and failure levels
 # apply when the guard has no calibrated level of its own; every other score needs one (safari-guard calibrates).
 U_LEVEL_SCORES = ("u", "u_now", "intent")
+SPREAD_SAMPLES = 8  # score "chunk_spread": the chunks sampled per step (SafariGuardConfig.spread_samples)
 
 
 @PreTrainedConfig.register_subclass("safari_guard")
@@ -63,8 +64,8 @@ class SafariGuardConfig(PreTrainedConfig):
     # {"hidden_dims", "out_dim"}, "models": the logistic fold models (`calibration.fold_models`)}; else null.
     failure_model: dict | None = None
     # score "chunk_spread": the chunks the actor samples each step (one batched pass, off its random stream,
-    # seeded by `spread_seed`; judge.SPREAD_SAMPLES).
-    spread_samples: int = 8
+    # seeded by `spread_seed`).
+    spread_samples: int = SPREAD_SAMPLES
     spread_seed: int = 0
     # The robot's dims of the flat layout's observation.state (safari-guard --obs_layout=flat), or None. Set, the guard reads
     # the task's whole state as one `observation.state` (the only state LeRobot 0.6.1's lerobot-rollout hands a

@@ -59,8 +59,6 @@ STEP_SCORES = ("u", "u_now", "intent", "ensemble", "chunk_shift", "chunk_spread"
 # The scores SAFARI's learned judge reads: those of the judge studies' `learned` rule, chosen on them on tuning
 # seeds (docs/results/judge_fresh2_tune/choice.json); chunk_spread came after and costs samples every step.
 LEARNED_SCORES = ("u", "u_now", "intent", "knn", "ensemble", "chunk_shift", "rnd")
-# chunk_spread's chunks sampled per step (the guard's default, `SafariGuardConfig.spread_samples`).
-SPREAD_SAMPLES = 8
 # SAFARI's learned judge (`FailurePredictor`): the failure log-odds from every score so far.
 LEARNED = "learned"
 # The rnd score's networks and their fit (the studies' and safari-guard's): hidden dims, outputs, Adam steps,
@@ -126,6 +124,7 @@ class RandomNetworkDistillation(nn.Module):
 
     def __init__(self, state_dim: int, hidden_dims: list[int], out_dim: int, seed: int):
         super().__init__()
+        self.hidden_dims, self.out_dim = list(hidden_dims), out_dim
         with torch.random.fork_rng():
             torch.manual_seed(seed)
             self.target = mlp(state_dim, hidden_dims, out_dim).requires_grad_(False)
@@ -227,6 +226,14 @@ class FailurePredictor(nn.Module):
     @property
     def is_fit(self) -> bool:
         return bool(self.models)
+
+    def failure_model(self) -> dict:
+        """Its description as a guard config stores it (`SafariGuardConfig.failure_model`; the tensors go to
+        failure_predictor.safetensors)."""
+        return {
+            "scores": self.scores, "reference_states": list(self.reference_states.shape),
+            "rnd": {"hidden_dims": self.rnd.hidden_dims, "out_dim": self.rnd.out_dim}, "models": self.models,
+        }  # fmt: skip
 
     def logits(self, features: np.ndarray) -> Tensor:
         """The failure log-odds of each row of `features` (B, F), (B,) float64."""

@@ -31,9 +31,7 @@ from lerobot_safari.configuration_safari_guard import SafariGuardConfig
 from lerobot_safari.imagination import imagined_uncertainty, imagined_uncertainty_cpu
 from lerobot_safari.judge import (
     LEARNED,
-    RND_HIDDEN_DIMS,
-    RND_OUT_DIM,
-    SCORES,
+    LEARNED_SCORES,
     FailurePredictor,
     RandomNetworkDistillation,
 )
@@ -73,16 +71,14 @@ def build(reference: int):
     guard_pre, guard_post = make_safari_guard_pre_post_processors(config)
     generator = torch.Generator().manual_seed(0)
     states = torch.randn(reference, judge.config.state_dim, generator=generator)
-    scores = [s for s in SCORES if s != "ensemble"]
+    scores = [s for s in LEARNED_SCORES if s != "ensemble"]  # a judge of one dynamics network
     rng = np.random.default_rng(0)
     features = [rng.normal(size=(50, 2 * len(scores) + 1)) for _ in range(20)]
     models = fold_models(features, [k % 3 == 0 for k in range(20)])
     predictor = FailurePredictor(scores, states, RandomNetworkDistillation.fit_on(states, 0), models)
-    failure_model = {"scores": scores, "reference_states": list(states.shape),
-                     "rnd": {"hidden_dims": list(RND_HIDDEN_DIMS), "out_dim": RND_OUT_DIM}, "models": models}  # fmt: skip
     learned_config = SafariGuardConfig(
         device="cpu", input_features=FEATURES, output_features=OUTPUT, actor_type="act", score=LEARNED,
-        failure_model=failure_model,
+        failure_model=predictor.failure_model(),
     )  # fmt: skip
     learned = SafariGuardPolicy(
         learned_config, actor=(actor, actor_pre, actor_post), judge=(judge, judge_pre, judge_post),

@@ -43,13 +43,10 @@ from lerobot.envs.configs import EnvConfig
 from lerobot.utils.constants import OBS_ENV_STATE, OBS_STATE
 
 from lerobot_safari.cli.common import run_cli
-from lerobot_safari.configuration_safari_guard import U_LEVEL_SCORES, SafariGuardConfig
+from lerobot_safari.configuration_safari_guard import SPREAD_SAMPLES, U_LEVEL_SCORES, SafariGuardConfig
 from lerobot_safari.judge import (
     LEARNED,
     LEARNED_SCORES,
-    RND_HIDDEN_DIMS,
-    RND_OUT_DIM,
-    SPREAD_SAMPLES,
     FailurePredictor,
     RandomNetworkDistillation,
 )
@@ -238,10 +235,7 @@ def build_guard(
         device="cpu", actor_type=actor[0].config.type, safe_action=safe_action, stop_on_failure=stop_on_failure, score=score,
         flat_robot_dims=None if flat is None else flat[0], spread_samples=spread_samples, spread_seed=seed,
         input_features=inputs, output_features=dict(actor[0].config.output_features),
-        failure_model=None if predictor is None else {
-            "scores": predictor.scores, "reference_states": list(predictor.reference_states.shape),
-            "rnd": {"hidden_dims": list(RND_HIDDEN_DIMS), "out_dim": RND_OUT_DIM}, "models": None,
-        },
+        failure_model=None if predictor is None else predictor.failure_model(),
     )  # fmt: skip
     guard = SafariGuardPolicy(config, actor=actor, judge=judge, failure_predictor=predictor).eval()
     pre, post = make_safari_guard_pre_post_processors(config)
@@ -290,8 +284,8 @@ def fit_learned(guard, results, alpha: float) -> tuple[float, None, dict]:
     from lerobot_safari.calibration import (
         FAILURE_PREDICTOR_FOLDS,
         conformal_threshold,
-        cross_fit_failure_logits,
         fold_models,
+        out_of_fold_logits,
         score_features,
     )
 
@@ -306,7 +300,7 @@ def fit_learned(guard, results, alpha: float) -> tuple[float, None, dict]:
             f"fit on the others: every fold's complement needs a success and a failure); got {failed.count(False)} "
             f"successes and {failed.count(True)} failures: calibrate on more episodes, or give --score=u"
         )
-    logits = cross_fit_failure_logits(features, failed, [])[0]  # each episode's, by the model not fit on it
+    logits = out_of_fold_logits(models, features)  # each episode's, by the model not fit on it
     threshold = conformal_threshold([x.max() for x, f in zip(logits, failed, strict=True) if not f], alpha)
     predictor.models = models
     guard.config.failure_model["models"] = models
